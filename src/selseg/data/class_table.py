@@ -1,0 +1,103 @@
+"""Class tables: names, raw label ids, palette and void ids of a labelled dataset.
+
+A dataset's label PNGs hold *raw* ids; a :class:`ClassTable` maps them to train ids
+``0 .. K-1`` and the void ids to :data:`~selseg.conventions.IGNORE_INDEX`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from selseg.conventions import IGNORE_INDEX
+
+
+@dataclass(frozen=True)
+class ClassTable:
+    """The classes of one label space.
+
+    Args:
+        name: registry name, recorded in checkpoints.
+        class_names: the K in-distribution classes, in train-id order.
+        raw_ids: raw label id of each class (same order as ``class_names``).
+        void_ids: raw ids that carry no class; they become ``IGNORE_INDEX`` and, when the
+            training config says so, out-of-distribution pixels.
+        palette: one RGB triple per class, for figures.
+    """
+
+    name: str
+    class_names: tuple[str, ...]
+    raw_ids: tuple[int, ...]
+    void_ids: tuple[int, ...]
+    palette: tuple[tuple[int, int, int], ...]
+
+    def __post_init__(self) -> None:
+        if not (len(self.class_names) == len(self.raw_ids) == len(self.palette)):
+            raise ValueError(f"class table {self.name!r}: names, ids and palette differ in length")
+        if set(self.raw_ids) & set(self.void_ids):
+            raise ValueError(f"class table {self.name!r}: an id is both a class and void")
+
+    @property
+    def num_classes(self) -> int:
+        return len(self.class_names)
+
+    @property
+    def known_raw_ids(self) -> frozenset[int]:
+        return frozenset(self.raw_ids) | frozenset(self.void_ids)
+
+    def lookup(self) -> np.ndarray:
+        """A 256-entry uint8 table mapping raw id -> train id (void -> IGNORE_INDEX)."""
+        table = np.full(256, IGNORE_INDEX, dtype=np.uint8)
+        for train_id, raw in enumerate(self.raw_ids):
+            table[raw] = train_id
+        return table
+
+    def unknown_ids(self, raw_label: np.ndarray) -> list[int]:
+        """Raw ids present in ``raw_label`` that the table does not know, sorted."""
+        present = np.flatnonzero(np.bincount(raw_label.ravel(), minlength=256))
+        return sorted(int(i) for i in present if int(i) not in self.known_raw_ids)
+
+    def to_dict(self) -> dict:
+        return {
+            "name": self.name,
+            "class_names": list(self.class_names),
+            "raw_ids": list(self.raw_ids),
+            "void_ids": list(self.void_ids),
+            "palette": [list(c) for c in self.palette],
+        }
+
+    def colorize(self, train_ids: np.ndarray) -> np.ndarray:
+        """[H, W] train ids -> [H, W, 3] uint8 RGB (ignore pixels black)."""
+        colours = np.zeros((256, 3), dtype=np.uint8)
+        colours[: self.num_classes] = np.asarray(self.palette, dtype=np.uint8)
+        return colours[train_ids]
+
+
+CAMVID = ClassTable(
+    name="camvid",
+    class_names=("sky", "building", "pole", "road", "pavement", "tree", "sign_symbol",
+                 "fence", "car", "pedestrian", "bicyclist"),
+    raw_ids=tuple(range(11)),
+    void_ids=(11,),
+    palette=((128, 128, 128), (128, 0, 0), (192, 192, 128), (128, 64, 128), (60, 40, 222),
+             (128, 128, 0), (192, 128, 128), (64, 64, 128), (64, 0, 128), (64, 64, 0),
+             (0, 128, 192)),
+)
+
+SYNTHETIC_STREETS = ClassTable(
+    name="synthetic_streets",
+    class_names=("sky", "building", "road", "vegetation", "car"),
+    raw_ids=(0, 1, 2, 3, 4),
+    void_ids=(5,),
+    palette=((70, 130, 180), (70, 70, 70), (128, 64, 128), (107, 142, 35), (0, 0, 142)),
+)
+
+CLASS_TABLES: dict[str, ClassTable] = {t.name: t for t in (CAMVID, SYNTHETIC_STREETS)}
+
+
+def get_class_table(name: str) -> ClassTable:
+    """The registered class table called ``name``."""
+    if name not in CLASS_TABLES:
+        raise KeyError(f"unknown class table {name!r}; known: {sorted(CLASS_TABLES)}")
+    return CLASS_TABLES[name]

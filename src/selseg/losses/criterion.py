@@ -1,0 +1,70 @@
+"""The training criterion: named loss terms, weighted in one place."""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from selseg.conventions import OOD
+from selseg.losses.bce import ood_bce
+from selseg.losses.feature_labels import majority_downsample, sample_balanced
+from selseg.losses.kl_uniform import kl_to_uniform
+from selseg.losses.oodcon import oodcon_loss
+from selseg.losses.weighted_ce import weighted_cross_entropy
+
+LOSS_TERMS = ("ce", "oodcon", "bce", "kl_uniform")
+
+
+class Criterion(nn.Module):
+    """Computes the terms named in ``weights`` and their weighted sum.
+
+    Args:
+        weights: term name -> weight, terms from :data:`LOSS_TERMS`.
+        class_weights: [K] weights of the CE term (ENet weights), or None.
+        temperature, rejection_ratio: of the OoDCon term.
+        max_vectors: at most this many feature vectors per batch enter OoDCon, balanced
+            between in-distribution and OoD (None: all).
+
+    ``forward(outputs, seg_target, ood_target)`` returns ``{term: value, ..., "loss": total}``.
+    """
+
+    def __init__(self, weights: dict[str, float], class_weights: torch.Tensor | None = None,
+                 temperature: float = 0.1, rejection_ratio: float = 0.2,
+                 max_vectors: int | None = 4096) -> None:
+        super().__init__()
+        unknown = sorted(set(weights) - set(LOSS_TERMS))
+        if unknown or not weights:
+            raise ValueError(f"loss terms must be a non-empty subset of {list(LOSS_TERMS)}, got {sorted(weights)}")
+        self.weights = dict(weights)
+        self.register_buffer("class_weights", None if class_weights is None else class_weights.float())
+        self.temperature = temperature
+        self.rejection_ratio = rejection_ratio
+        self.max_vectors = max_vectors
+
+    @property
+    def needs_embeddings(self) -> bool:
+        return "oodcon" in self.weights
+
+    def forward(self, outputs: dict[str, torch.Tensor], seg_target: torch.Tensor,
+                ood_target: torch.Tensor) -> dict[str, torch.Tensor]:
+        terms = {name: getattr(self, f"_{name}")(outputs, seg_target, ood_target) for name in self.weights}
+        terms["loss"] = sum(self.weights[name] * value for name, value in terms.items())
+        return terms
+
+    def _ce(self, outputs, seg_target, ood_target) -> torch.Tensor:
+        return weighted_cross_entropy(outputs["seg_logits"], seg_target, self.class_weights)
+
+    def _bce(self, outputs, seg_target, ood_target) -> torch.Tensor:
+        return ood_bce(outputs["ood_logits"], ood_target)
+
+    def _kl_uniform(self, outputs, seg_target, ood_target) -> torch.Tensor:
+        return kl_to_uniform(outputs["seg_logits"], ood_target)
+
+    def _oodcon(self, outputs, seg_target, ood_target) -> torch.Tensor:
+        if "projections" not in outputs:
+            raise KeyError("the oodcon term needs the model's projections (forward with return_embeddings=True)")
+        proj = outputs["projections"]
+        labels = majority_downsample(ood_target, tuple(proj.shape[-2:])).reshape(-1)
+        z = proj.permute(0, 2, 3, 1).reshape(-1, proj.shape[1])
+        idx = sample_balanced(labels, self.max_vectors)
+        return oodcon_loss(z[idx], labels[idx] == OOD, self.temperature, self.rejection_ratio)

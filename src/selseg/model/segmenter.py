@@ -1,0 +1,74 @@
+"""The selective segmenter: one encoder, a segmentation decoder, an OoD decoder and a
+projection head (paper, Fig. 2)."""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from selseg.model.encoder import DilatedResNetEncoder
+from selseg.model.heads import OoDDecoder, ProjectionHead, SegmentationDecoder
+
+PARTS = ("encoder", "seg_decoder", "ood_decoder", "projection_head")
+
+
+class SelectiveSegmenter(nn.Module):
+    """Composes the four parts passed in.
+
+    ``forward(images)`` with images [B, 3, H, W] (float, ImageNet-normalised) returns a dict:
+
+    * ``seg_logits`` [B, K, H, W]
+    * ``ood_logits`` [B, 1, H, W] (higher = more OoD)
+    * with ``return_embeddings`` (default: ``self.training``) also ``features``
+      [B, C, H/8, W/8] (encoder output) and ``projections`` [B, D, H/8, W/8] (not normalised).
+
+    The projection head is never run unless embeddings are asked for.
+    """
+
+    def __init__(self, encoder: nn.Module, seg_decoder: nn.Module, ood_decoder: nn.Module,
+                 projection_head: nn.Module) -> None:
+        super().__init__()
+        self.encoder = encoder
+        self.seg_decoder = seg_decoder
+        self.ood_decoder = ood_decoder
+        self.projection_head = projection_head
+
+    def forward(self, images: torch.Tensor, return_embeddings: bool | None = None) -> dict[str, torch.Tensor]:
+        if images.ndim != 4 or images.shape[1] != 3:
+            raise ValueError(f"expected images [B, 3, H, W], got {tuple(images.shape)}")
+        size = (images.shape[-2], images.shape[-1])
+        features = self.encoder(images)
+        out = {
+            "seg_logits": self.seg_decoder(features, size),
+            "ood_logits": self.ood_decoder(features, size),
+        }
+        if self.training if return_embeddings is None else return_embeddings:
+            out["features"] = features
+            out["projections"] = self.projection_head(features)
+        return out
+
+
+def build_model(num_classes: int, backbone: str = "resnet18", pretrained: bool = False, *,
+                weights_path: str | None = None, ood_hidden: tuple[int, ...] = (256, 256, 256),
+                projection_hidden: tuple[int, ...] = (256, 256), projection_dim: int = 64) -> SelectiveSegmenter:
+    """DeepLabV3 (dilated ResNet, output stride 8, ASPP) + OoD decoder + projection head.
+
+    Args:
+        num_classes: K, the number of in-distribution classes.
+        backbone: timm ResNet name; ``resnet18`` is the paper's.
+        pretrained: ImageNet weights for the encoder (needs network access or ``weights_path``).
+        weights_path: local file with the encoder's timm weights.
+        ood_hidden: widths of the OoD decoder's three hidden layers.
+        projection_hidden: widths of the projection head's two hidden layers.
+        projection_dim: dimension of the contrastive space (64 in the paper).
+    """
+    if num_classes < 1:
+        raise ValueError(f"num_classes must be >= 1, got {num_classes}")
+    encoder = DilatedResNetEncoder(backbone, pretrained=pretrained, weights_path=weights_path)
+    channels = encoder.out_channels
+    return SelectiveSegmenter(
+        encoder=encoder,
+        seg_decoder=SegmentationDecoder(channels, num_classes),
+        ood_decoder=OoDDecoder(channels, tuple(ood_hidden)),
+        projection_head=ProjectionHead(channels, tuple(projection_hidden), projection_dim),
+    )
