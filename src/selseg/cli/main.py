@@ -1,0 +1,78 @@
+"""The ``selseg`` command line: parses and wires, nothing else."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from selseg.config import ConfigError
+from selseg.data.errors import DatasetError
+from selseg.training.run_folder import RunFolderError
+
+USER_ERRORS = (ConfigError, DatasetError, RunFolderError, FileNotFoundError)
+
+
+def _add_train(sub) -> None:
+    p = sub.add_parser("train", help="train a model from a YAML config (every stage, in order)")
+    p.add_argument("--config", help="YAML experiment config (see configs/)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a config value, e.g. --set stages.stage1.max_steps=200 (repeatable)")
+    p.add_argument("--resume", action="store_true", help="continue the run in the config's run_dir")
+    p.add_argument("--run-dir", help="the run folder (overrides run_dir); with --resume and no --config, "
+                                     "the run's own config.yaml is used")
+    p.add_argument("--no-eval", action="store_true", help="skip the evaluation and report after training")
+    p.set_defaults(func=_cmd_train)
+
+
+def _add_demo(sub) -> None:
+    p = sub.add_parser("demo", help="train and evaluate on an embedded synthetic dataset (CPU, minutes)")
+    p.add_argument("--out", default="runs/demo", help="run folder (default: runs/demo)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    p.set_defaults(func=_cmd_demo)
+
+
+def _cmd_train(args) -> int:
+    from selseg.cli.jobs import train_and_report
+
+    config = args.config
+    overrides = list(args.overrides)
+    if args.run_dir:
+        overrides.append(f"run_dir={args.run_dir}")
+        if config is None and args.resume:
+            config = str(Path(args.run_dir) / "config.yaml")
+    if config is None:
+        raise ConfigError("selseg train needs --config FILE (or --resume --run-dir RUN)")
+    train_and_report(config, overrides, resume=args.resume, evaluate=not args.no_eval)
+    return 0
+
+
+def _cmd_demo(args) -> int:
+    from selseg.cli.jobs import run_demo
+
+    run_demo(Path(args.out), list(args.overrides))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="selseg", description="Robust selective segmentation (OoDCon, DomainMix).")
+    sub = parser.add_subparsers(dest="command", required=True)
+    _add_train(sub)
+    _add_demo(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except USER_ERRORS as err:
+        print(f"selseg: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt as err:
+        print(f"selseg: interrupted: {err}", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

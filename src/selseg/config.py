@@ -1,0 +1,205 @@
+"""The experiment configuration: a typed schema, YAML files, ``key=value`` overrides.
+
+A YAML file may name a parent with ``_base_: relative/path.yaml``; the file's keys override
+the parent's. Unknown keys and values of the wrong type are errors that name the key and the
+file, raised before anything is trained.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Optional
+
+from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import OmegaConfBaseException
+
+from selseg.losses.criterion import LOSS_TERMS
+from selseg.model.segmenter import PARTS
+
+
+class ConfigError(ValueError):
+    """A configuration file or override is invalid; the message names the key and file."""
+
+
+@dataclass
+class InDistDataConfig:
+    format: str = "segnet"  # the SegNet/CamVid layout: {split}/ and {split}annot/
+    root: str = "???"
+    class_table: str = "camvid"
+    train_split: str = "train"
+    val_split: str = "val"
+    test_split: str = "test"
+
+
+@dataclass
+class OoDDataConfig:
+    root: str = "???"
+    part: str = "train"  # all | train | holdout (fixed CRC32 rule, see data/image_folder.py)
+    holdout_fraction: float = 0.2
+    scale: tuple[float, float] = (0.25, 1.0)  # random-resized-crop area range of OoD images
+
+
+@dataclass
+class DataConfig:
+    in_dist: InDistDataConfig = field(default_factory=InDistDataConfig)
+    ood: OoDDataConfig = field(default_factory=OoDDataConfig)
+    resize: Optional[tuple[int, int]] = (180, 240)  # (H, W) every frame is resized to first
+    crop_size: tuple[int, int] = (128, 128)  # (H, W) random training crop
+    hflip: bool = True
+    batch_size: int = 8
+    val_batch_size: int = 4
+    num_workers: int = 2
+    void_is_ood: bool = True  # void pixels of the in-distribution data are OoD pixels
+
+
+@dataclass
+class AugmentationConfig:
+    name: str = "cutmix"  # none | cutmix  (the paste augmentation; DomainMix comes in its own module)
+    probability: float = 1.0  # chance that a sample gets pasted crops
+    max_crops: int = 1  # 1 .. max_crops crops per sample
+    crop_area: tuple[float, float] = (0.05, 0.3)  # crop area as a fraction of the image area
+    crop_aspect: tuple[float, float] = (0.5, 2.0)  # width / height range
+
+
+@dataclass
+class ModelConfig:
+    backbone: str = "resnet18"
+    pretrained: bool = False
+    weights_path: Optional[str] = None
+    ood_hidden: tuple[int, int, int] = (256, 256, 256)
+    projection_hidden: tuple[int, int] = (256, 256)
+    projection_dim: int = 64
+
+
+@dataclass
+class LossConfig:
+    temperature: float = 0.1
+    rejection_ratio: float = 0.2
+    max_vectors: Optional[int] = 4096  # per batch, balanced in-dist / OoD; null = all
+
+
+@dataclass
+class StageConfig:
+    trainable: list[str] = field(default_factory=lambda: ["encoder", "seg_decoder", "projection_head"])
+    # term -> weight; no default, since YAML dicts merge into (not replace) a default dict
+    losses: dict[str, float] = field(default_factory=dict)
+    max_steps: int = 1000
+    lr: float = 1e-3
+    weight_decay: float = 1e-4
+    lr_schedule: str = "poly"  # poly | constant
+    val_every_n_steps: Optional[int] = None  # null: once per epoch
+    checkpoint_every_n_steps: int = 100
+
+
+@dataclass
+class TrainerConfig:
+    accelerator: str = "auto"
+    devices: Any = 1
+    strategy: str = "auto"
+    precision: str = "32-true"
+    log_every_n_steps: int = 10
+    limit_val_batches: Any = 1.0
+    deterministic: bool = False
+    enable_progress_bar: bool = True
+
+
+@dataclass
+class EvaluationConfig:
+    enabled: bool = True  # evaluate on the test split and a pasted-OoD test set after training
+    pasted_ood_seed: int = 0
+    num_examples: int = 4  # rows of the qualitative figure
+    batch_size: int = 4
+
+
+@dataclass
+class ExperimentConfig:
+    name: str = "experiment"
+    run_dir: str = "runs/${name}"
+    seed: int = 0
+    data: DataConfig = field(default_factory=DataConfig)
+    augmentation: AugmentationConfig = field(default_factory=AugmentationConfig)
+    model: ModelConfig = field(default_factory=ModelConfig)
+    loss: LossConfig = field(default_factory=LossConfig)
+    trainer: TrainerConfig = field(default_factory=TrainerConfig)
+    stages: dict[str, StageConfig] = field(default_factory=dict)  # run in file order
+    evaluation: EvaluationConfig = field(default_factory=EvaluationConfig)
+
+
+def _read_yaml(path: Path, seen: tuple[Path, ...] = ()) -> DictConfig:
+    path = path.resolve()
+    if path in seen:
+        raise ConfigError(f"{path}: _base_ cycle through {[str(p) for p in seen]}")
+    if not path.is_file():
+        raise ConfigError(f"{path}: config file not found")
+    try:
+        node = OmegaConf.load(path)
+    except Exception as err:
+        raise ConfigError(f"{path}: not valid YAML ({err})") from None
+    if not isinstance(node, DictConfig):
+        raise ConfigError(f"{path}: a config file must be a mapping")
+    base = node.pop("_base_", None)
+    if base is None:
+        return node
+    return OmegaConf.merge(_read_yaml(path.parent / str(base), seen + (path,)), node)
+
+
+def _apply(schema: DictConfig, node: DictConfig, source: str) -> DictConfig:
+    try:
+        return OmegaConf.merge(schema, node)
+    except OmegaConfBaseException as err:
+        key = getattr(err, "full_key", None)
+        reason = str(err).splitlines()[0]
+        raise ConfigError(f"{source}: invalid config key {key!r}: {reason}") from None
+
+
+def load_config(path: str | Path | None = None, overrides: list[str] = ()) -> DictConfig:
+    """Schema defaults <- YAML file (with its ``_base_`` chain) <- ``key=value`` overrides."""
+    cfg = OmegaConf.structured(ExperimentConfig)
+    if path is not None:
+        cfg = _apply(cfg, _read_yaml(Path(path)), str(path))
+    for item in overrides:
+        if "=" not in item:
+            raise ConfigError(f"override {item!r} is not key=value")
+        cfg = _apply(cfg, OmegaConf.from_dotlist([item]), f"override {item!r}")
+    validate(cfg, str(path) if path else "config")
+    return cfg
+
+
+def validate(cfg: DictConfig, source: str) -> None:
+    """Checks the relations the schema cannot express."""
+    for key in ("data.in_dist.root", "data.ood.root"):
+        if OmegaConf.is_missing(cfg, key):
+            raise ConfigError(f"{source}: {key} must be set")
+    if not cfg.stages:
+        raise ConfigError(f"{source}: 'stages' must name at least one training stage")
+    for name, stage in cfg.stages.items():
+        bad = sorted(set(stage.trainable) - set(PARTS))
+        if bad or not stage.trainable:
+            raise ConfigError(f"{source}: stages.{name}.trainable must be a non-empty subset of {list(PARTS)}, got {list(stage.trainable)}")
+        bad = sorted(set(stage.losses) - set(LOSS_TERMS))
+        if bad or not stage.losses:
+            raise ConfigError(f"{source}: stages.{name}.losses must be a non-empty subset of {list(LOSS_TERMS)}, got {sorted(stage.losses)}")
+        if stage.max_steps < 1:
+            raise ConfigError(f"{source}: stages.{name}.max_steps must be >= 1")
+        if stage.lr_schedule not in ("poly", "constant"):
+            raise ConfigError(f"{source}: stages.{name}.lr_schedule must be 'poly' or 'constant'")
+    if cfg.augmentation.name not in ("none", "cutmix"):
+        raise ConfigError(f"{source}: augmentation.name must be 'none' or 'cutmix', got {cfg.augmentation.name!r}")
+    if cfg.data.resize is not None and any(c > r for c, r in zip(cfg.data.crop_size, cfg.data.resize)):
+        raise ConfigError(f"{source}: data.crop_size {list(cfg.data.crop_size)} exceeds data.resize {list(cfg.data.resize)}")
+    if cfg.data.batch_size < 2:
+        raise ConfigError(f"{source}: data.batch_size must be >= 2 (BatchNorm in training)")
+    lo, hi = cfg.augmentation.crop_area
+    if not 0 < lo <= hi <= 1:
+        raise ConfigError(f"{source}: augmentation.crop_area must satisfy 0 < min <= max <= 1")
+    if not 0 <= cfg.loss.rejection_ratio < 1:
+        raise ConfigError(f"{source}: loss.rejection_ratio must be in [0, 1)")
+
+
+def to_yaml(cfg: DictConfig) -> str:
+    return OmegaConf.to_yaml(cfg, resolve=True)
+
+
+def to_dict(cfg: DictConfig) -> dict:
+    return OmegaConf.to_container(cfg, resolve=True)

@@ -1,0 +1,62 @@
+"""Reading images and label maps, with errors that name the file."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from PIL import Image, UnidentifiedImageError
+
+from selseg.data.errors import DatasetError
+
+IMAGE_EXTENSIONS = (".jpg", ".jpeg", ".png", ".webp", ".bmp", ".tif", ".tiff")
+# 8-bit modes that convert to RGB without loss of meaning (alpha is dropped, grey replicated).
+_RGB_CONVERTIBLE = {"RGB", "RGBA", "L", "LA", "P", "PA", "CMYK", "YCbCr", "RGBX"}
+_LABEL_MODES = {"L", "P"}
+
+
+def open_image(path: Path) -> Image.Image:
+    """PIL image at ``path`` (lazy; header only), or a DatasetError naming the file."""
+    try:
+        return Image.open(path)
+    except FileNotFoundError:
+        raise DatasetError(f"{path}: file not found") from None
+    except (UnidentifiedImageError, OSError) as err:
+        raise DatasetError(f"{path}: unreadable image ({err})") from None
+
+
+def image_size(path: Path) -> tuple[int, int]:
+    """(height, width) from the header of the image at ``path``."""
+    with open_image(path) as img:
+        return img.height, img.width
+
+
+def read_rgb(path: Path) -> np.ndarray:
+    """[H, W, 3] uint8 RGB. Grey, palette and RGBA images are converted (alpha dropped);
+    16-bit and float images are refused rather than silently rescaled."""
+    with open_image(path) as img:
+        if img.mode not in _RGB_CONVERTIBLE:
+            raise DatasetError(f"{path}: image mode {img.mode!r} is not 8-bit; convert it to 8-bit RGB")
+        try:
+            return np.asarray(img.convert("RGB"))
+        except OSError as err:
+            raise DatasetError(f"{path}: truncated or corrupt image ({err})") from None
+
+
+def read_label(path: Path) -> np.ndarray:
+    """[H, W] uint8 label map from a single-channel (L or P) PNG."""
+    with open_image(path) as img:
+        if img.mode not in _LABEL_MODES:
+            raise DatasetError(f"{path}: label maps must be single-channel 8-bit (mode L or P), got {img.mode!r}")
+        try:
+            return np.asarray(img)
+        except OSError as err:
+            raise DatasetError(f"{path}: truncated or corrupt label map ({err})") from None
+
+
+def list_images(root: Path, recursive: bool = False, extensions: tuple[str, ...] = IMAGE_EXTENSIONS) -> list[Path]:
+    """Sorted image files under ``root`` (extension matched case-insensitively)."""
+    if not root.is_dir():
+        raise DatasetError(f"{root}: folder not found")
+    pattern = "**/*" if recursive else "*"
+    return sorted(p for p in root.glob(pattern) if p.is_file() and p.suffix.lower() in extensions)

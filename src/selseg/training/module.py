@@ -1,0 +1,120 @@
+"""One LightningModule for every method and stage: the stage config says which parts train
+and which loss terms apply."""
+
+from __future__ import annotations
+
+import lightning as L
+import torch
+from torch import nn
+
+from selseg.conventions import IGNORE_INDEX, IN_DIST, OOD
+from selseg.evaluation.confusion import ConfusionMatrix
+from selseg.losses.criterion import Criterion
+from selseg.training.freezing import apply_trainable, set_frozen_eval
+
+IMAGENET_MEAN = (0.485, 0.456, 0.406)
+IMAGENET_STD = (0.229, 0.224, 0.225)
+
+
+def initial_ood_target(seg: torch.Tensor, void_is_ood: bool) -> torch.Tensor:
+    """OoD label of an unaugmented in-distribution batch: void (IGNORE_INDEX) pixels are OoD
+    when ``void_is_ood``, else unlabelled; every other pixel is in-distribution."""
+    void = seg == IGNORE_INDEX
+    target = torch.full_like(seg, IN_DIST, dtype=torch.uint8)
+    return target.masked_fill(void, OOD if void_is_ood else IGNORE_INDEX)
+
+
+class Normalize(nn.Module):
+    """uint8 or [0, 1] images -> ImageNet-normalised float."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.register_buffer("mean", torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1), persistent=False)
+        self.register_buffer("std", torch.tensor(IMAGENET_STD).view(1, 3, 1, 1), persistent=False)
+
+    def forward(self, images: torch.Tensor) -> torch.Tensor:
+        x = images.float() / 255.0 if images.dtype == torch.uint8 else images.float()
+        return (x - self.mean) / self.std
+
+
+class SelSegModule(L.LightningModule):
+    """Trains one stage.
+
+    Args:
+        model: a :class:`~selseg.model.SelectiveSegmenter`.
+        criterion: the stage's loss terms.
+        augmentation: ``augmentation(batch, generator) -> batch``, applied to training
+            batches on the device (after the loader).
+        trainable: the model parts this stage updates; the others are frozen.
+        lr, weight_decay, max_steps, lr_schedule: AdamW with poly (power 0.9) or constant lr.
+        void_is_ood: void pixels are OoD pixels.
+        num_classes: K, for the validation mIoU.
+        metadata: stored in every checkpoint under ``"selseg"`` (class table, config).
+    """
+
+    def __init__(self, model: nn.Module, criterion: Criterion, augmentation, trainable: list[str], *,
+                 lr: float, weight_decay: float, max_steps: int, lr_schedule: str, void_is_ood: bool,
+                 num_classes: int, metadata: dict | None = None) -> None:
+        super().__init__()
+        self.model = model
+        self.criterion = criterion
+        self.augmentation = augmentation
+        self.trainable = list(trainable)
+        self.lr, self.weight_decay, self.max_steps, self.lr_schedule = lr, weight_decay, max_steps, lr_schedule
+        self.void_is_ood = void_is_ood
+        self.num_classes = num_classes
+        self.metadata = metadata or {}
+        self.normalize = Normalize()
+        self._val_confusion: ConfusionMatrix | None = None
+        apply_trainable(self.model, self.trainable)
+
+    def train(self, mode: bool = True):
+        super().train(mode)
+        if mode:
+            set_frozen_eval(self.model, self.trainable)
+        return self
+
+    def forward(self, images: torch.Tensor) -> dict[str, torch.Tensor]:
+        return self.model(self.normalize(images), return_embeddings=False)
+
+    def _prepare(self, batch: dict, stage: str) -> dict:
+        batch = dict(batch)
+        batch["ood_target"] = initial_ood_target(batch["seg"], self.void_is_ood)
+        if stage == "train":
+            batch = self.augmentation(batch)
+        return batch
+
+    def _common_step(self, batch: dict, stage: str) -> tuple[dict[str, torch.Tensor], dict[str, torch.Tensor]]:
+        batch = self._prepare(batch, stage)
+        outputs = self.model(self.normalize(batch["image"]), return_embeddings=self.criterion.needs_embeddings)
+        terms = self.criterion(outputs, batch["seg"], batch["ood_target"])
+        bs = batch["image"].shape[0]
+        self.log_dict({f"{stage}/{k}": v.detach() for k, v in terms.items()}, batch_size=bs,
+                      prog_bar=(stage == "train"), on_step=(stage == "train"), on_epoch=(stage != "train"))
+        return terms, {**outputs, "seg": batch["seg"]}
+
+    def training_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
+        terms, _ = self._common_step(batch, "train")
+        return terms["loss"]
+
+    def on_validation_epoch_start(self) -> None:
+        self._val_confusion = ConfusionMatrix(self.num_classes)
+
+    def validation_step(self, batch: dict, batch_idx: int) -> None:
+        _, outputs = self._common_step(batch, "val")
+        self._val_confusion.update(outputs["seg_logits"].argmax(1), outputs["seg"])
+
+    def on_validation_epoch_end(self) -> None:
+        confusion = self.trainer.strategy.reduce(self._val_confusion.matrix.to(self.device), reduce_op="sum")
+        self.log("val/miou", ConfusionMatrix.from_matrix(confusion).miou(), sync_dist=False)
+
+    def configure_optimizers(self):
+        params = [p for p in self.model.parameters() if p.requires_grad]
+        optimizer = torch.optim.AdamW(params, lr=self.lr, weight_decay=self.weight_decay)
+        if self.lr_schedule == "constant":
+            return optimizer
+        poly = torch.optim.lr_scheduler.PolynomialLR(optimizer, total_iters=self.max_steps, power=0.9)
+        return {"optimizer": optimizer, "lr_scheduler": {"scheduler": poly, "interval": "step"}}
+
+    def on_save_checkpoint(self, checkpoint: dict) -> None:
+        checkpoint["selseg"] = self.metadata

@@ -1,0 +1,116 @@
+"""Runs the stages of an experiment config, in order, in one run folder."""
+
+from __future__ import annotations
+
+import json
+import resource
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import lightning as L
+import torch
+from lightning.pytorch.callbacks import LearningRateMonitor, ModelCheckpoint
+from lightning.pytorch.loggers import CSVLogger, TensorBoardLogger
+
+from selseg.augmentation import build_augmentation
+from selseg.config import to_dict
+from selseg.data.datamodule import SelSegDataModule
+from selseg.losses.criterion import Criterion
+from selseg.losses.weighted_ce import enet_class_weights
+from selseg.model.segmenter import build_model
+from selseg.training.module import SelSegModule
+from selseg.training.run_folder import RunFolder
+
+
+@dataclass
+class TrainResult:
+    run: RunFolder
+    model: torch.nn.Module
+    datamodule: SelSegDataModule
+    wall_time_s: float
+
+
+def peak_rss_mib() -> float:
+    """Peak resident memory of this process and its finished children (MiB, Linux ru_maxrss)."""
+    own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    children = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    return max(own, children) / 1024.0
+
+
+def model_from_config(cfg, num_classes: int) -> torch.nn.Module:
+    m = cfg.model
+    return build_model(num_classes, m.backbone, m.pretrained, weights_path=m.weights_path,
+                       ood_hidden=tuple(m.ood_hidden), projection_hidden=tuple(m.projection_hidden),
+                       projection_dim=m.projection_dim)
+
+
+def load_model_weights(model: torch.nn.Module, checkpoint: Path) -> None:
+    """Loads a selseg Lightning checkpoint's model weights (``weights_only=True``)."""
+    state = torch.load(checkpoint, map_location="cpu", weights_only=True)["state_dict"]
+    model.load_state_dict({k[len("model."):]: v for k, v in state.items() if k.startswith("model.")})
+
+
+def _trainer(cfg, stage_name: str, stage, run: RunFolder) -> L.Trainer:
+    t = cfg.trainer
+    checkpoints = ModelCheckpoint(dirpath=run.stage_dir(stage_name), filename="step{step}", auto_insert_metric_name=False,
+                                  every_n_train_steps=stage.checkpoint_every_n_steps, save_last=True, save_top_k=1)
+    loggers = [CSVLogger(run.log_dir(), name=stage_name, version=""),
+               TensorBoardLogger(run.log_dir(), name=stage_name, version="", default_hp_metric=False)]
+    val = ({"val_check_interval": stage.val_every_n_steps, "check_val_every_n_epoch": None}
+           if stage.val_every_n_steps else {})
+    return L.Trainer(accelerator=t.accelerator, devices=t.devices, strategy=t.strategy, precision=t.precision,
+                     max_steps=stage.max_steps, max_epochs=-1, log_every_n_steps=t.log_every_n_steps,
+                     limit_val_batches=t.limit_val_batches, deterministic=t.deterministic,
+                     enable_progress_bar=t.enable_progress_bar, num_sanity_val_steps=1,
+                     callbacks=[checkpoints, LearningRateMonitor("step")], logger=loggers,
+                     default_root_dir=run.path, **val)
+
+
+def train(cfg, resume: bool = False) -> TrainResult:
+    """Trains every stage of ``cfg`` (an ExperimentConfig) in ``cfg.run_dir``.
+
+    Stages already finished in the run folder are skipped on ``resume`` (their weights are
+    loaded); the stage in progress continues from its ``last.ckpt``.
+    """
+    start = time.time()
+    run = RunFolder(cfg.run_dir)
+    # Everything that can fail on user input fails here, before the run folder is claimed.
+    datamodule = SelSegDataModule(cfg.data)
+    table = datamodule.class_table
+    class_weights = enet_class_weights(datamodule.class_pixel_counts)
+    model = model_from_config(cfg, table.num_classes)
+    run.start(cfg, resume)
+    (run.path / "class_stats.json").write_text(json.dumps(
+        {"class_names": list(table.class_names), "pixel_counts": datamodule.class_pixel_counts.tolist(),
+         "enet_weights": class_weights.tolist()}, indent=2))
+    L.seed_everything(cfg.seed, workers=True, verbose=False)
+    metadata = {"class_table": table.to_dict(), "config": to_dict(cfg), "selseg_checkpoint_version": 1}
+    previous = (run.status() or {}) if resume else {}
+    done = list(previous.get("stages_done", []))
+    elapsed = lambda: round(float(previous.get("wall_time_s", 0.0)) + time.time() - start, 1)
+    for stage_name, stage in cfg.stages.items():
+        final = run.stage_checkpoint(stage_name)
+        if resume and stage_name in done and final.is_file():
+            load_model_weights(model, final)
+            continue
+        module = SelSegModule(
+            model, Criterion(dict(stage.losses), class_weights, cfg.loss.temperature, cfg.loss.rejection_ratio,
+                             cfg.loss.max_vectors),
+            build_augmentation(cfg.augmentation), list(stage.trainable), lr=stage.lr,
+            weight_decay=stage.weight_decay, max_steps=stage.max_steps, lr_schedule=stage.lr_schedule,
+            void_is_ood=cfg.data.void_is_ood, num_classes=table.num_classes,
+            metadata={**metadata, "stage": stage_name})
+        trainer = _trainer(cfg, stage_name, stage, run)
+        last = run.last_checkpoint(stage_name)
+        trainer.fit(module, datamodule=datamodule, ckpt_path=last if resume and last.is_file() else None,
+                    weights_only=True)
+        if trainer.interrupted or trainer.global_step < stage.max_steps:
+            run.write_status(state="interrupted", stage=stage_name, step=trainer.global_step, wall_time_s=elapsed())
+            raise KeyboardInterrupt(f"stage {stage_name!r} stopped at step {trainer.global_step} of "
+                                    f"{stage.max_steps}; continue with --resume")
+        trainer.save_checkpoint(final, weights_only=False)
+        done.append(stage_name)
+        run.write_status(stages_done=done)
+    run.write_status(state="finished", wall_time_s=elapsed(), peak_rss_mib=round(peak_rss_mib(), 1))
+    return TrainResult(run, model, datamodule, elapsed())
