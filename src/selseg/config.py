@@ -168,9 +168,9 @@ def load_config(path: str | Path | None = None, overrides: list[str] = ()) -> Di
 
 def validate(cfg: DictConfig, source: str) -> None:
     """Checks the relations the schema cannot express."""
-    for key in ("data.in_dist.root", "data.ood.root"):
-        if OmegaConf.is_missing(cfg, key):
-            raise ConfigError(f"{source}: {key} must be set")
+    for part in ("in_dist", "ood"):
+        if OmegaConf.is_missing(cfg.data[part], "root"):
+            raise ConfigError(f"{source}: data.{part}.root must be set")
     if not cfg.stages:
         raise ConfigError(f"{source}: 'stages' must name at least one training stage")
     for name, stage in cfg.stages.items():

@@ -38,7 +38,7 @@ def read_rgb(path: Path) -> np.ndarray:
         if img.mode not in _RGB_CONVERTIBLE:
             raise DatasetError(f"{path}: image mode {img.mode!r} is not 8-bit; convert it to 8-bit RGB")
         try:
-            return np.asarray(img.convert("RGB"))
+            return np.array(img.convert("RGB"))
         except OSError as err:
             raise DatasetError(f"{path}: truncated or corrupt image ({err})") from None
 
@@ -49,7 +49,7 @@ def read_label(path: Path) -> np.ndarray:
         if img.mode not in _LABEL_MODES:
             raise DatasetError(f"{path}: label maps must be single-channel 8-bit (mode L or P), got {img.mode!r}")
         try:
-            return np.asarray(img)
+            return np.array(img)
         except OSError as err:
             raise DatasetError(f"{path}: truncated or corrupt label map ({err})") from None
 

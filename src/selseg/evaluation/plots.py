@@ -12,23 +12,25 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 
-def read_metrics_csv(path: Path) -> dict[str, list[tuple[int, float]]]:
-    """Lightning CSVLogger's metrics.csv -> {column: [(step, value), ...]} (empty cells skipped)."""
-    series: dict[str, list[tuple[int, float]]] = {}
-    with open(path, newline="") as f:
-        for row in csv.DictReader(f):
-            step = int(float(row.get("step") or 0))
-            for key, value in row.items():
-                if key not in ("step", "epoch") and value not in ("", None):
-                    series.setdefault(key, []).append((step, float(value)))
-    return series
+def read_metrics_csvs(paths: list[Path]) -> dict[str, list[tuple[int, float]]]:
+    """Lightning CSVLogger files of successive attempts -> {column: [(step, value), ...]},
+    sorted by step; a later attempt's value replaces an earlier one at the same step."""
+    series: dict[str, dict[int, float]] = {}
+    for path in paths:
+        with open(path, newline="") as f:
+            for row in csv.DictReader(f):
+                step = int(float(row.get("step") or 0))
+                for key, value in row.items():
+                    if key not in ("step", "epoch") and value not in ("", None):
+                        series.setdefault(key, {})[step] = float(value)
+    return {key: sorted(values.items()) for key, values in series.items()}
 
 
-def plot_loss_curves(stage_csvs: dict[str, Path], out: Path) -> Path:
+def plot_loss_curves(stage_csvs: dict[str, list[Path]], out: Path) -> Path:
     """One panel per stage: every train/* loss term against the step."""
     fig, axes = plt.subplots(1, len(stage_csvs), figsize=(5 * len(stage_csvs), 3.6), squeeze=False)
-    for ax, (stage, path) in zip(axes[0], stage_csvs.items()):
-        series = read_metrics_csv(path)
+    for ax, (stage, paths) in zip(axes[0], stage_csvs.items()):
+        series = read_metrics_csvs(paths)
         for key in sorted(series):
             if key.startswith("train/"):
                 steps, values = zip(*series[key])

@@ -20,6 +20,7 @@ from selseg.evaluation.pasted_ood import PastedOoDDataset
 from selseg.evaluation.plots import plot_coverage, plot_examples, plot_loss_curves
 from selseg.evaluation.scores import SCORERS
 from selseg.training.module import Normalize
+from selseg.training.run_folder import RunFolder
 
 
 def git_commit() -> str | None:
@@ -74,7 +75,7 @@ def write_report(cfg, model: torch.nn.Module, run_dir: Path, table, wall_time_s:
     }
     (run_dir / "metrics.json").write_text(json.dumps(metrics, indent=2))
     figures = {
-        "loss_curves.png": plot_loss_curves({s: run_dir / "logs" / s / "metrics.csv" for s in cfg.stages}, run_dir / "loss_curves.png"),
+        "loss_curves.png": plot_loss_curves({s: RunFolder(run_dir).metrics_csvs(s) for s in cfg.stages}, run_dir / "loss_curves.png"),
         "coverage.png": plot_coverage({k: v["curve"] for k, v in seg_result["coverage"].items()}, run_dir / "coverage.png",
                                       "test split"),
         "examples.png": plot_examples(_example_rows(model, pasted, table, cfg.evaluation.num_examples), run_dir / "examples.png"),

@@ -15,8 +15,7 @@ def apply_trainable(model: nn.Module, trainable: list[str]) -> None:
             param.requires_grad_(part in trainable)
 
 
-def set_frozen_eval(model: nn.Module, trainable: list[str]) -> None:
-    """Puts every part not in ``trainable`` in eval mode (after a ``model.train()``)."""
+def set_stage_modes(model: nn.Module, trainable: list[str]) -> None:
+    """Train mode for the parts in ``trainable``, eval mode for every other part."""
     for part in PARTS:
-        if part not in trainable:
-            getattr(model, part).eval()
+        getattr(model, part).train(part in trainable)

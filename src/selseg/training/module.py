@@ -10,7 +10,7 @@ from torch import nn
 from selseg.conventions import IGNORE_INDEX, IN_DIST, OOD
 from selseg.evaluation.confusion import ConfusionMatrix
 from selseg.losses.criterion import Criterion
-from selseg.training.freezing import apply_trainable, set_frozen_eval
+from selseg.training.freezing import apply_trainable, set_stage_modes
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
@@ -71,8 +71,13 @@ class SelSegModule(L.LightningModule):
     def train(self, mode: bool = True):
         super().train(mode)
         if mode:
-            set_frozen_eval(self.model, self.trainable)
+            set_stage_modes(self.model, self.trainable)
         return self
+
+    def on_train_batch_start(self, batch, batch_idx: int) -> None:
+        # Lightning restores the module modes it captured before validation, which can be
+        # the previous stage's; re-assert this stage's modes before every step.
+        set_stage_modes(self.model, self.trainable)
 
     def forward(self, images: torch.Tensor) -> dict[str, torch.Tensor]:
         return self.model(self.normalize(images), return_embeddings=False)

@@ -7,7 +7,8 @@ Layout::
     RUN/class_stats.json             training-label pixel counts and the CE class weights
     RUN/checkpoints/STAGE/last.ckpt  rolling checkpoint of the stage in progress
     RUN/checkpoints/STAGE.ckpt       the weights a stage ended with
-    RUN/logs/STAGE/                  metrics.csv (CSVLogger) and TensorBoard events
+    RUN/logs/STAGE/                  TensorBoard events
+    RUN/logs/STAGE/attemptN/         metrics.csv (CSVLogger) of the N-th start of the stage
 """
 
 from __future__ import annotations
@@ -46,6 +47,11 @@ class RunFolder:
 
     def log_dir(self) -> Path:
         return self.path / "logs"
+
+    def metrics_csvs(self, stage: str) -> list[Path]:
+        """The stage's CSV logs, one per attempt, oldest first."""
+        paths = (self.log_dir() / stage).glob("attempt*/metrics.csv")
+        return sorted(paths, key=lambda p: int(p.parent.name.removeprefix("attempt")))
 
     def status(self) -> dict | None:
         if not self.status_path.is_file():

@@ -51,11 +51,13 @@ def load_model_weights(model: torch.nn.Module, checkpoint: Path) -> None:
     model.load_state_dict({k[len("model."):]: v for k, v in state.items() if k.startswith("model.")})
 
 
-def _trainer(cfg, stage_name: str, stage, run: RunFolder) -> L.Trainer:
+def _trainer(cfg, stage_name: str, stage, run: RunFolder, callbacks: list) -> L.Trainer:
     t = cfg.trainer
     checkpoints = ModelCheckpoint(dirpath=run.stage_dir(stage_name), filename="step{step}", auto_insert_metric_name=False,
                                   every_n_train_steps=stage.checkpoint_every_n_steps, save_last=True, save_top_k=1)
-    loggers = [CSVLogger(run.log_dir(), name=stage_name, version=""),
+    # one CSV folder per attempt: Lightning's CSVLogger rewrites metrics.csv on resume
+    attempt = len(list((run.log_dir() / stage_name).glob("attempt*")))
+    loggers = [CSVLogger(run.log_dir(), name=stage_name, version=f"attempt{attempt}"),
                TensorBoardLogger(run.log_dir(), name=stage_name, version="", default_hp_metric=False)]
     val = ({"val_check_interval": stage.val_every_n_steps, "check_val_every_n_epoch": None}
            if stage.val_every_n_steps else {})
@@ -63,13 +65,14 @@ def _trainer(cfg, stage_name: str, stage, run: RunFolder) -> L.Trainer:
                      max_steps=stage.max_steps, max_epochs=-1, log_every_n_steps=t.log_every_n_steps,
                      limit_val_batches=t.limit_val_batches, deterministic=t.deterministic,
                      enable_progress_bar=t.enable_progress_bar, num_sanity_val_steps=1,
-                     callbacks=[checkpoints, LearningRateMonitor("step")], logger=loggers,
+                     callbacks=[checkpoints, LearningRateMonitor("step"), *callbacks], logger=loggers,
                      default_root_dir=run.path, **val)
 
 
-def train(cfg, resume: bool = False) -> TrainResult:
+def train(cfg, resume: bool = False, callbacks: list | None = None) -> TrainResult:
     """Trains every stage of ``cfg`` (an ExperimentConfig) in ``cfg.run_dir``.
 
+    ``callbacks`` are extra Lightning callbacks given to every stage's Trainer.
     Stages already finished in the run folder are skipped on ``resume`` (their weights are
     loaded); the stage in progress continues from its ``last.ckpt``.
     """
@@ -101,7 +104,7 @@ def train(cfg, resume: bool = False) -> TrainResult:
             weight_decay=stage.weight_decay, max_steps=stage.max_steps, lr_schedule=stage.lr_schedule,
             void_is_ood=cfg.data.void_is_ood, num_classes=table.num_classes,
             metadata={**metadata, "stage": stage_name})
-        trainer = _trainer(cfg, stage_name, stage, run)
+        trainer = _trainer(cfg, stage_name, stage, run, list(callbacks or []))
         last = run.last_checkpoint(stage_name)
         trainer.fit(module, datamodule=datamodule, ckpt_path=last if resume and last.is_file() else None,
                     weights_only=True)

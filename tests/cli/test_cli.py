@@ -1,0 +1,53 @@
+import json
+from importlib import resources
+
+import pytest
+
+from selseg.cli.main import main
+from tests.fakedata import tiny_overrides, write_ood_folder, write_segnet_tree
+
+DEMO = str(resources.files("selseg") / "configs" / "demo.yaml")
+
+
+def sets(items):
+    return [arg for item in items for arg in ("--set", item)]
+
+
+@pytest.fixture
+def overrides(tmp_path):
+    id_root, ood_root = write_segnet_tree(tmp_path / "id"), write_ood_folder(tmp_path / "ood", count=12)
+    items = tiny_overrides(tmp_path, id_root, ood_root, (2, 2))
+    return [i for i in items if not i.startswith("data.ood.part")] + ["data.ood.holdout_fraction=0.3"]
+
+
+def test_train_end_to_end(tmp_path, overrides, capsys):
+    assert main(["train", "--config", DEMO, *sets(overrides)]) == 0
+    run = tmp_path / "run"
+    for name in ("config.yaml", "status.json", "metrics.json", "report.md", "loss_curves.png", "coverage.png",
+                 "examples.png", "checkpoints/stage1.ckpt", "checkpoints/stage2.ckpt", "checkpoints/stage2/last.ckpt",
+                 "logs/stage1/attempt0/metrics.csv"):
+        assert (run / name).is_file(), name
+    assert list((run / "logs" / "stage1").glob("events.out.tfevents.*"))
+    metrics = json.loads((run / "metrics.json").read_text())
+    assert set(metrics["ood"]) == {"ood_decoder", "max_softmax"}
+    for m in metrics["ood"].values():
+        assert 0 <= m["auroc"] <= 1 and 0 <= m["ap"] <= 1 and 0 <= m["best_iou"] <= 1
+    assert 0 <= metrics["seg"]["miou"] <= 1 and len(metrics["seg"]["per_class_iou"]) == 5
+    assert len(metrics["coverage"]["ood_decoder"]["curve"]) == 20
+    assert "report" in capsys.readouterr().out
+    # a second start in the same folder is refused; --resume of a finished run trains nothing
+    assert main(["train", "--config", DEMO, *sets(overrides)]) == 2
+    assert "already holds a run" in capsys.readouterr().err
+    assert main(["train", "--resume", "--run-dir", str(run), "--no-eval"]) == 0
+
+
+def test_config_error_exit_code_and_message(tmp_path, overrides, capsys):
+    assert main(["train", "--config", DEMO, *sets(overrides + ["model.backbon=resnet18"])]) == 2
+    err = capsys.readouterr().err
+    assert "override 'model.backbon=resnet18': invalid config key 'model.backbon'" in err
+    assert not (tmp_path / "run").exists()
+
+
+def test_dataset_error_exit_code(tmp_path, overrides, capsys):
+    assert main(["train", "--config", DEMO, *sets(overrides + [f"data.in_dist.root={tmp_path / 'nowhere'}"])]) == 2
+    assert "nowhere/train: folder not found" in capsys.readouterr().err

@@ -1,0 +1,46 @@
+"""Tiny fake datasets written in the official on-disk layouts."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from PIL import Image
+
+from selseg.data.synthetic import render_scene
+
+
+def write_segnet_tree(root: Path, splits: dict[str, int] | None = None, size: tuple[int, int] = (40, 48),
+                      seed: int = 0, ext: str = ".png") -> Path:
+    """SegNet/CamVid layout with class table ``synthetic_streets`` (raw ids 0-4, void 5)."""
+    splits = splits or {"train": 8, "val": 3, "test": 3}
+    rng = np.random.default_rng(seed)
+    for split, count in splits.items():
+        (root / split).mkdir(parents=True, exist_ok=True)
+        (root / f"{split}annot").mkdir(parents=True, exist_ok=True)
+        for i in range(count):
+            image, label = render_scene(rng, *size)
+            Image.fromarray(image).save(root / split / f"f{i:03d}{ext}")
+            Image.fromarray(label).save(root / f"{split}annot" / f"f{i:03d}.png")
+    return root
+
+
+def write_ood_folder(root: Path, count: int = 10, size: tuple[int, int] = (30, 44), seed: int = 1) -> Path:
+    """Random-texture 'natural images' in nested folders, as in ImageNet's train/nXXXX/."""
+    rng = np.random.default_rng(seed)
+    for i in range(count):
+        folder = root / f"n{i % 3:08d}"
+        folder.mkdir(parents=True, exist_ok=True)
+        image = rng.integers(0, 255, (size[0], size[1], 3), dtype=np.uint8)
+        Image.fromarray(image).save(folder / f"img_{i}.{'jpg' if i % 2 else 'png'}")
+    return root
+
+
+def tiny_overrides(tmp: Path, id_root: Path, ood_root: Path, steps: tuple[int, int] = (3, 2)) -> list[str]:
+    """Overrides that make the demo config train in seconds on the fake trees."""
+    return [f"data.in_dist.root={id_root}", f"data.ood.root={ood_root}", "data.ood.part=all",
+            f"run_dir={tmp / 'run'}", "data.crop_size=[32,32]", "data.batch_size=4", "data.val_batch_size=2",
+            f"stages.stage1.max_steps={steps[0]}", f"stages.stage2.max_steps={steps[1]}",
+            "stages.stage1.val_every_n_steps=null", "stages.stage2.val_every_n_steps=null",
+            "stages.stage1.checkpoint_every_n_steps=2", "stages.stage2.checkpoint_every_n_steps=2",
+            "trainer.enable_progress_bar=false", "trainer.log_every_n_steps=1", "evaluation.num_examples=2"]
