@@ -7,22 +7,13 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from selseg.data.synthetic import render_scene
+from selseg.data.synthetic import write_street_dataset
 
 
 def write_segnet_tree(root: Path, splits: dict[str, int] | None = None, size: tuple[int, int] = (40, 48),
                       seed: int = 0, ext: str = ".png") -> Path:
     """SegNet/CamVid layout with class table ``synthetic_streets`` (raw ids 0-4, void 5)."""
-    splits = splits or {"train": 8, "val": 3, "test": 3}
-    rng = np.random.default_rng(seed)
-    for split, count in splits.items():
-        (root / split).mkdir(parents=True, exist_ok=True)
-        (root / f"{split}annot").mkdir(parents=True, exist_ok=True)
-        for i in range(count):
-            image, label = render_scene(rng, *size)
-            Image.fromarray(image).save(root / split / f"f{i:03d}{ext}")
-            Image.fromarray(label).save(root / f"{split}annot" / f"f{i:03d}.png")
-    return root
+    return write_street_dataset(root, splits or {"train": 8, "val": 3, "test": 3}, size, seed, ext, prefix="f")
 
 
 def write_ood_folder(root: Path, count: int = 10, size: tuple[int, int] = (30, 44), seed: int = 1) -> Path:

@@ -64,7 +64,12 @@ def test_missing_roots_and_stages(tmp_path):
 
 
 def test_shipped_configs_load():
+    from importlib import resources
     from pathlib import Path
 
-    for path in sorted(Path(__file__).parents[1].joinpath("configs").rglob("*.yaml")):
-        load_config(path, ["data.in_dist.root=/x", "data.ood.root=/y"])
+    runnable = [p for p in Path(__file__).parents[1].joinpath("configs").rglob("*.yaml") if p.name != "base.yaml"]
+    runnable.append(Path(str(resources.files("selseg") / "configs" / "demo.yaml")))
+    assert len(runnable) >= 2
+    for path in runnable:
+        cfg = load_config(path, ["data.in_dist.root=/x", "data.ood.root=/y"])
+        assert cfg.stages

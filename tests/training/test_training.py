@@ -113,7 +113,7 @@ def test_resume_refuses_a_different_config(tmp_path, trees):
 
 
 def test_dataset_errors_come_before_the_run_folder(tmp_path, trees):
-    (trees[0] / "trainannot" / "f000.png").unlink()
+    (trees[0] / "trainannot" / "f0000.png").unlink()
     with pytest.raises(Exception, match="images without labels"):
         train(tiny_cfg(tmp_path, trees))
     assert not (tmp_path / "run").exists()

@@ -10,13 +10,15 @@ from selseg.config import load_config
 from selseg.data.synthetic import write_ood_photos, write_street_dataset
 from selseg.evaluation.report import write_report
 from selseg.training.run_folder import RunFolder
-from selseg.training.runner import train
+from selseg.training.runner import is_global_zero, train
 
 
 def train_and_report(config: str | Path, overrides: list[str], resume: bool = False, evaluate: bool = True) -> Path:
     cfg = load_config(config, overrides)
     result = train(cfg, resume=resume)
     run_dir = result.run.path
+    if not is_global_zero():
+        return run_dir
     if evaluate and cfg.evaluation.enabled:
         write_report(cfg, result.model, run_dir, result.datamodule.class_table, result.wall_time_s)
         print(f"selseg: report {run_dir / 'report.md'}, metrics {run_dir / 'metrics.json'}, figures {run_dir}/*.png")

@@ -77,17 +77,19 @@ def render_scene(rng: np.random.Generator, height: int = 96, width: int = 128) -
 
 
 def write_street_dataset(root: str | Path, splits: dict[str, int], size: tuple[int, int] = (96, 128),
-                         seed: int = 0) -> Path:
-    """Writes ``{split}/NNNN.png`` and ``{split}annot/NNNN.png`` for each split."""
+                         seed: int = 0, ext: str = ".png", prefix: str | None = None) -> Path:
+    """Writes ``{split}/{prefix}NNNN{ext}`` frames and ``{split}annot/{prefix}NNNN.png``
+    labels for each split (prefix defaults to ``{split}_``)."""
     root = Path(root)
     rng = np.random.default_rng(seed)
     for split, count in splits.items():
         (root / split).mkdir(parents=True, exist_ok=True)
         (root / f"{split}annot").mkdir(parents=True, exist_ok=True)
+        stem = f"{split}_" if prefix is None else prefix
         for i in range(count):
             image, label = render_scene(rng, *size)
-            Image.fromarray(image).save(root / split / f"{split}_{i:04d}.png")
-            Image.fromarray(label).save(root / f"{split}annot" / f"{split}_{i:04d}.png")
+            Image.fromarray(image).save(root / split / f"{stem}{i:04d}{ext}")
+            Image.fromarray(label).save(root / f"{split}annot" / f"{stem}{i:04d}.png")
     return root
 
 

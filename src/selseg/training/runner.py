@@ -12,6 +12,7 @@ import lightning as L
 import torch
 from lightning.pytorch.callbacks import LearningRateMonitor, ModelCheckpoint
 from lightning.pytorch.loggers import CSVLogger, TensorBoardLogger
+from lightning.pytorch.utilities import rank_zero_only
 
 from selseg.augmentation import build_augmentation
 from selseg.config import to_dict
@@ -36,6 +37,11 @@ def peak_rss_mib() -> float:
     own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     children = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
     return max(own, children) / 1024.0
+
+
+def is_global_zero() -> bool:
+    """False in the processes that DDP launches for ranks > 0 (they re-run the command)."""
+    return getattr(rank_zero_only, "rank", 0) == 0
 
 
 def model_from_config(cfg, num_classes: int) -> torch.nn.Module:
@@ -83,10 +89,12 @@ def train(cfg, resume: bool = False, callbacks: list | None = None) -> TrainResu
     table = datamodule.class_table
     class_weights = enet_class_weights(datamodule.class_pixel_counts)
     model = model_from_config(cfg, table.num_classes)
-    run.start(cfg, resume)
-    (run.path / "class_stats.json").write_text(json.dumps(
-        {"class_names": list(table.class_names), "pixel_counts": datamodule.class_pixel_counts.tolist(),
-         "enet_weights": class_weights.tolist()}, indent=2))
+    leader = is_global_zero()
+    if leader:  # ranks > 0 only train; the run folder and its status are rank 0's
+        run.start(cfg, resume)
+        (run.path / "class_stats.json").write_text(json.dumps(
+            {"class_names": list(table.class_names), "pixel_counts": datamodule.class_pixel_counts.tolist(),
+             "enet_weights": class_weights.tolist()}, indent=2))
     L.seed_everything(cfg.seed, workers=True, verbose=False)
     metadata = {"class_table": table.to_dict(), "config": to_dict(cfg), "selseg_checkpoint_version": 1}
     previous = (run.status() or {}) if resume else {}
@@ -109,11 +117,14 @@ def train(cfg, resume: bool = False, callbacks: list | None = None) -> TrainResu
         trainer.fit(module, datamodule=datamodule, ckpt_path=last if resume and last.is_file() else None,
                     weights_only=True)
         if trainer.interrupted or trainer.global_step < stage.max_steps:
-            run.write_status(state="interrupted", stage=stage_name, step=trainer.global_step, wall_time_s=elapsed())
+            if leader:
+                run.write_status(state="interrupted", stage=stage_name, step=trainer.global_step, wall_time_s=elapsed())
             raise KeyboardInterrupt(f"stage {stage_name!r} stopped at step {trainer.global_step} of "
                                     f"{stage.max_steps}; continue with --resume")
-        trainer.save_checkpoint(final, weights_only=False)
+        trainer.save_checkpoint(final, weights_only=False)  # collective: every rank calls it
         done.append(stage_name)
-        run.write_status(stages_done=done)
-    run.write_status(state="finished", wall_time_s=elapsed(), peak_rss_mib=round(peak_rss_mib(), 1))
+        if leader:
+            run.write_status(stages_done=done)
+    if leader:
+        run.write_status(state="finished", wall_time_s=elapsed(), peak_rss_mib=round(peak_rss_mib(), 1))
     return TrainResult(run, model, datamodule, elapsed())
