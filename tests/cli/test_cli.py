@@ -51,3 +51,20 @@ def test_config_error_exit_code_and_message(tmp_path, overrides, capsys):
 def test_dataset_error_exit_code(tmp_path, overrides, capsys):
     assert main(["train", "--config", DEMO, *sets(overrides + [f"data.in_dist.root={tmp_path / 'nowhere'}"])]) == 2
     assert "nowhere/train: folder not found" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_ddp_on_two_cpu_processes(tmp_path, overrides):
+    """DDP re-runs the command for rank 1: only rank 0 may claim the run folder and report."""
+    import subprocess
+    import sys
+
+    items = [i for i in overrides if not i.startswith("data.batch_size")] + [
+        "data.batch_size=2", "trainer.devices=2", "trainer.strategy=ddp", "trainer.accelerator=cpu"]
+    cmd = [sys.executable, "-m", "selseg.cli.main", "train", "--config", DEMO, *sets(items)]
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert "Starting with 2 processes" in done.stderr + done.stdout
+    status = json.loads((tmp_path / "run" / "status.json").read_text())
+    assert status["state"] == "finished" and status["stages_done"] == ["stage1", "stage2"]
+    assert (tmp_path / "run" / "metrics.json").is_file()

@@ -95,7 +95,8 @@ class SelSegModule(L.LightningModule):
         terms = self.criterion(outputs, batch["seg"], batch["ood_target"])
         bs = batch["image"].shape[0]
         self.log_dict({f"{stage}/{k}": v.detach() for k, v in terms.items()}, batch_size=bs,
-                      prog_bar=(stage == "train"), on_step=(stage == "train"), on_epoch=(stage != "train"))
+                      prog_bar=(stage == "train"), on_step=(stage == "train"), on_epoch=(stage != "train"),
+                      sync_dist=(stage != "train"))
         return terms, {**outputs, "seg": batch["seg"]}
 
     def training_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
@@ -111,7 +112,8 @@ class SelSegModule(L.LightningModule):
 
     def on_validation_epoch_end(self) -> None:
         confusion = self.trainer.strategy.reduce(self._val_confusion.matrix.to(self.device), reduce_op="sum")
-        self.log("val/miou", ConfusionMatrix.from_matrix(confusion).miou(), sync_dist=False)
+        # already pooled over ranks; every rank logs the same value
+        self.log("val/miou", ConfusionMatrix.from_matrix(confusion).miou(), sync_dist=True)
 
     def configure_optimizers(self):
         params = [p for p in self.model.parameters() if p.requires_grad]

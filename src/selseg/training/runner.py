@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import resource
 import time
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -114,8 +115,11 @@ def train(cfg, resume: bool = False, callbacks: list | None = None) -> TrainResu
             metadata={**metadata, "stage": stage_name})
         trainer = _trainer(cfg, stage_name, stage, run, list(callbacks or []))
         last = run.last_checkpoint(stage_name)
-        trainer.fit(module, datamodule=datamodule, ckpt_path=last if resume and last.is_file() else None,
-                    weights_only=True)
+        with warnings.catch_warnings():
+            # frozen parts are in eval mode on purpose (their BatchNorm statistics stay fixed)
+            warnings.filterwarnings("ignore", message=r".*module\(s\) in eval mode at the start of training.*")
+            trainer.fit(module, datamodule=datamodule, ckpt_path=last if resume and last.is_file() else None,
+                        weights_only=True)
         if trainer.interrupted or trainer.global_step < stage.max_steps:
             if leader:
                 run.write_status(state="interrupted", stage=stage_name, step=trainer.global_step, wall_time_s=elapsed())
