@@ -55,11 +55,21 @@ class DataConfig:
 
 @dataclass
 class AugmentationConfig:
-    name: str = "cutmix"  # none | cutmix  (the paste augmentation; DomainMix comes in its own module)
+    """The paste augmentation. The paper gives no numbers: every default here is ours."""
+
+    name: str = "cutmix"  # none | cutmix | domainmix
     probability: float = 1.0  # chance that a sample gets pasted crops
     max_crops: int = 1  # 1 .. max_crops crops per sample
     crop_area: tuple[float, float] = (0.05, 0.3)  # crop area as a fraction of the image area
     crop_aspect: tuple[float, float] = (0.5, 2.0)  # width / height range
+    # DomainMix only (CutMix is OoD-into-in-distribution, hard edges, no colour changes):
+    ood_background_probability: float = 0.25  # in-distribution crops pasted into an OoD image
+    same_dataset_probability: float = 0.25  # a crop from the background's own dataset
+    blend_sigma: tuple[float, float] = (1.0, 3.0)  # Gaussian blend std in pixels; [0, 0] = hard paste
+    match_hue_value: bool = True
+    jitter: tuple[float, float, float, float] = (0.2, 0.2, 0.2, 0.05)  # brightness, contrast, saturation, hue
+    border_label: str = "hard"  # hard | ignore (blended border pixels get IGNORE_INDEX)
+    border_band: tuple[float, float] = (0.1, 0.9)  # alpha range of the "border" for border_label=ignore
 
 
 @dataclass
@@ -184,8 +194,16 @@ def validate(cfg: DictConfig, source: str) -> None:
             raise ConfigError(f"{source}: stages.{name}.max_steps must be >= 1")
         if stage.lr_schedule not in ("poly", "constant"):
             raise ConfigError(f"{source}: stages.{name}.lr_schedule must be 'poly' or 'constant'")
-    if cfg.augmentation.name not in ("none", "cutmix"):
-        raise ConfigError(f"{source}: augmentation.name must be 'none' or 'cutmix', got {cfg.augmentation.name!r}")
+    aug = cfg.augmentation
+    if aug.name not in ("none", "cutmix", "domainmix"):
+        raise ConfigError(f"{source}: augmentation.name must be 'none', 'cutmix' or 'domainmix', got {aug.name!r}")
+    if aug.border_label not in ("hard", "ignore"):
+        raise ConfigError(f"{source}: augmentation.border_label must be 'hard' or 'ignore'")
+    for key in ("probability", "ood_background_probability", "same_dataset_probability"):
+        if not 0 <= aug[key] <= 1:
+            raise ConfigError(f"{source}: augmentation.{key} must be in [0, 1], got {aug[key]}")
+    if aug.max_crops < 1 or not 0 <= aug.blend_sigma[0] <= aug.blend_sigma[1] or min(aug.jitter) < 0:
+        raise ConfigError(f"{source}: augmentation needs max_crops >= 1, 0 <= blend_sigma min <= max, jitter >= 0")
     if cfg.data.resize is not None and any(c > r for c, r in zip(cfg.data.crop_size, cfg.data.resize)):
         raise ConfigError(f"{source}: data.crop_size {list(cfg.data.crop_size)} exceeds data.resize {list(cfg.data.resize)}")
     if cfg.data.batch_size < 2:

@@ -1,6 +1,7 @@
 """Paste augmentations: every one is called as ``augmentation(batch, generator) -> batch``."""
 
 from selseg.augmentation.cutmix import CutMix, CutMixParams, NoPaste
+from selseg.augmentation.domainmix import DomainMix, DomainMixParams
 
 
 def build_augmentation(cfg):
@@ -9,7 +10,11 @@ def build_augmentation(cfg):
         return NoPaste()
     if cfg.name == "cutmix":
         return CutMix(cfg.probability, cfg.max_crops, tuple(cfg.crop_area), tuple(cfg.crop_aspect))
+    if cfg.name == "domainmix":
+        return DomainMix(cfg.probability, cfg.max_crops, tuple(cfg.crop_area), tuple(cfg.crop_aspect),
+                         cfg.ood_background_probability, cfg.same_dataset_probability, tuple(cfg.blend_sigma),
+                         cfg.match_hue_value, tuple(cfg.jitter), cfg.border_label, tuple(cfg.border_band))
     raise ValueError(f"unknown augmentation {cfg.name!r}")
 
 
-__all__ = ["CutMix", "CutMixParams", "NoPaste", "build_augmentation"]
+__all__ = ["CutMix", "CutMixParams", "DomainMix", "DomainMixParams", "NoPaste", "build_augmentation"]

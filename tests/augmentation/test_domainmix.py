@@ -1,0 +1,180 @@
+import math
+
+import numpy as np
+import pytest
+import torch
+from skimage.color import rgb2hsv
+
+from selseg.augmentation import DomainMix
+from selseg.augmentation.functional import gaussian_alpha, blend, match_hue_value
+from selseg.conventions import IGNORE_INDEX, OOD
+
+
+def make_batch(b=6, h=30, w=40, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    return {"image": torch.randint(0, 256, (b, 3, h, w), generator=g, dtype=torch.uint8),
+            "seg": torch.randint(0, 5, (b, h, w), generator=g).to(torch.uint8),
+            "ood_target": torch.zeros(b, h, w, dtype=torch.uint8),
+            "ood_image": torch.randint(0, 256, (b, 3, h, w), generator=g, dtype=torch.uint8)}
+
+
+def plain(**kw):
+    """DomainMix with blending, colour matching and jitter off: pixels are copied exactly."""
+    args = dict(max_crops=1, blend_sigma=(0.0, 0.0), match_hue_value=False, jitter=(0, 0, 0, 0))
+    args.update(kw)
+    return DomainMix(**args)
+
+
+def test_labels_follow_pixels_in_every_direction():
+    batch = make_batch(b=8)
+    aug = plain(ood_background_probability=0.5, same_dataset_probability=0.5)
+    params = aug.sample(8, 30, 40, torch.Generator().manual_seed(3))
+    out = aug.apply(params, batch)
+    pool = torch.cat([batch["image"], batch["ood_image"]]).float() / 255
+    pool_seg = torch.cat([batch["seg"], torch.full_like(batch["seg"], IGNORE_INDEX)])
+    pool_ood = torch.cat([batch["ood_target"], torch.full_like(batch["ood_target"], OOD)])
+    seen = set()
+    for b in range(8):
+        bg = b + 8 * int(params.background_is_ood[b])
+        exp_img, exp_seg, exp_ood = pool[bg].clone(), pool_seg[bg].clone(), pool_ood[bg].clone()
+        if params.active[b, 0]:
+            src = int(params.src_index[b, 0])
+            t, l, h, w = params.src_box[b, 0].tolist()
+            dt, dl = params.dst_pos[b, 0].tolist()
+            exp_img[:, dt:dt + h, dl:dl + w] = pool[src][:, t:t + h, l:l + w]
+            exp_seg[dt:dt + h, dl:dl + w] = pool_seg[src][t:t + h, l:l + w]
+            exp_ood[dt:dt + h, dl:dl + w] = pool_ood[src][t:t + h, l:l + w]
+            seen.add((bool(params.background_is_ood[b]), src >= 8))
+        torch.testing.assert_close(out["image"][b], exp_img, atol=1e-6, rtol=0)
+        assert torch.equal(out["seg"][b], exp_seg) and torch.equal(out["ood_target"][b], exp_ood)
+    assert len(seen) >= 3  # several of: OoD->ID, ID->ID, ID->OoD, OoD->OoD
+
+
+def test_ood_background_carries_ood_labels_and_id_crops_carry_theirs():
+    batch = make_batch()
+    out = plain(ood_background_probability=1.0, same_dataset_probability=0.0, probability=1.0)(batch, torch.Generator().manual_seed(1))
+    pasted = out["pasted"]
+    assert torch.all(out["ood_target"][~pasted] == OOD) and torch.all(out["seg"][~pasted] == IGNORE_INDEX)
+    assert torch.all(out["ood_target"][pasted] == 0) and torch.all(out["seg"][pasted] < 5)
+
+
+def hsv_stats(rgb, mask):
+    """Independent oracle: scikit-image HSV, circular mean hue (radians), mean value."""
+    hsv = rgb2hsv(rgb.permute(1, 2, 0).numpy().astype(np.float64))
+    m = mask.numpy()
+    ang = 2 * np.pi * hsv[..., 0][m]
+    return math.atan2(np.sin(ang).mean(), np.cos(ang).mean()), hsv[..., 2][m].mean()
+
+
+def circular_gap(a, b):
+    return abs((a - b + math.pi) % (2 * math.pi) - math.pi)
+
+
+@pytest.mark.parametrize("crop_hue, target_hue", [(0.05, 0.55), (0.97, 0.03), (0.3, 0.8)])
+def test_hue_value_matching(crop_hue, target_hue):
+    from skimage.color import hsv2rgb
+
+    rng = np.random.default_rng(0)
+
+    def patch(hue, value):
+        hsv = np.stack([(hue + rng.normal(0, 0.02, (20, 20))) % 1, rng.uniform(0.5, 0.9, (20, 20)),
+                        np.clip(value + rng.normal(0, 0.05, (20, 20)), 0.1, 0.9)], -1)
+        return torch.from_numpy(hsv2rgb(hsv)).permute(2, 0, 1).float()
+
+    crop, target = patch(crop_hue, 0.7)[None], patch(target_hue, 0.35)[None]
+    region = torch.zeros(1, 1, 20, 20, dtype=torch.bool)
+    region[..., 4:16, 3:17] = True
+    th, tv = hsv_stats(target[0], region[0, 0])
+    ch, cv = hsv_stats(crop[0], region[0, 0])
+    assert circular_gap(ch, th) > 0.3 and abs(cv - tv) > 0.2  # different before
+    mh, mv = hsv_stats(match_hue_value(crop, region, target, region)[0], region[0, 0])
+    assert circular_gap(mh, th) < 0.02 and abs(mv - tv) < 0.01
+
+
+def border_gradient(image, col):
+    """Mean absolute horizontal gradient at the crop's left edge, and the gradient energy."""
+    gx = image[..., 1:] - image[..., :-1]
+    return gx[..., col - 1].abs().mean().item(), (gx ** 2).sum().item()
+
+
+def test_gaussian_blend_lowers_the_gradient_at_the_border():
+    bg, layer = torch.full((1, 1, 32, 32), 0.2), torch.full((1, 1, 32, 32), 0.8)
+    hard = torch.zeros(1, 1, 32, 32, dtype=torch.bool)
+    hard[..., 8:24, 10:26] = True
+    hard_paste = blend(bg, layer, hard.float())
+    soft_paste = blend(bg, layer, gaussian_alpha(hard, torch.tensor([2.0])))
+    (g_hard, e_hard), (g_soft, e_soft) = border_gradient(hard_paste, 10), border_gradient(soft_paste, 10)
+    assert g_soft < 0.5 * g_hard and e_soft < 0.5 * e_hard
+    assert torch.equal(gaussian_alpha(hard, torch.tensor([0.0])), hard.float())
+
+
+def test_same_dataset_rate_and_sources():
+    aug = DomainMix(max_crops=3, same_dataset_probability=0.25, ood_background_probability=0.4)
+    p = aug.sample(2000, 32, 32, torch.Generator().manual_seed(0))
+    same = p.same_dataset[p.active]
+    n = same.numel()
+    assert abs(same.float().mean().item() - 0.25) < 4 * math.sqrt(0.25 * 0.75 / n)
+    bg = p.background_is_ood[:, None].expand_as(p.src_index)
+    src_ood = p.src_index >= 2000
+    src_sample = p.src_index % 2000
+    own = torch.arange(2000)[:, None].expand_as(p.src_index)
+    assert torch.equal((src_ood == bg)[p.active], p.same_dataset[p.active])
+    assert torch.all(src_sample[p.same_dataset] != own[p.same_dataset])  # another sample's image
+    assert torch.all(src_sample[~p.same_dataset] == own[~p.same_dataset])
+    assert abs(p.background_is_ood.float().mean().item() - 0.4) < 0.05
+
+
+def test_deterministic_given_a_seed():
+    batch = make_batch()
+    a = DomainMix()(batch, torch.Generator().manual_seed(7))
+    b = DomainMix()(batch, torch.Generator().manual_seed(7))
+    c = DomainMix()(batch, torch.Generator().manual_seed(8))
+    assert torch.equal(a["image"], b["image"]) and torch.equal(a["seg"], b["seg"])
+    assert not torch.equal(a["image"], c["image"])
+
+
+@pytest.mark.parametrize("size", [(8, 8), (17, 23), (64, 200), (360, 480)])
+def test_any_size_and_crops_stay_inside(size):
+    h, w = size
+    batch = make_batch(b=2, h=h, w=w)
+    aug = DomainMix(max_crops=3, crop_area=(0.05, 0.9))
+    p = aug.sample(2, h, w, torch.Generator().manual_seed(0))
+    top, left, bh, bw = p.src_box.unbind(-1)
+    assert torch.all(top + bh <= h) and torch.all(left + bw <= w)
+    assert torch.all(p.dst_pos[..., 0] + bh <= h) and torch.all(p.dst_pos[..., 1] + bw <= w)
+    out = aug.apply(p, batch)
+    assert out["image"].shape == (2, 3, h, w) and 0 <= out["image"].min() and out["image"].max() <= 1
+
+
+def test_border_ignore_marks_only_the_blended_band():
+    batch = make_batch(b=4, h=48, w=48)
+    aug = DomainMix(max_crops=1, blend_sigma=(3.0, 3.0), border_label="ignore", probability=1.0,
+                    ood_background_probability=0.0, same_dataset_probability=0.0, crop_area=(0.2, 0.2))
+    out = aug(batch, torch.Generator().manual_seed(2))
+    hard = plain(ood_background_probability=0.0, same_dataset_probability=0.0, probability=1.0,
+                 crop_area=(0.2, 0.2))(batch, torch.Generator().manual_seed(2))
+    ignored = out["ood_target"] == IGNORE_INDEX
+    assert ignored.any()
+    # everything not ignored has the hard-paste label; the band hugs the crop border
+    assert torch.equal(out["ood_target"][~ignored], hard["ood_target"][~ignored])
+    assert ignored.float().mean() < 0.3
+
+
+def test_jitter_changes_colours_and_zero_jitter_does_not():
+    batch = make_batch()
+    none = plain(probability=0.0)(batch)
+    assert torch.allclose(none["image"], batch["image"].float() / 255, atol=1e-6)
+    jittered = DomainMix(probability=0.0, jitter=(0.3, 0.3, 0.3, 0.1))(batch, torch.Generator().manual_seed(0))
+    assert (jittered["image"] - none["image"]).abs().mean() > 0.02
+
+
+def test_bad_inputs_are_refused():
+    batch = make_batch()
+    small = dict(batch, ood_image=batch["ood_image"][..., :10, :10])
+    with pytest.raises(ValueError, match="same size|one size"):
+        DomainMix()(small)
+    grey = dict(batch, image=batch["image"][:, :1], ood_image=batch["ood_image"][:, :1])
+    with pytest.raises(ValueError, match=r"\[B, 3, H, W\]"):
+        DomainMix()(grey)
+    with pytest.raises(ValueError, match="border_label"):
+        DomainMix(border_label="soft")
