@@ -32,6 +32,28 @@ def _add_demo(sub) -> None:
     p.set_defaults(func=_cmd_demo)
 
 
+def _add_preview(sub) -> None:
+    p = sub.add_parser("preview-augment", help="draw augmented training samples with the OoD label outlined")
+    p.add_argument("--config", required=True, help="YAML experiment config (its data and augmentation)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    p.add_argument("--out", required=True, help="PNG file to write")
+    p.add_argument("--count", type=int, default=8, help="number of samples (default 8)")
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=_cmd_preview)
+
+
+def _cmd_preview(args) -> int:
+    from selseg.augmentation.preview import augmented_samples, draw_grid
+    from selseg.config import load_config
+
+    cfg = load_config(args.config, list(args.overrides))
+    out = draw_grid(augmented_samples(cfg, args.count, args.seed), Path(args.out),
+                    title=f"{cfg.augmentation.name}: top row in-distribution backgrounds, bottom row OoD backgrounds"
+                    if cfg.augmentation.name == "domainmix" else cfg.augmentation.name)
+    print(f"selseg: wrote {out}")
+    return 0
+
+
 def _cmd_train(args) -> int:
     from selseg.cli.jobs import train_and_report
 
@@ -59,6 +81,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
     _add_train(sub)
     _add_demo(sub)
+    _add_preview(sub)
     return parser
 
 
