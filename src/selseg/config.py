@@ -51,6 +51,9 @@ class DataConfig:
     val_batch_size: int = 4
     num_workers: int = 2
     void_is_ood: bool = True  # void pixels of the in-distribution data are OoD pixels
+    # before training: "header" opens every image's header, "full" decodes every image
+    # (slow on ImageNet-sized pools), "none" skips (label maps are always read in full)
+    verify_images: str = "header"
 
 
 @dataclass
@@ -87,6 +90,7 @@ class LossConfig:
     temperature: float = 0.1
     rejection_ratio: float = 0.2
     max_vectors: Optional[int] = 4096  # per batch, balanced in-dist / OoD; null = all
+    implementation: str = "streamed"  # streamed (exact, memory linear in N, faster) | dense (N x N reference)
 
 
 @dataclass
@@ -206,11 +210,15 @@ def validate(cfg: DictConfig, source: str) -> None:
         raise ConfigError(f"{source}: augmentation needs max_crops >= 1, 0 <= blend_sigma min <= max, jitter >= 0")
     if cfg.data.resize is not None and any(c > r for c, r in zip(cfg.data.crop_size, cfg.data.resize)):
         raise ConfigError(f"{source}: data.crop_size {list(cfg.data.crop_size)} exceeds data.resize {list(cfg.data.resize)}")
+    if cfg.data.verify_images not in ("none", "header", "full"):
+        raise ConfigError(f"{source}: data.verify_images must be 'none', 'header' or 'full'")
     if cfg.data.batch_size < 2:
         raise ConfigError(f"{source}: data.batch_size must be >= 2 (BatchNorm in training)")
     lo, hi = cfg.augmentation.crop_area
     if not 0 < lo <= hi <= 1:
         raise ConfigError(f"{source}: augmentation.crop_area must satisfy 0 < min <= max <= 1")
+    if cfg.loss.implementation not in ("dense", "streamed"):
+        raise ConfigError(f"{source}: loss.implementation must be 'dense' or 'streamed'")
     if not 0 <= cfg.loss.rejection_ratio < 1:
         raise ConfigError(f"{source}: loss.rejection_ratio must be in [0, 1)")
 

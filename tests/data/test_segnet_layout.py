@@ -70,3 +70,13 @@ def test_rgb_label_map_refused(tree):
     Image.fromarray(np.zeros((40, 48, 3), np.uint8)).save(tree / "trainannot" / "f0000.png")
     with pytest.raises(DatasetError, match="single-channel"):
         SegNetLayoutDataset(tree, "train", SYNTHETIC_STREETS).scan()
+
+
+def test_truncated_image_is_caught_by_full_verification(tree):
+    path = tree / "train" / "f0001.jpg"
+    data = path.read_bytes()
+    path.write_bytes(data[: int(len(data) * 0.85)])  # header intact, end of the body cut
+    ds = SegNetLayoutDataset(tree, "train", SYNTHETIC_STREETS)
+    ds.scan("header")  # the header alone looks fine
+    with pytest.raises(DatasetError, match="f0001.jpg: truncated or corrupt"):
+        ds.scan("full")

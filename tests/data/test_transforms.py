@@ -24,3 +24,14 @@ def test_resize_keeps_label_values():
 
 def test_ood_transform_size():
     assert OoDImageTransform((16, 24))(torch.zeros(3, 50, 70, dtype=torch.uint8)).shape == (3, 16, 24)
+
+
+def test_ood_image_smaller_than_the_crop_is_upscaled(tmp_path):
+    import numpy as np
+    from PIL import Image
+
+    from selseg.data.image_folder import UnlabelledImageFolder
+
+    Image.fromarray(np.zeros((10, 12), np.uint8)).save(tmp_path / "tiny.png")  # grey, smaller than the crop
+    folder = UnlabelledImageFolder(tmp_path, transform=OoDImageTransform((32, 48)))
+    assert folder[0].shape == (3, 32, 48)

@@ -90,3 +90,17 @@ def test_criterion_weights_and_named_terms():
     assert terms["loss"].item() == pytest.approx(terms["ce"].item() + 0.5 * terms["bce"].item() + 2 * terms["oodcon"].item(), rel=1e-6)
     with pytest.raises(ValueError, match="subset"):
         Criterion({"focal": 1.0})
+
+
+def test_criterion_streamed_oodcon_equals_dense():
+    g = torch.Generator().manual_seed(0)
+    out = {"seg_logits": torch.randn(2, 3, 16, 16, generator=g), "ood_logits": torch.randn(2, 1, 16, 16, generator=g),
+           "projections": torch.randn(2, 8, 4, 4, generator=g)}
+    seg = torch.randint(0, 3, (2, 16, 16), generator=g)
+    ood = torch.zeros(2, 16, 16, dtype=torch.uint8)
+    ood[:, :6] = 1
+    dense = Criterion({"oodcon": 1.0}, max_vectors=None, oodcon_implementation="dense")(out, seg, ood)["oodcon"]
+    streamed = Criterion({"oodcon": 1.0}, max_vectors=None, oodcon_implementation="streamed")(out, seg, ood)["oodcon"]
+    assert streamed.item() == pytest.approx(dense.item(), rel=1e-6)
+    with pytest.raises(ValueError, match="oodcon_implementation"):
+        Criterion({"oodcon": 1.0}, oodcon_implementation="flash")

@@ -6,6 +6,8 @@ import math
 
 import torch
 
+from selseg.augmentation.functional import box_mask
+
 
 def sample_boxes(batch: int, height: int, width: int, max_crops: int, probability: float,
                  area: tuple[float, float], aspect: tuple[float, float],
@@ -36,8 +38,7 @@ def sample_boxes(batch: int, height: int, width: int, max_crops: int, probabilit
 
 def box_masks(boxes: torch.Tensor, active: torch.Tensor, height: int, width: int) -> torch.Tensor:
     """bool [B, M, H, W]: pixel (y, x) is inside box m of sample b (and the box is active)."""
-    top, left, h, w = (boxes[..., i, None, None] for i in range(4))
-    ys = torch.arange(height, device=boxes.device)[None, None, :, None]
-    xs = torch.arange(width, device=boxes.device)[None, None, None, :]
-    inside = (ys >= top) & (ys < top + h) & (xs >= left) & (xs < left + w)
+    b, m, _ = boxes.shape
+    flat = boxes.reshape(b * m, 4).unbind(-1)
+    inside = box_mask(*flat, (height, width)).reshape(b, m, height, width)
     return inside & active[..., None, None]

@@ -51,9 +51,9 @@ class SelSegDataModule(L.LightningDataModule):
         if len(self.train_set) < data_cfg.batch_size:
             raise DatasetError(f"{self.train_set.root}/{self.train_set.split}: {len(self.train_set)} images, "
                                f"fewer than one batch of {data_cfg.batch_size}")
-        self.class_pixel_counts: torch.Tensor = self.train_set.scan()
-        self.val_set.scan()
-        self.ood_set.verify()
+        self.class_pixel_counts: torch.Tensor = self.train_set.scan(data_cfg.verify_images)
+        self.val_set.scan(data_cfg.verify_images)
+        self.ood_set.verify(data_cfg.verify_images)
 
     def train_dataloader(self) -> DataLoader:
         return DataLoader(WithOoDImage(self.train_set, self.ood_set), batch_size=self.cfg.batch_size, shuffle=True,

@@ -9,7 +9,7 @@ import torch
 from torch.utils.data import Dataset
 
 from selseg.data.errors import DatasetError
-from selseg.data.image_io import list_images, open_image, read_rgb
+from selseg.data.image_io import image_size, list_images, read_rgb
 
 OOD_EXTENSIONS = (".jpg", ".jpeg", ".png", ".webp")
 
@@ -51,10 +51,13 @@ class UnlabelledImageFolder(Dataset):
     def __len__(self) -> int:
         return len(self.files)
 
-    def verify(self) -> None:
-        """Opens every file's header, so an unreadable file fails before training."""
+    def verify(self, level: str = "header") -> None:
+        """Opens every file's header (``header``) or decodes every file (``full``), so an
+        unreadable file fails before training; ``none`` skips the check."""
+        if level == "none":
+            return
         for path in self.files:
-            open_image(path).close()
+            image_size(path, level)
 
     def __getitem__(self, index: int) -> torch.Tensor:
         image = torch.from_numpy(read_rgb(self.files[index])).permute(2, 0, 1).contiguous()

@@ -25,9 +25,18 @@ def open_image(path: Path) -> Image.Image:
         raise DatasetError(f"{path}: unreadable image ({err})") from None
 
 
-def image_size(path: Path) -> tuple[int, int]:
-    """(height, width) from the header of the image at ``path``."""
+VERIFY_LEVELS = ("none", "header", "full")
+
+
+def image_size(path: Path, verify: str = "header") -> tuple[int, int]:
+    """(height, width) of the image at ``path``, from its header; ``verify="full"`` also
+    decodes the whole file, so a truncated or corrupt body fails here."""
     with open_image(path) as img:
+        if verify == "full":
+            try:
+                img.load()
+            except OSError as err:
+                raise DatasetError(f"{path}: truncated or corrupt image ({err})") from None
         return img.height, img.width
 
 

@@ -68,15 +68,16 @@ class SegNetLayoutDataset(Dataset):
                 f"{pair.label}: label ids {unknown} are not in class table {self.class_table.name!r} "
                 f"(classes {sorted(self.class_table.raw_ids)}, void {sorted(self.class_table.void_ids)})")
 
-    def scan(self) -> torch.Tensor:
+    def scan(self, verify: str = "header") -> torch.Tensor:
         """Validates every pair (readable, same size, known ids) and returns the [K] pixel
-        count of each class, for the class weights. Reads every label map once."""
+        count of each class, for the class weights. Reads every label map once; images are
+        checked by header, or decoded in full with ``verify="full"``."""
         counts = np.zeros(256, dtype=np.int64)
         for pair in self.pairs:
             label = read_label(pair.label)
-            if image_size(pair.image) != label.shape:
-                raise DatasetError(f"{pair.image} is {image_size(pair.image)} (HxW) but its label "
-                                   f"{pair.label} is {label.shape}")
+            size = image_size(pair.image, verify)
+            if size != label.shape:
+                raise DatasetError(f"{pair.image} is {size} (HxW) but its label {pair.label} is {label.shape}")
             self.check_label(pair, label)
             counts += np.bincount(self._lookup[label].ravel(), minlength=256)
         return torch.from_numpy(counts[: self.class_table.num_classes])

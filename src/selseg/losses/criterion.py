@@ -10,6 +10,7 @@ from selseg.losses.bce import ood_bce
 from selseg.losses.feature_labels import majority_downsample, sample_balanced
 from selseg.losses.kl_uniform import kl_to_uniform
 from selseg.losses.oodcon import oodcon_loss
+from selseg.losses.oodcon_streamed import streamed_oodcon_loss
 from selseg.losses.weighted_ce import weighted_cross_entropy
 
 LOSS_TERMS = ("ce", "oodcon", "bce", "kl_uniform")
@@ -24,13 +25,15 @@ class Criterion(nn.Module):
         temperature, rejection_ratio: of the OoDCon term.
         max_vectors: at most this many feature vectors per batch enter OoDCon, balanced
             between in-distribution and OoD (None: all).
+        oodcon_implementation: ``dense`` (the N x N similarity matrix) or ``streamed``
+            (same values and gradients, memory linear in N; see ``oodcon_streamed.py``).
 
     ``forward(outputs, seg_target, ood_target)`` returns ``{term: value, ..., "loss": total}``.
     """
 
     def __init__(self, weights: dict[str, float], class_weights: torch.Tensor | None = None,
                  temperature: float = 0.1, rejection_ratio: float = 0.2,
-                 max_vectors: int | None = 4096) -> None:
+                 max_vectors: int | None = 4096, oodcon_implementation: str = "streamed") -> None:
         super().__init__()
         unknown = sorted(set(weights) - set(LOSS_TERMS))
         if unknown or not weights:
@@ -40,6 +43,9 @@ class Criterion(nn.Module):
         self.temperature = temperature
         self.rejection_ratio = rejection_ratio
         self.max_vectors = max_vectors
+        if oodcon_implementation not in ("dense", "streamed"):
+            raise ValueError(f"oodcon_implementation must be 'dense' or 'streamed', got {oodcon_implementation!r}")
+        self._oodcon_fn = oodcon_loss if oodcon_implementation == "dense" else streamed_oodcon_loss
 
     @property
     def needs_embeddings(self) -> bool:
@@ -67,4 +73,4 @@ class Criterion(nn.Module):
         labels = majority_downsample(ood_target, tuple(proj.shape[-2:])).reshape(-1)
         z = proj.permute(0, 2, 3, 1).reshape(-1, proj.shape[1])
         idx = sample_balanced(labels, self.max_vectors)
-        return oodcon_loss(z[idx], labels[idx] == OOD, self.temperature, self.rejection_ratio)
+        return self._oodcon_fn(z[idx], labels[idx] == OOD, self.temperature, self.rejection_ratio)

@@ -100,7 +100,10 @@ def train(cfg, resume: bool = False, callbacks: list | None = None) -> TrainResu
     metadata = {"class_table": table.to_dict(), "config": to_dict(cfg), "selseg_checkpoint_version": 1}
     previous = (run.status() or {}) if resume else {}
     done = list(previous.get("stages_done", []))
-    elapsed = lambda: round(float(previous.get("wall_time_s", 0.0)) + time.time() - start, 1)
+
+    def elapsed() -> float:  # wall time of this run, earlier attempts included
+        return round(float(previous.get("wall_time_s", 0.0)) + time.time() - start, 1)
+
     for stage_name, stage in cfg.stages.items():
         final = run.stage_checkpoint(stage_name)
         if resume and stage_name in done and final.is_file():
@@ -108,7 +111,7 @@ def train(cfg, resume: bool = False, callbacks: list | None = None) -> TrainResu
             continue
         module = SelSegModule(
             model, Criterion(dict(stage.losses), class_weights, cfg.loss.temperature, cfg.loss.rejection_ratio,
-                             cfg.loss.max_vectors),
+                             cfg.loss.max_vectors, cfg.loss.implementation),
             build_augmentation(cfg.augmentation), list(stage.trainable), lr=stage.lr,
             weight_decay=stage.weight_decay, max_steps=stage.max_steps, lr_schedule=stage.lr_schedule,
             void_is_ood=cfg.data.void_is_ood, num_classes=table.num_classes,
