@@ -1,0 +1,56 @@
+"""Inference latency per frame: segmentation only vs segmentation + OoD decoder.
+
+    .venv/bin/python benchmarks/inference.py [--repeats 5]
+
+Eval mode, torch.no_grad, batch 1, float32. "seg only" runs encoder + ASPP decoder; "seg +
+OoD" the full inference forward (the projection head never runs at inference). The two are
+timed alternately (so slow phases of a noisy machine hit both), after one warm-up each;
+the table gives the minimum and the median over the repeats.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import torch
+
+from selseg import build_model
+
+
+def alternate(fns, repeats: int) -> list[list[float]]:
+    for fn in fns:
+        fn()
+    times: list[list[float]] = [[] for _ in fns]
+    for _ in range(repeats):
+        for i, fn in enumerate(fns):
+            t = time.perf_counter()
+            fn()
+            times[i].append(time.perf_counter() - t)
+    return times
+
+
+def main() -> None:
+    p = argparse.ArgumentParser()
+    p.add_argument("--repeats", type=int, default=10)
+    args = p.parse_args()
+    model = build_model(19).eval()
+    print(f"torch threads: {torch.get_num_threads()}")
+    print("| resolution | seg only: min / median s | seg + OoD decoder: min / median s | OoD decoder overhead (min / median) |")
+    print("|---|---|---|---|")
+    with torch.no_grad():
+        for h, w in ((360, 480), (1024, 2048)):
+            x = torch.randn(1, 3, h, w)
+
+            def seg_only():
+                return model.seg_decoder(model.encoder(x), (h, w))
+
+            seg, full = alternate([seg_only, lambda: model(x)], args.repeats)
+            s_min, s_med, f_min, f_med = min(seg), statistics.median(seg), min(full), statistics.median(full)
+            print(f"| {h}x{w} | {s_min:.3f} / {s_med:.3f} | {f_min:.3f} / {f_med:.3f} | "
+                  f"{f_min / s_min - 1:+.1%} / {f_med / s_med - 1:+.1%} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
