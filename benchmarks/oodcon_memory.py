@@ -18,13 +18,7 @@ import subprocess
 import sys
 import time
 
-
-def rss_mib() -> float:
-    with open("/proc/self/status") as f:
-        for line in f:
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1]) / 1024
-    return float("nan")
+from _memory import rss_mib
 
 
 def measure(impl: str, n: int, repeats: int) -> dict:

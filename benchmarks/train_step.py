@@ -18,19 +18,13 @@ import subprocess
 import sys
 import time
 
+from _memory import rss_mib
+
 STAGES = {
     "seg-only (ce)": (["encoder", "seg_decoder"], {"ce": 1.0}),
     "stage 1 (ce + oodcon)": (["encoder", "seg_decoder", "projection_head"], {"ce": 1.0, "oodcon": 1.0}),
     "stage 2 (bce, OoD decoder only)": (["ood_decoder"], {"bce": 1.0}),
 }
-
-
-def rss_mib() -> float:
-    with open("/proc/self/status") as f:
-        for line in f:
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1]) / 1024
-    return float("nan")
 
 
 def measure(stage: str, batch: int, size: int, steps: int, max_vectors: int) -> dict:
