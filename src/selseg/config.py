@@ -83,6 +83,7 @@ class ModelConfig:
     ood_hidden: tuple[int, int, int] = (256, 256, 256)
     projection_hidden: tuple[int, int] = (256, 256)
     projection_dim: int = 64
+    channels_last: bool = False  # NHWC memory format (faster convolutions on recent GPUs)
 
 
 @dataclass
@@ -116,6 +117,7 @@ class TrainerConfig:
     limit_val_batches: Any = 1.0
     deterministic: bool = False
     enable_progress_bar: bool = True
+    compile: bool = False  # torch.compile the network (first steps pay the compile time)
 
 
 @dataclass

@@ -50,11 +50,14 @@ class SelSegModule(L.LightningModule):
         void_is_ood: void pixels are OoD pixels.
         num_classes: K, for the validation mIoU.
         metadata: stored in every checkpoint under ``"selseg"`` (class table, config).
+        channels_last: feed images in NHWC memory format (the model should be converted too).
+        compile: run the network through ``torch.compile`` (the weights stay in ``model``).
     """
 
     def __init__(self, model: nn.Module, criterion: Criterion, augmentation, trainable: list[str], *,
                  lr: float, weight_decay: float, max_steps: int, lr_schedule: str, void_is_ood: bool,
-                 num_classes: int, metadata: dict | None = None) -> None:
+                 num_classes: int, metadata: dict | None = None, channels_last: bool = False,
+                 compile: bool = False) -> None:
         super().__init__()
         self.model = model
         self.criterion = criterion
@@ -65,6 +68,9 @@ class SelSegModule(L.LightningModule):
         self.num_classes = num_classes
         self.metadata = metadata or {}
         self.normalize = Normalize()
+        self.memory_format = torch.channels_last if channels_last else torch.contiguous_format
+        # kept out of the module tree, so parameters and state_dict keys stay those of `model`
+        self.__dict__["_network"] = torch.compile(self.model) if compile else self.model
         self._val_confusion: ConfusionMatrix | None = None
         apply_trainable(self.model, self.trainable)
 
@@ -79,8 +85,11 @@ class SelSegModule(L.LightningModule):
         # the previous stage's; re-assert this stage's modes before every step.
         set_stage_modes(self.model, self.trainable)
 
+    def _inputs(self, images: torch.Tensor) -> torch.Tensor:
+        return self.normalize(images).contiguous(memory_format=self.memory_format)
+
     def forward(self, images: torch.Tensor) -> dict[str, torch.Tensor]:
-        return self.model(self.normalize(images), return_embeddings=False)
+        return self._network(self._inputs(images), return_embeddings=False)
 
     def _prepare(self, batch: dict, stage: str) -> dict:
         batch = dict(batch)
@@ -91,7 +100,7 @@ class SelSegModule(L.LightningModule):
 
     def _common_step(self, batch: dict, stage: str) -> tuple[dict[str, torch.Tensor], dict[str, torch.Tensor]]:
         batch = self._prepare(batch, stage)
-        outputs = self.model(self.normalize(batch["image"]), return_embeddings=self.criterion.needs_embeddings)
+        outputs = self._network(self._inputs(batch["image"]), return_embeddings=self.criterion.needs_embeddings)
         terms = self.criterion(outputs, batch["seg"], batch["ood_target"])
         bs = batch["image"].shape[0]
         self.log_dict({f"{stage}/{k}": v.detach() for k, v in terms.items()}, batch_size=bs,

@@ -90,6 +90,8 @@ def train(cfg, resume: bool = False, callbacks: list | None = None) -> TrainResu
     table = datamodule.class_table
     class_weights = enet_class_weights(datamodule.class_pixel_counts)
     model = model_from_config(cfg, table.num_classes)
+    if cfg.model.channels_last:
+        model = model.to(memory_format=torch.channels_last)
     leader = is_global_zero()
     if leader:  # ranks > 0 only train; the run folder and its status are rank 0's
         run.start(cfg, resume)
@@ -115,7 +117,8 @@ def train(cfg, resume: bool = False, callbacks: list | None = None) -> TrainResu
             build_augmentation(cfg.augmentation), list(stage.trainable), lr=stage.lr,
             weight_decay=stage.weight_decay, max_steps=stage.max_steps, lr_schedule=stage.lr_schedule,
             void_is_ood=cfg.data.void_is_ood, num_classes=table.num_classes,
-            metadata={**metadata, "stage": stage_name})
+            metadata={**metadata, "stage": stage_name}, channels_last=cfg.model.channels_last,
+            compile=cfg.trainer.compile)
         trainer = _trainer(cfg, stage_name, stage, run, list(callbacks or []))
         last = run.last_checkpoint(stage_name)
         with warnings.catch_warnings():
