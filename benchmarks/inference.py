@@ -5,7 +5,9 @@
 Eval mode, torch.no_grad, batch 1, float32. "seg only" runs encoder + ASPP decoder; "seg +
 OoD" the full inference forward (the projection head never runs at inference). The two are
 timed alternately (so slow phases of a noisy machine hit both), after one warm-up each;
-the table gives the minimum and the median over the repeats.
+the table gives the minimum and the median over the repeats. With onnxruntime installed, the
+same network (seg + OoD decoder, normalisation included) exported by `selseg export`'s code
+is timed on onnxruntime's CPU provider beside them.
 """
 
 from __future__ import annotations
@@ -31,14 +33,33 @@ def alternate(fns, repeats: int) -> list[list[float]]:
     return times
 
 
+def onnx_session(model):
+    """An onnxruntime session of the deployed network, or None without onnxruntime."""
+    try:
+        import onnxruntime
+    except ImportError:
+        return None
+    import tempfile
+
+    from selseg.cli.export import DeployedSegmenter
+
+    with tempfile.NamedTemporaryFile(suffix=".onnx", delete=False) as f:
+        path = f.name
+    torch.onnx.export(DeployedSegmenter(model).eval(), (torch.rand(1, 3, 64, 64),), path, input_names=["images"],
+                      dynamic_axes={"images": {2: "h", 3: "w"}}, opset_version=17, dynamo=False)
+    return onnxruntime.InferenceSession(path, providers=["CPUExecutionProvider"])
+
+
 def main() -> None:
     p = argparse.ArgumentParser()
     p.add_argument("--repeats", type=int, default=10)
     args = p.parse_args()
     model = build_model(19).eval()
+    session = onnx_session(model)
     print(f"torch threads: {torch.get_num_threads()}")
-    print("| resolution | seg only: min / median s | seg + OoD decoder: min / median s | OoD decoder overhead (min / median) |")
-    print("|---|---|---|---|")
+    print("| resolution | seg only: min / median s | seg + OoD decoder: min / median s | OoD decoder overhead (min / median) "
+          "| onnxruntime, seg + OoD: min / median s |")
+    print("|---|---|---|---|---|")
     with torch.no_grad():
         for h, w in ((360, 480), (1024, 2048)):
             x = torch.randn(1, 3, h, w)
@@ -46,10 +67,15 @@ def main() -> None:
             def seg_only():
                 return model.seg_decoder(model.encoder(x), (h, w))
 
-            seg, full = alternate([seg_only, lambda: model(x)], args.repeats)
-            s_min, s_med, f_min, f_med = min(seg), statistics.median(seg), min(full), statistics.median(full)
+            fns = [seg_only, lambda: model(x)]
+            if session is not None:
+                feed = {"images": torch.rand(1, 3, h, w).numpy()}
+                fns.append(lambda: session.run(None, feed))
+            times = alternate(fns, args.repeats)
+            (s_min, f_min), (s_med, f_med) = (min(times[0]), min(times[1])), (statistics.median(times[0]), statistics.median(times[1]))
+            ort = f"{min(times[2]):.3f} / {statistics.median(times[2]):.3f}" if session is not None else "-"
             print(f"| {h}x{w} | {s_min:.3f} / {s_med:.3f} | {f_min:.3f} / {f_med:.3f} | "
-                  f"{f_min / s_min - 1:+.1%} / {f_med / s_med - 1:+.1%} |", flush=True)
+                  f"{f_min / s_min - 1:+.1%} / {f_med / s_med - 1:+.1%} | {ort} |", flush=True)
 
 
 if __name__ == "__main__":

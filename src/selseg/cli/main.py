@@ -54,6 +54,24 @@ def _cmd_preview(args) -> int:
     return 0
 
 
+def _add_export(sub) -> None:
+    p = sub.add_parser("export", help="export a checkpoint to ONNX (checked with onnxruntime)")
+    p.add_argument("--checkpoint", required=True, help="a selseg checkpoint, e.g. RUN/checkpoints/stage2.ckpt")
+    p.add_argument("--out", required=True, help="the .onnx file to write")
+    p.add_argument("--height", type=int, default=360, help="example input height (the axes stay dynamic)")
+    p.add_argument("--width", type=int, default=480)
+    p.set_defaults(func=_cmd_export)
+
+
+def _cmd_export(args) -> int:
+    from selseg.cli.export import export_onnx
+
+    diff = export_onnx(args.checkpoint, args.out, args.height, args.width)
+    check = "onnxruntime not installed: not checked" if diff is None else f"max |onnxruntime - torch| = {diff:.2e}"
+    print(f"selseg: wrote {args.out} ({check})")
+    return 0
+
+
 def _cmd_train(args) -> int:
     from selseg.cli.jobs import train_and_report
 
@@ -82,6 +100,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_train(sub)
     _add_demo(sub)
     _add_preview(sub)
+    _add_export(sub)
     return parser
 
 

@@ -46,10 +46,15 @@ def is_global_zero() -> bool:
 
 
 def model_from_config(cfg, num_classes: int) -> torch.nn.Module:
-    m = cfg.model
-    return build_model(num_classes, m.backbone, m.pretrained, weights_path=m.weights_path,
-                       ood_hidden=tuple(m.ood_hidden), projection_hidden=tuple(m.projection_hidden),
-                       projection_dim=m.projection_dim)
+    return build_model_from_dict(cfg.model, num_classes)
+
+
+def build_model_from_dict(m, num_classes: int, pretrained: bool | None = None) -> torch.nn.Module:
+    """The model described by a ModelConfig (or its dict in a checkpoint)."""
+    m = dict(m)
+    return build_model(num_classes, m["backbone"], m["pretrained"] if pretrained is None else pretrained,
+                       weights_path=m.get("weights_path"), ood_hidden=tuple(m["ood_hidden"]),
+                       projection_hidden=tuple(m["projection_hidden"]), projection_dim=m["projection_dim"])
 
 
 def load_model_weights(model: torch.nn.Module, checkpoint: Path) -> None:
