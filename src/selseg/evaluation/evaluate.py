@@ -1,4 +1,5 @@
-"""Runs a trained model over a dataset and computes the selective-segmentation metrics."""
+"""Runs a trained model over a dataset and accumulates the selective-segmentation metrics in
+memory independent of the number of images (``streaming.py``)."""
 
 from __future__ import annotations
 
@@ -7,53 +8,73 @@ from torch.utils.data import DataLoader, Dataset
 
 from selseg.conventions import IGNORE_INDEX, OOD
 from selseg.evaluation.confusion import ConfusionMatrix
-from selseg.evaluation.ood_metrics import ood_metrics
 from selseg.evaluation.scores import SCORERS
-from selseg.evaluation.selective import coverage_curve, miou_at
+from selseg.evaluation.selective import COVERAGES, miou_at
+from selseg.evaluation.streaming import CoverageHistogram, OoDHistogram, coverage_aurc
 from selseg.training.module import Normalize
 
 MIOU_COVERAGES = (0.9, 0.8, 0.6, 0.4)
 
 
+class Evaluator:
+    """Accumulates, per scorer, the OoD histograms (where items carry ``ood_target``) and the
+    coverage histograms, and the segmentation confusion matrix.
+
+    ``update(outputs, batch)`` with the model's outputs and the batch's ``seg`` (and
+    ``ood_target``); ``segmentation()`` and ``ood()`` give the metric dicts.
+    """
+
+    def __init__(self, class_names: tuple[str, ...], scorers: tuple[str, ...] = tuple(SCORERS)) -> None:
+        unknown = sorted(set(scorers) - set(SCORERS))
+        if unknown:
+            raise KeyError(f"unknown scorers {unknown}; known: {sorted(SCORERS)}")
+        self.class_names, self.scorers = tuple(class_names), tuple(scorers)
+        self.confusion = ConfusionMatrix(len(class_names))
+        self.coverage = {s: CoverageHistogram(len(class_names)) for s in scorers}
+        self.ood_hist = {s: OoDHistogram() for s in scorers}
+        self.images = 0
+
+    def update(self, outputs: dict[str, torch.Tensor], batch: dict) -> None:
+        prediction = outputs["seg_logits"].argmax(1).cpu()
+        seg = batch["seg"].cpu()
+        k = len(self.class_names)
+        labelled = seg != IGNORE_INDEX
+        if labelled.any() and int(seg[labelled].max()) >= k:
+            raise ValueError(f"labels hold class {int(seg[labelled].max())} but the model has {k} classes")
+        self.confusion.update(prediction, seg)
+        self.images += seg.shape[0]
+        ood = batch.get("ood_target")
+        for name in self.scorers:
+            score = SCORERS[name](outputs).cpu()
+            self.coverage[name].update(score[labelled], prediction[labelled], seg[labelled])
+            if ood is not None:
+                valid = ood.cpu() != IGNORE_INDEX
+                self.ood_hist[name].update(score[valid], ood.cpu()[valid] == OOD)
+
+    def segmentation(self) -> dict:
+        """mIoU, per-class IoU, and per scorer the coverage curve, mIoU at 90/80/60/40% and AURC."""
+        result = {"seg": {"miou": self.confusion.miou(), "pixel_accuracy": self.confusion.pixel_accuracy(),
+                          "per_class_iou": dict(zip(self.class_names, self.confusion.iou().tolist()))},
+                  "coverage": {}}
+        for name, hist in self.coverage.items():
+            curve = hist.curve(COVERAGES)
+            result["coverage"][name] = {"curve": curve, "aurc": coverage_aurc(hist),
+                                        "miou_at": {str(c): miou_at(curve, c) for c in MIOU_COVERAGES}}
+        return result
+
+    def ood(self) -> dict:
+        """Per scorer: best IoU and its threshold, AUROC, AP, FPR95 (void pixels excluded)."""
+        return {name: hist.metrics() for name, hist in self.ood_hist.items()}
+
+
 @torch.no_grad()
-def collect(model: torch.nn.Module, dataset: Dataset, batch_size: int = 4, device: str = "cpu",
-            scorers: tuple[str, ...] = tuple(SCORERS)) -> dict[str, torch.Tensor]:
-    """Pooled per-pixel arrays over the dataset: ``prediction``, ``seg``, ``ood_target`` (if
-    the items have it) and ``score/NAME`` for each scorer, each 1-D (flattened)."""
+def evaluate(model: torch.nn.Module, dataset: Dataset, class_names: tuple[str, ...], batch_size: int = 4,
+             device: str = "cpu", scorers: tuple[str, ...] = tuple(SCORERS)) -> Evaluator:
+    """Runs ``model`` (eval mode) over ``dataset`` (items with uint8 ``image``, ``seg`` and
+    optionally ``ood_target``) and returns the filled :class:`Evaluator`."""
     model = model.to(device).eval()
     normalize = Normalize().to(device)
-    pooled: dict[str, list[torch.Tensor]] = {}
+    evaluator = Evaluator(class_names, scorers)
     for batch in DataLoader(dataset, batch_size=batch_size, shuffle=False):
-        outputs = model(normalize(batch["image"].to(device)))
-        arrays = {"prediction": outputs["seg_logits"].argmax(1).to(torch.uint8), "seg": batch["seg"]}
-        if "ood_target" in batch:
-            arrays["ood_target"] = batch["ood_target"]
-        for name in scorers:
-            arrays[f"score/{name}"] = SCORERS[name](outputs)
-        for key, value in arrays.items():
-            pooled.setdefault(key, []).append(value.reshape(-1).cpu())
-    return {k: torch.cat(v) for k, v in pooled.items()}
-
-
-def segmentation_metrics(pooled: dict[str, torch.Tensor], class_names: tuple[str, ...]) -> dict:
-    """mIoU, per-class IoU, and per scorer the coverage curve, mIoU at 90/80/60/40% and AURC."""
-    k = len(class_names)
-    cm = ConfusionMatrix(k)
-    cm.update(pooled["prediction"], pooled["seg"])
-    valid = pooled["seg"] != IGNORE_INDEX
-    result = {"seg": {"miou": cm.miou(), "pixel_accuracy": cm.pixel_accuracy(),
-                      "per_class_iou": dict(zip(class_names, cm.iou().tolist()))}, "coverage": {}}
-    for key in [k_ for k_ in pooled if k_.startswith("score/")]:
-        cov = coverage_curve(pooled[key][valid].float(), pooled["prediction"][valid], pooled["seg"][valid], k)
-        result["coverage"][key.split("/", 1)[1]] = {
-            "curve": cov["curve"], "aurc": cov["aurc"],
-            "miou_at": {str(c): miou_at(cov["curve"], c) for c in MIOU_COVERAGES}}
-    return result
-
-
-def ood_detection_metrics(pooled: dict[str, torch.Tensor]) -> dict:
-    """Per scorer: best IoU and its threshold, AUROC, AP, FPR95 (void pixels excluded)."""
-    valid = pooled["ood_target"] != IGNORE_INDEX
-    labels = pooled["ood_target"][valid] == OOD
-    return {key.split("/", 1)[1]: ood_metrics(pooled[key][valid].float(), labels)
-            for key in pooled if key.startswith("score/")}
+        evaluator.update(model(normalize(batch["image"].to(device))), batch)
+    return evaluator

@@ -15,7 +15,7 @@ import torch
 from selseg.conventions import IGNORE_INDEX, OOD
 from selseg.data.datamodule import build_labelled, eval_transform
 from selseg.data.image_folder import UnlabelledImageFolder
-from selseg.evaluation.evaluate import collect, ood_detection_metrics, segmentation_metrics
+from selseg.evaluation.evaluate import evaluate
 from selseg.evaluation.pasted_ood import PastedOoDDataset
 from selseg.evaluation.plots import plot_coverage, plot_examples, plot_loss_curves
 from selseg.evaluation.scores import SCORERS
@@ -61,8 +61,8 @@ def write_report(cfg, model: torch.nn.Module, run_dir: Path, table, wall_time_s:
                                     cfg.data.ood.holdout_fraction)
     pasted = PastedOoDDataset(test, holdout, seed=cfg.evaluation.pasted_ood_seed)
     bs = cfg.evaluation.batch_size
-    seg_result = segmentation_metrics(collect(model, test, bs), table.class_names)
-    ood_result = ood_detection_metrics(collect(model, pasted, bs))
+    seg_result = evaluate(model, test, table.class_names, bs).segmentation()
+    ood_result = evaluate(model, pasted, table.class_names, bs).ood()
     status = json.loads((run_dir / "status.json").read_text()) if (run_dir / "status.json").is_file() else {}
     metrics = {
         "seg": seg_result["seg"], "coverage": seg_result["coverage"], "ood": ood_result,

@@ -1,8 +1,19 @@
-"""Per-pixel OoD scores (higher = more OoD), all from the model's output dict."""
+"""Per-pixel OoD scores (higher = more OoD), all from the model's output dict.
+
+Every scorer returns values in [0, 1], monotone in the quantity it is named after, so that
+one binning serves every scorer in the streaming metrics (``streaming.py``); the metrics
+depend on the ranking only, which the monotone maps keep.
+"""
 
 from __future__ import annotations
 
+import math
+
 import torch
+
+# logits are divided by this before the sigmoid squash of the unbounded scores: a logit
+# scale of about 4 puts typical logit ranges (-20..20) in the well-resolved part of [0, 1]
+UNBOUNDED_SCALE = 4.0
 
 
 def ood_decoder_score(outputs: dict[str, torch.Tensor]) -> torch.Tensor:
@@ -15,4 +26,22 @@ def max_softmax_score(outputs: dict[str, torch.Tensor]) -> torch.Tensor:
     return 1.0 - torch.softmax(outputs["seg_logits"].float(), dim=1).amax(dim=1)
 
 
-SCORERS = {"ood_decoder": ood_decoder_score, "max_softmax": max_softmax_score}
+def entropy_score(outputs: dict[str, torch.Tensor]) -> torch.Tensor:
+    """Softmax entropy divided by log K (so in [0, 1]), [B, H, W]."""
+    log_p = torch.log_softmax(outputs["seg_logits"].float(), dim=1)
+    k = outputs["seg_logits"].shape[1]
+    return (-(log_p.exp() * log_p).sum(dim=1) / math.log(k)).clamp(0, 1) if k > 1 else log_p[:, 0] * 0
+
+
+def max_logit_score(outputs: dict[str, torch.Tensor]) -> torch.Tensor:
+    """sigmoid(-max logit / 4) (Hendrycks et al.'s MaxLogit, squashed), [B, H, W]."""
+    return torch.sigmoid(-outputs["seg_logits"].float().amax(dim=1) / UNBOUNDED_SCALE)
+
+
+def energy_score(outputs: dict[str, torch.Tensor]) -> torch.Tensor:
+    """sigmoid(-logsumexp(logits) / 4): the free energy of Liu et al. (T = 1), squashed."""
+    return torch.sigmoid(-torch.logsumexp(outputs["seg_logits"].float(), dim=1) / UNBOUNDED_SCALE)
+
+
+SCORERS = {"ood_decoder": ood_decoder_score, "max_softmax": max_softmax_score, "entropy": entropy_score,
+           "max_logit": max_logit_score, "energy": energy_score}

@@ -1,0 +1,108 @@
+"""Metrics over thousands of full-resolution images in memory independent of their number.
+
+Scores in [0, 1] (every scorer of ``scores.py``) are counted into fixed bins: OoD metrics use
+``OoDHistogram`` (2^20 bins, width about 1e-6: scores closer than that are ties), the
+coverage curve uses ``CoverageHistogram`` (a K x K confusion matrix per bin, 2^12 bins: the
+accepted set grows one bin at a time, so a coverage level is met to within one bin's share of
+the pixels, reported as ``achieved_coverage``). Both are exact on the counts they keep and can
+be summed across processes.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+
+from selseg.evaluation.confusion import ConfusionMatrix
+from selseg.evaluation.ood_metrics import OoDCurve, auroc, average_precision, best_iou, fpr_at_tpr, iou_at
+
+
+def _bin(scores: torch.Tensor, bins: int) -> torch.Tensor:
+    return (scores.reshape(-1).double().clamp(0, 1) * bins).long().clamp(max=bins - 1)
+
+
+class OoDHistogram:
+    """Counts of in-distribution and OoD pixels per score bin."""
+
+    def __init__(self, bins: int = 2**20) -> None:
+        self.bins = bins
+        self.counts = torch.zeros(2, bins, dtype=torch.int64)  # row 0: in-dist, row 1: OoD
+
+    def update(self, scores: torch.Tensor, is_ood: torch.Tensor) -> None:
+        idx = _bin(scores, self.bins) + self.bins * is_ood.reshape(-1).long().cpu()
+        self.counts += torch.bincount(idx.cpu(), minlength=2 * self.bins).view(2, self.bins)
+
+    def curve(self) -> OoDCurve:
+        """The ROC/PR counts at every non-empty bin's lower edge, thresholds descending."""
+        present = (self.counts.sum(0) > 0).flip(0)
+        neg, pos = self.counts[0].flip(0).double(), self.counts[1].flip(0).double()
+        tp, fp = torch.cumsum(pos, 0)[present], torch.cumsum(neg, 0)[present]
+        edges = (torch.arange(self.bins - 1, -1, -1, dtype=torch.float64) / self.bins)[present]
+        return OoDCurve(edges, tp, fp, int(self.counts[1].sum()), int(self.counts[0].sum()))
+
+    def metrics(self) -> dict[str, float]:
+        curve = self.curve()
+        iou, threshold = best_iou(curve)
+        return {"best_iou": iou, "best_threshold": threshold, "auroc": auroc(curve),
+                "ap": average_precision(curve), "fpr95": fpr_at_tpr(curve, 0.95)}
+
+    def iou_at(self, threshold: float) -> float:
+        return iou_at(self.curve(), threshold)
+
+
+class CoverageHistogram:
+    """A confusion matrix of (true, predicted) class per score bin, for the coverage curve."""
+
+    def __init__(self, num_classes: int, bins: int = 2**12) -> None:
+        self.k, self.bins = num_classes, bins
+        self.counts = torch.zeros(bins, num_classes * num_classes, dtype=torch.int64)
+
+    def update(self, scores: torch.Tensor, prediction: torch.Tensor, target: torch.Tensor) -> None:
+        """1-D over labelled pixels (ignore pixels already removed)."""
+        cell = target.reshape(-1).long().cpu() * self.k + prediction.reshape(-1).long().cpu()
+        idx = _bin(scores, self.bins).cpu() * self.k * self.k + cell
+        self.counts += torch.bincount(idx, minlength=self.bins * self.k * self.k).view(self.bins, -1)
+
+    def curve(self, coverages: tuple[float, ...]) -> list[dict]:
+        """For each coverage c: accept the lowest-score bins until at least c of the pixels."""
+        cumulative = torch.cumsum(self.counts, 0)
+        per_bin_total = cumulative.sum(1)
+        total = int(per_bin_total[-1])
+        out = []
+        for c in coverages:
+            need = max(1, math.ceil(c * total - 1e-9))
+            b = int(torch.searchsorted(per_bin_total, torch.tensor(need, dtype=per_bin_total.dtype)))
+            b = min(b, self.bins - 1)
+            cm = ConfusionMatrix.from_matrix(cumulative[b].view(self.k, self.k))
+            out.append({"coverage": c, "achieved_coverage": int(per_bin_total[b]) / total if total else float("nan"),
+                        "miou": cm.miou(), "risk": 1.0 - cm.pixel_accuracy()})
+        return out
+
+
+def _harmonic_difference(lo: torch.Tensor, hi: torch.Tensor) -> torch.Tensor:
+    """H(hi) - H(lo) for integer tensors, H(m) = sum_{j <= m} 1/j, via digamma."""
+    return torch.special.digamma(hi.double() + 1) - torch.special.digamma(lo.double() + 1)
+
+
+def aurc_from_bins(counts: torch.Tensor, errors: torch.Tensor) -> float:
+    """Area under the risk-coverage curve, ``mean_{n=1..N} errors(first n) / n``, from per-bin
+    pixel and error counts in acceptance order, with the errors of a bin spread evenly over
+    its pixels (exact when each bin holds one score, as for the exact curve with ties broken
+    evenly)."""
+    n_b, e_b = counts.double(), errors.double()
+    before = torch.cumsum(n_b, 0) - n_b  # N: pixels accepted before the bin
+    err_before = torch.cumsum(e_b, 0) - e_b  # E
+    h = _harmonic_difference(before, before + n_b)
+    # sum_{j=1..n} (E + e j / n) / (N + j) = E h + (e / n) (n - N h)
+    per_bin = err_before * h + torch.where(n_b > 0, e_b / n_b.clamp(min=1) * (n_b - before * h), 0.0)
+    total = float(n_b.sum())
+    return float(per_bin.sum()) / total if total else float("nan")
+
+
+def coverage_aurc(hist: CoverageHistogram) -> float:
+    """AURC of a CoverageHistogram (risk = 1 - pixel accuracy of the accepted pixels)."""
+    cells = hist.counts.view(hist.bins, hist.k, hist.k)
+    counts = cells.sum(dim=(1, 2))
+    correct = cells.diagonal(dim1=1, dim2=2).sum(1)
+    return aurc_from_bins(counts, counts - correct)

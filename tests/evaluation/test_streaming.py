@@ -1,0 +1,113 @@
+import math
+
+import numpy as np
+import pytest
+import torch
+from sklearn.metrics import average_precision_score, confusion_matrix, roc_auc_score, roc_curve
+
+from selseg.evaluation.evaluate import Evaluator
+from selseg.evaluation.ood_metrics import ood_metrics
+from selseg.evaluation.scores import SCORERS
+from selseg.evaluation.selective import coverage_curve
+from selseg.evaluation.streaming import CoverageHistogram, OoDHistogram, coverage_aurc
+
+
+def random_scores(n, seed):
+    rng = np.random.default_rng(seed)
+    y = rng.random(n) < 0.15
+    s = 1 / (1 + np.exp(-(rng.normal(size=n) + 1.5 * y)))
+    return s, y
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_ood_histogram_matches_sklearn_within_tolerance(seed):
+    s, y = random_scores(20000, seed)
+    hist = OoDHistogram()
+    for chunk in np.array_split(np.arange(s.size), 7):  # streamed in pieces
+        hist.update(torch.from_numpy(s[chunk]), torch.from_numpy(y[chunk]))
+    m = hist.metrics()
+    assert m["auroc"] == pytest.approx(roc_auc_score(y, s), abs=1e-4)
+    assert m["ap"] == pytest.approx(average_precision_score(y, s), abs=1e-4)
+    fpr, tpr, _ = roc_curve(y, s, drop_intermediate=False)
+    assert m["fpr95"] == pytest.approx(fpr[np.argmax(tpr >= 0.95)], abs=1e-3)
+    best = max(((s >= t) & y).sum() / ((s >= t) | y).sum() for t in np.quantile(s, np.linspace(0, 1, 2001)))
+    assert m["best_iou"] == pytest.approx(best, abs=2e-3)
+
+
+def test_ood_histogram_is_exact_on_bin_aligned_scores():
+    rng = np.random.default_rng(1)
+    bins = 1024
+    s = (rng.integers(0, bins, 5000) + 0.5) / bins  # many ties, each value in its own bin
+    y = rng.random(5000) < 0.3 + 0.4 * (s > 0.5)
+    hist = OoDHistogram(bins)
+    hist.update(torch.from_numpy(s), torch.from_numpy(y))
+    exact = ood_metrics(torch.from_numpy(s), torch.from_numpy(y))
+    got = hist.metrics()
+    for key in ("auroc", "ap", "fpr95", "best_iou"):
+        assert got[key] == pytest.approx(exact[key], abs=1e-12)
+
+
+def test_coverage_histogram_equals_the_exact_prefix():
+    rng = np.random.default_rng(2)
+    n, k = 30000, 4
+    t = rng.integers(0, k, n)
+    wrong = rng.random(n) < 0.25
+    p = np.where(wrong, (t + 1) % k, t)
+    s = np.clip(rng.random(n) * 0.7 + 0.3 * wrong, 0, 1)
+    hist = CoverageHistogram(k)
+    hist.update(torch.from_numpy(s), torch.from_numpy(p), torch.from_numpy(t))
+    order = np.argsort(s, kind="stable")
+    for point in hist.curve((1.0, 0.8, 0.6, 0.4, 0.05)):
+        assert point["achieved_coverage"] >= point["coverage"] - 1e-12
+        assert point["achieved_coverage"] - point["coverage"] < 3 / hist.bins + 1e-3  # about one bin's share
+        m = round(point["achieved_coverage"] * n)
+        ref = confusion_matrix(t[order[:m]], p[order[:m]], labels=range(k))
+        iou = np.diag(ref) / (ref.sum(0) + ref.sum(1) - np.diag(ref))
+        assert point["miou"] == pytest.approx(iou.mean(), abs=1e-12)
+    exact = coverage_curve(torch.from_numpy(s), torch.from_numpy(p), torch.from_numpy(t), k)
+    assert coverage_aurc(hist) == pytest.approx(exact["aurc"], abs=2e-3)
+
+
+def test_aurc_is_exact_with_one_pixel_per_bin():
+    rng = np.random.default_rng(3)
+    bins = 4096
+    s = (rng.permutation(bins)[:3000] + 0.5) / bins
+    t = rng.integers(0, 3, 3000)
+    p = np.where(rng.random(3000) < 0.3, (t + 1) % 3, t)
+    hist = CoverageHistogram(3, bins)
+    hist.update(torch.from_numpy(s), torch.from_numpy(p), torch.from_numpy(t))
+    exact = coverage_curve(torch.from_numpy(s), torch.from_numpy(p), torch.from_numpy(t), 3)
+    assert coverage_aurc(hist) == pytest.approx(exact["aurc"], abs=1e-12)
+
+
+def test_scorers_are_in_unit_range_and_monotone():
+    logits = torch.randn(2, 5, 6, 7) * 5
+    out = {"seg_logits": logits, "ood_logits": torch.randn(2, 1, 6, 7)}
+    for name, fn in SCORERS.items():
+        v = fn(out)
+        assert v.shape == (2, 6, 7) and float(v.min()) >= 0 and float(v.max()) <= 1, name
+    flat = {"seg_logits": torch.zeros(1, 5, 1, 1), "ood_logits": torch.zeros(1, 1, 1, 1)}
+    assert SCORERS["entropy"](flat).item() == pytest.approx(1.0)
+    assert SCORERS["max_softmax"](flat).item() == pytest.approx(0.8)
+    lo = {"seg_logits": torch.tensor([1.0, 0.0]).view(1, 2, 1, 1)}
+    hi = {"seg_logits": torch.tensor([5.0, 0.0]).view(1, 2, 1, 1)}
+    for name in ("max_logit", "energy", "max_softmax", "entropy"):
+        assert SCORERS[name](hi).item() < SCORERS[name](lo).item(), name  # more confident = less OoD
+    assert math.isclose(SCORERS["max_logit"](lo).item(), 1 / (1 + math.exp(0.25)), rel_tol=1e-6)
+
+
+def test_evaluator_refuses_labels_outside_the_class_table():
+    ev = Evaluator(("a", "b"))
+    out = {"seg_logits": torch.randn(1, 2, 4, 4), "ood_logits": torch.randn(1, 1, 4, 4)}
+    with pytest.raises(ValueError, match="class 3 but the model has 2"):
+        ev.update(out, {"seg": torch.full((1, 4, 4), 3, dtype=torch.uint8)})
+
+
+def test_evaluator_memory_does_not_grow_with_images():
+    ev = Evaluator(("a", "b", "c"), ("ood_decoder",))
+    sizes = (ev.ood_hist["ood_decoder"].counts.numel(), ev.coverage["ood_decoder"].counts.numel())
+    for _ in range(5):
+        out = {"seg_logits": torch.randn(2, 3, 16, 16), "ood_logits": torch.randn(2, 1, 16, 16)}
+        ev.update(out, {"seg": torch.randint(0, 3, (2, 16, 16)), "ood_target": torch.randint(0, 2, (2, 16, 16))})
+    assert (ev.ood_hist["ood_decoder"].counts.numel(), ev.coverage["ood_decoder"].counts.numel()) == sizes
+    assert int(ev.ood_hist["ood_decoder"].counts.sum()) == 5 * 2 * 256
