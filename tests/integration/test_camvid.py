@@ -42,3 +42,18 @@ def test_both_stages_run_on_real_data(tmp_path):
     result = train(load_config(CONFIG, real_overrides(tmp_path)))
     assert result.run.is_finished()
     assert result.run.stage_checkpoint("stage2").is_file()
+
+
+@pytest.mark.skipif(not (DATA / "coco-tiny").is_dir(), reason="coco-tiny is absent")
+def test_coco_tiny_objects_into_camvid_test(tmp_path):
+    import json
+
+    from selseg.cli.main import main
+
+    assert main(["make-ood-testset", "--in-dist", str(DATA / "camvid"), "--coco-annotations",
+                 str(DATA / "coco-tiny" / "annotations" / "instances_val2017.json"), "--coco-images",
+                 str(DATA / "coco-tiny" / "val2017"), "--out", str(tmp_path / "set"), "--limit", "5"]) == 0
+    manifest = json.loads((tmp_path / "set" / "manifest.json").read_text())
+    assert len(manifest["frames"]) == 5
+    pasted = [p["object"] for frame in manifest["frames"].values() for p in frame]
+    assert pasted and not any(f"({c})" in o for o in pasted for c in ("person", "car", "bus", "bicycle"))

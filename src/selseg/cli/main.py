@@ -72,6 +72,78 @@ def _cmd_export(args) -> int:
     return 0
 
 
+def _add_evaluate(sub) -> None:
+    p = sub.add_parser("evaluate", help="evaluate a checkpoint on a labelled OoD test folder (images + label PNGs)")
+    p.add_argument("--checkpoint", required=True)
+    p.add_argument("--images", required=True, help="folder of images")
+    p.add_argument("--labels", required=True, help="folder of label PNGs with the images' stems")
+    p.add_argument("--ood-id", type=int, default=254, help="label value of OoD pixels (default 254)")
+    p.add_argument("--ignore-id", type=int, default=255, help="label value of void pixels (default 255)")
+    p.add_argument("--ood-only", action="store_true", help="labels are 0 in-distribution / ood-id / ignore-id, no classes")
+    p.add_argument("--resize", type=int, nargs=2, metavar=("H", "W"), help="evaluate at this size (labels nearest)")
+    p.add_argument("--score", default="ood_decoder", help="the headline scorer (every scorer is in metrics.json)")
+    p.add_argument("--class-table", help="refuse a checkpoint trained on another class table")
+    p.add_argument("--batch-size", type=int, default=4)
+    p.add_argument("--out", required=True, help="folder for metrics.json")
+    p.set_defaults(func=_cmd_evaluate)
+
+
+def _cmd_evaluate(args) -> int:
+    from selseg.cli.evaluate import run_evaluate
+
+    m = run_evaluate(args.checkpoint, args.images, args.labels, args.out, args.ood_id, args.ignore_id, args.ood_only,
+                     tuple(args.resize) if args.resize else None, args.score, args.class_table, args.batch_size)
+    print(f"selseg: {args.score}: OoD best IoU {m['ood']['best_iou']:.3f}, AUROC {m['ood']['auroc']:.3f}, "
+          f"AP {m['ood']['ap']:.3f}, FPR95 {m['ood']['fpr95']:.3f}; seg mIoU {m['seg']['miou']:.3f}; "
+          f"wrote {Path(args.out) / 'metrics.json'}")
+    return 0
+
+
+def _add_make_testset(sub) -> None:
+    p = sub.add_parser("make-ood-testset", help="paste OoD objects (COCO masks or RGBA cut-outs) into test frames")
+    p.add_argument("--in-dist", required=True, help="in-distribution dataset root (SegNet/CamVid layout)")
+    p.add_argument("--class-table", default="camvid")
+    p.add_argument("--split", default="test")
+    p.add_argument("--coco-annotations", help="COCO instances_*.json (with --coco-images)")
+    p.add_argument("--coco-images", help="the folder of the COCO images")
+    p.add_argument("--exclude", nargs="*", help="COCO categories never pasted (default: the driving classes)")
+    p.add_argument("--cutouts", help="a folder of RGBA cut-outs (alpha = object), instead of COCO")
+    p.add_argument("--out", required=True)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--objects", type=int, nargs=2, default=[1, 2], metavar=("MIN", "MAX"), help="objects per frame")
+    p.add_argument("--height", type=float, nargs=2, default=[0.15, 0.4], metavar=("MIN", "MAX"),
+                   help="object height as a fraction of the frame height")
+    p.add_argument("--ood-id", type=int, default=254)
+    p.add_argument("--ignore-id", type=int, default=255)
+    p.add_argument("--limit", type=int, help="only the first N frames")
+    p.set_defaults(func=_cmd_make_testset)
+
+
+def _cmd_make_testset(args) -> int:
+    from selseg.data.class_table import get_class_table
+    from selseg.data.object_sources import CocoObjects, RgbaCutouts
+    from selseg.data.segnet_layout import SegNetLayoutDataset
+    from selseg.evaluation.ood_testset import make_ood_testset
+
+    if bool(args.cutouts) == bool(args.coco_annotations):
+        raise ConfigError("give either --cutouts DIR or --coco-annotations JSON --coco-images DIR")
+    if args.coco_annotations and not args.coco_images:
+        raise ConfigError("--coco-annotations needs --coco-images")
+    table = get_class_table(args.class_table)
+    if max(table.num_classes - 1, 0) >= min(args.ood_id, args.ignore_id):
+        raise ConfigError(f"--ood-id/--ignore-id must be above the class ids 0-{table.num_classes - 1}")
+    frames = SegNetLayoutDataset(args.in_dist, args.split, table)
+    frames.scan()
+    objects = (RgbaCutouts(args.cutouts) if args.cutouts else
+               CocoObjects(args.coco_annotations, args.coco_images,
+                           tuple(args.exclude) if args.exclude is not None else None))
+    out = make_ood_testset(frames, objects, args.out, args.seed, tuple(args.objects), tuple(args.height),
+                           args.ood_id, args.ignore_id, args.limit)
+    print(f"selseg: wrote {out}/images, {out}/labels (OoD id {args.ood_id}, ignore id {args.ignore_id}) "
+          f"and {out}/manifest.json")
+    return 0
+
+
 def _cmd_train(args) -> int:
     from selseg.cli.jobs import train_and_report
 
@@ -101,6 +173,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_demo(sub)
     _add_preview(sub)
     _add_export(sub)
+    _add_evaluate(sub)
+    _add_make_testset(sub)
     return parser
 
 

@@ -1,0 +1,69 @@
+"""``selseg evaluate``: a checkpoint on a labelled OoD test folder -> metrics.json."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+from selseg.cli.export import model_from_checkpoint
+from selseg.config import ConfigError
+from selseg.data.labelled_ood_folder import LabelledOoDFolder
+from selseg.evaluation.evaluate import evaluate
+from selseg.evaluation.report import git_commit
+from selseg.evaluation.scores import SCORERS
+
+
+def listing_checksum(paths: list[Path]) -> str:
+    """sha256 of the sorted file names and sizes (cheap on thousands of images; it changes
+    when a file is added, removed, renamed or resized, not when bytes change in place)."""
+    h = hashlib.sha256()
+    for p in sorted(paths):
+        h.update(f"{p.name}\t{p.stat().st_size}\n".encode())
+    return h.hexdigest()
+
+
+def finite(value):
+    """NaN -> None, recursively, so metrics.json is valid JSON."""
+    if isinstance(value, float) and math.isnan(value):
+        return None
+    if isinstance(value, dict):
+        return {k: finite(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [finite(v) for v in value]
+    return value
+
+
+def run_evaluate(checkpoint: str, images: str, labels: str, out: str, ood_id: int = 254, ignore_id: int = 255,
+                 ood_only: bool = False, resize: tuple[int, int] | None = None, score: str = "ood_decoder",
+                 class_table: str | None = None, batch_size: int = 4) -> dict:
+    start = time.time()
+    if score not in SCORERS:
+        raise ConfigError(f"--score {score!r} is not a scorer; known: {sorted(SCORERS)}")
+    model, meta = model_from_checkpoint(checkpoint)
+    table = meta["class_table"]
+    if class_table is not None and table["name"] != class_table:
+        raise ConfigError(f"{checkpoint}: trained on class table {table['name']!r}, not {class_table!r}")
+    names = tuple(table["class_names"])
+    data = LabelledOoDFolder(images, labels, len(names), ood_id, ignore_id, ood_only, resize)
+    ev = evaluate(model, data, names, batch_size)
+    seg = ev.segmentation()
+    per_scorer = {name: {"ood": ev.ood()[name], "coverage": seg["coverage"][name]} for name in SCORERS}
+    metrics = {
+        "score": score, "ood": per_scorer[score]["ood"], "seg": seg["seg"], "coverage": per_scorer[score]["coverage"],
+        "scorers": per_scorer,
+        "manifest": {"checkpoint": str(checkpoint), "class_table": table["name"], "config": meta["config"],
+                     "git_commit": git_commit(), "images": str(images), "labels": str(labels),
+                     "image_count": len(data), "listing_sha256": listing_checksum([p.image for p in data.pairs]
+                                                                                   + [p.label for p in data.pairs]),
+                     "ood_id": ood_id, "ignore_id": ignore_id, "ood_only": ood_only,
+                     "resize": list(resize) if resize else None, "seed": meta["config"].get("seed"),
+                     "command": " ".join(sys.argv), "wall_time_s": round(time.time() - start, 1)},
+    }
+    out_dir = Path(out)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "metrics.json").write_text(json.dumps(finite(metrics), indent=2))
+    return metrics

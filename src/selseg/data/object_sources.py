@@ -1,0 +1,109 @@
+"""Object cut-outs to paste into test frames: COCO instance masks or a folder of RGBA images."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from PIL import Image
+
+from selseg.data.errors import DatasetError
+from selseg.data.image_io import list_images, open_image, read_rgb
+
+# COCO categories that are (parts of) the driving datasets' classes: never pasted as OoD
+DRIVING_CATEGORIES = ("person", "bicycle", "car", "motorcycle", "bus", "train", "truck", "traffic light",
+                      "stop sign")
+
+
+def _crop_to_mask(rgb: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    ys, xs = np.nonzero(mask)
+    return rgb[ys.min():ys.max() + 1, xs.min():xs.max() + 1], mask[ys.min():ys.max() + 1, xs.min():xs.max() + 1]
+
+
+class RgbaCutouts:
+    """Every png/webp under ``root``; the object is where alpha > 127."""
+
+    def __init__(self, root: str | Path) -> None:
+        self.files = list_images(Path(root), recursive=True, extensions=(".png", ".webp"))
+        if not self.files:
+            raise DatasetError(f"{root}: no png/webp cut-outs found")
+
+    def __len__(self) -> int:
+        return len(self.files)
+
+    def describe(self, index: int) -> str:
+        return str(self.files[index])
+
+    def __getitem__(self, index: int) -> tuple[np.ndarray, np.ndarray]:
+        path = self.files[index]
+        with open_image(path) as img:
+            if img.mode not in ("RGBA", "LA", "PA") and "transparency" not in img.info:
+                raise DatasetError(f"{path}: a cut-out needs an alpha channel, got mode {img.mode!r}")
+            rgba = np.array(img.convert("RGBA"))
+        mask = rgba[..., 3] > 127
+        if not mask.any():
+            raise DatasetError(f"{path}: the alpha channel is empty")
+        return _crop_to_mask(rgba[..., :3], mask)
+
+
+class CocoObjects:
+    """COCO instances (pycocotools), crowd annotations and ``exclude`` categories left out.
+
+    Args:
+        annotations: ``instances_*.json``.
+        images: the folder of its images.
+        exclude: category names never used; None = the driving classes (those of them the
+            file has). An explicit name the file does not have is an error (a typo would
+            otherwise paste what was meant to be excluded).
+        min_area: smallest instance area in pixels.
+    """
+
+    def __init__(self, annotations: str | Path, images: str | Path, exclude: tuple[str, ...] | None = None,
+                 min_area: float = 1024) -> None:
+        from pycocotools.coco import COCO
+
+        annotations, self.images = Path(annotations), Path(images)
+        if not annotations.is_file():
+            raise DatasetError(f"{annotations}: COCO annotation file not found")
+        if not self.images.is_dir():
+            raise DatasetError(f"{self.images}: folder not found")
+        self.coco = COCO(str(annotations))
+        names = {c["name"] for c in self.coco.loadCats(self.coco.getCatIds())}
+        unknown = sorted(set(exclude or ()) - names)
+        exclude = DRIVING_CATEGORIES if exclude is None else tuple(exclude)
+        if unknown:
+            raise DatasetError(f"{annotations}: no categories named {unknown} to exclude")
+        keep = [c["id"] for c in self.coco.loadCats(self.coco.getCatIds()) if c["name"] not in exclude]
+        self.ann_ids = sorted(a["id"] for a in self.coco.loadAnns(self.coco.getAnnIds(catIds=keep, iscrowd=False))
+                              if a["area"] >= min_area)
+        if not self.ann_ids:
+            raise DatasetError(f"{annotations}: no instance of area >= {min_area} outside {list(exclude)}")
+
+    def __len__(self) -> int:
+        return len(self.ann_ids)
+
+    def describe(self, index: int) -> str:
+        ann = self.coco.loadAnns(self.ann_ids[index])[0]
+        return f"coco annotation {ann['id']} ({self.coco.loadCats(ann['category_id'])[0]['name']})"
+
+    def category(self, index: int) -> str:
+        ann = self.coco.loadAnns(self.ann_ids[index])[0]
+        return self.coco.loadCats(ann["category_id"])[0]["name"]
+
+    def __getitem__(self, index: int) -> tuple[np.ndarray, np.ndarray]:
+        ann = self.coco.loadAnns(self.ann_ids[index])[0]
+        info = self.coco.loadImgs(ann["image_id"])[0]
+        rgb = read_rgb(self.images / info["file_name"])
+        mask = self.coco.annToMask(ann).astype(bool)
+        if mask.shape != rgb.shape[:2]:
+            raise DatasetError(f"{self.images / info['file_name']}: image is {rgb.shape[:2]}, annotation {ann['id']} "
+                               f"says {mask.shape}")
+        return _crop_to_mask(rgb, mask)
+
+
+def resize_object(rgb: np.ndarray, mask: np.ndarray, height: int) -> tuple[np.ndarray, np.ndarray]:
+    """Object and mask scaled to ``height`` pixels (aspect kept)."""
+    width = max(1, round(rgb.shape[1] * height / rgb.shape[0]))
+    rgb_r = np.asarray(Image.fromarray(rgb).resize((width, height), Image.BILINEAR))
+    mask_r = np.asarray(Image.fromarray(mask.astype(np.uint8) * 255).resize((width, height), Image.BILINEAR)) > 127
+    return rgb_r, mask_r

@@ -1,0 +1,117 @@
+import json
+
+import numpy as np
+import pytest
+import torch
+from PIL import Image
+
+from selseg.cli.main import main
+from selseg.data.errors import DatasetError
+from selseg.data.labelled_ood_folder import LabelledOoDFolder
+from selseg.data.object_sources import CocoObjects, RgbaCutouts
+from tests.fakedata import write_segnet_tree
+
+
+def write_fake_coco(root):
+    """A COCO-format tree: two images, a 'kite' polygon and a 'person' polygon (excluded)."""
+    (root / "images").mkdir(parents=True)
+    for i in (1, 2):
+        Image.fromarray(np.full((60, 80, 3), 40 * i, np.uint8)).save(root / "images" / f"{i:012d}.jpg")
+    square = [[10, 10, 50, 10, 50, 40, 10, 40]]
+    ann = [{"id": 1, "image_id": 1, "category_id": 38, "segmentation": square, "area": 1200.0, "bbox": [10, 10, 40, 30],
+            "iscrowd": 0},
+           {"id": 2, "image_id": 2, "category_id": 1, "segmentation": square, "area": 1200.0, "bbox": [10, 10, 40, 30],
+            "iscrowd": 0}]
+    data = {"images": [{"id": i, "file_name": f"{i:012d}.jpg", "height": 60, "width": 80} for i in (1, 2)],
+            "annotations": ann, "categories": [{"id": 1, "name": "person"}, {"id": 38, "name": "kite"}]}
+    (root / "instances_val2017.json").write_text(json.dumps(data))
+    return root / "instances_val2017.json", root / "images"
+
+
+def test_coco_objects_exclude_driving_classes(tmp_path):
+    ann, images = write_fake_coco(tmp_path / "coco")
+    objects = CocoObjects(ann, images, min_area=100)
+    assert len(objects) == 1 and objects.category(0) == "kite"
+    rgb, mask = objects[0]
+    assert mask.shape == rgb.shape[:2] and mask.all() and rgb.shape[:2] == (30, 40)  # pycocotools rasterisation
+    with pytest.raises(DatasetError, match="no categories named"):
+        CocoObjects(ann, images, exclude=("zebra crossing",))
+
+
+def test_make_ood_testset_labels_follow_the_paste_and_are_reproducible(tmp_path):
+    ann, images = write_fake_coco(tmp_path / "coco")
+    frames = write_segnet_tree(tmp_path / "id", {"test": 3})
+    args = ["make-ood-testset", "--in-dist", str(frames), "--class-table", "synthetic_streets", "--coco-annotations",
+            str(ann), "--coco-images", str(images), "--objects", "1", "1", "--seed", "4"]
+    assert main(args + ["--out", str(tmp_path / "a")]) == 0
+    assert main(args + ["--out", str(tmp_path / "b")]) == 0
+    manifest = json.loads((tmp_path / "a" / "manifest.json").read_text())
+    for name, placed in manifest["frames"].items():
+        label = np.asarray(Image.open(tmp_path / "a" / "labels" / f"{name}.png"))
+        image = np.asarray(Image.open(tmp_path / "a" / "images" / f"{name}.png"))
+        orig = np.asarray(Image.open(frames / "test" / f"{name}.png"))
+        raw = np.asarray(Image.open(frames / "testannot" / f"{name}.png"))
+        p = placed[0]
+        box = (slice(p["top"], p["top"] + p["height"]), slice(p["left"], p["left"] + p["width"]))
+        ood = label == 254
+        assert ood[box].all() and ood.sum() == p["pixels"] == ood[box].size  # a square mask: the whole box
+        outside = ~ood
+        assert np.array_equal(label[outside], np.where(raw == 5, 255, raw)[outside])
+        assert np.array_equal(image[outside], orig[outside]) and np.all(image[ood] == 40)  # the kite's grey
+        assert "kite" in p["object"]
+        assert np.array_equal(label, np.asarray(Image.open(tmp_path / "b" / "labels" / f"{name}.png")))
+
+
+def test_rgba_cutouts(tmp_path):
+    rgba = np.zeros((20, 30, 4), np.uint8)
+    rgba[5:15, 10:20] = [200, 10, 10, 255]
+    Image.fromarray(rgba).save(tmp_path / "obj.png")
+    rgb, mask = RgbaCutouts(tmp_path)[0]
+    assert mask.shape == (10, 10) and mask.all() and (rgb == [200, 10, 10]).all()
+    Image.fromarray(rgba[..., :3]).save(tmp_path / "flat.png")
+    with pytest.raises(DatasetError, match="flat.png: a cut-out needs an alpha channel"):
+        RgbaCutouts(tmp_path)[[f.name for f in RgbaCutouts(tmp_path).files].index("flat.png")]
+
+
+def test_labelled_ood_folder(tmp_path):
+    (tmp_path / "img").mkdir()
+    (tmp_path / "lab").mkdir()
+    Image.fromarray(np.zeros((6, 8, 3), np.uint8)).save(tmp_path / "img" / "a.jpg")
+    label = np.array([[0, 1, 254, 255] * 2] * 6, np.uint8)
+    Image.fromarray(label).save(tmp_path / "lab" / "a.png")
+    item = LabelledOoDFolder(tmp_path / "img", tmp_path / "lab", num_classes=3)[0]
+    assert item["seg"][0].tolist() == [0, 1, 255, 255] * 2
+    assert item["ood_target"][0].tolist() == [0, 0, 1, 255] * 2
+    with pytest.raises(DatasetError, match=r"a.png: label values \[1\] are neither 0"):
+        LabelledOoDFolder(tmp_path / "img", tmp_path / "lab", num_classes=3, ood_only=True)[0]
+    with pytest.raises(DatasetError, match=r"label values \[1\] are neither class ids 0-0"):
+        LabelledOoDFolder(tmp_path / "img", tmp_path / "lab", num_classes=1)[0]
+
+
+def test_evaluate_command_writes_documented_keys(tmp_path, capsys):
+    from importlib import resources
+
+    from selseg.config import load_config
+    from selseg.training.runner import train
+    from tests.fakedata import tiny_overrides, write_ood_folder
+
+    trees = write_segnet_tree(tmp_path / "id"), write_ood_folder(tmp_path / "ood")
+    ckpt = train(load_config(resources.files("selseg") / "configs" / "demo.yaml",
+                             tiny_overrides(tmp_path, *trees, (2, 2)))).run.stage_checkpoint("stage2")
+    rgba = np.zeros((20, 20, 4), np.uint8)
+    rgba[..., 0], rgba[..., 3] = 250, 255
+    (tmp_path / "cut").mkdir()
+    Image.fromarray(rgba).save(tmp_path / "cut" / "red.png")
+    assert main(["make-ood-testset", "--in-dist", str(trees[0]), "--class-table", "synthetic_streets", "--cutouts",
+                 str(tmp_path / "cut"), "--out", str(tmp_path / "set")]) == 0
+    assert main(["evaluate", "--checkpoint", str(ckpt), "--images", str(tmp_path / "set" / "images"), "--labels",
+                 str(tmp_path / "set" / "labels"), "--out", str(tmp_path / "eval"), "--class-table", "synthetic_streets"]) == 0
+    m = json.loads((tmp_path / "eval" / "metrics.json").read_text())
+    for key in ("best_iou", "best_threshold", "auroc", "ap", "fpr95"):
+        assert 0 <= m["ood"][key] <= 1
+    assert set(m["seg"]["per_class_iou"]) == {"sky", "building", "road", "vegetation", "car"}
+    assert {"coverage", "miou"} <= set(m["coverage"]["curve"][0]) and set(m["coverage"]["miou_at"]) == {"0.9", "0.8", "0.6", "0.4"}
+    assert m["manifest"]["image_count"] == 3 and len(m["manifest"]["listing_sha256"]) == 64
+    assert main(["evaluate", "--checkpoint", str(ckpt), "--images", str(tmp_path / "set" / "images"), "--labels",
+                 str(tmp_path / "set" / "labels"), "--out", str(tmp_path / "e2"), "--class-table", "camvid"]) == 2
+    assert "trained on class table 'synthetic_streets', not 'camvid'" in capsys.readouterr().err
