@@ -112,6 +112,14 @@ def test_evaluate_command_writes_documented_keys(tmp_path, capsys):
     assert set(m["seg"]["per_class_iou"]) == {"sky", "building", "road", "vegetation", "car"}
     assert {"coverage", "miou"} <= set(m["coverage"]["curve"][0]) and set(m["coverage"]["miou_at"]) == {"0.9", "0.8", "0.6", "0.4"}
     assert m["manifest"]["image_count"] == 3 and len(m["manifest"]["listing_sha256"]) == 64
+    # operating points chosen on a "validation" set (here the same folder), then applied
+    assert main(["calibrate", "--checkpoint", str(ckpt), "--images", str(tmp_path / "set" / "images"), "--labels",
+                 str(tmp_path / "set" / "labels"), "--out", str(tmp_path / "cal.json")]) == 0
+    assert main(["evaluate", "--checkpoint", str(ckpt), "--images", str(tmp_path / "set" / "images"), "--labels",
+                 str(tmp_path / "set" / "labels"), "--out", str(tmp_path / "e1"), "--calibration", str(tmp_path / "cal.json")]) == 0
+    cal = json.loads((tmp_path / "e1" / "metrics.json").read_text())["calibrated"]
+    assert cal["ood_at_tpr"]["tpr"] >= 0.95
+    assert cal["coverage"]["0.6"]["coverage"] >= 0.6
     assert main(["evaluate", "--checkpoint", str(ckpt), "--images", str(tmp_path / "set" / "images"), "--labels",
                  str(tmp_path / "set" / "labels"), "--out", str(tmp_path / "e2"), "--class-table", "camvid"]) == 2
     assert "trained on class table 'synthetic_streets', not 'camvid'" in capsys.readouterr().err

@@ -111,3 +111,27 @@ def test_evaluator_memory_does_not_grow_with_images():
         ev.update(out, {"seg": torch.randint(0, 3, (2, 16, 16)), "ood_target": torch.randint(0, 2, (2, 16, 16))})
     assert (ev.ood_hist["ood_decoder"].counts.numel(), ev.coverage["ood_decoder"].counts.numel()) == sizes
     assert int(ev.ood_hist["ood_decoder"].counts.sum()) == 5 * 2 * 256
+
+
+def test_calibrated_thresholds_reach_their_targets():
+    from selseg.evaluation.streaming import rates_at, selective_at, threshold_for_coverage, threshold_for_tpr
+
+    s, y = random_scores(20000, 7)
+    hist = OoDHistogram(4096)
+    hist.update(torch.from_numpy(s), torch.from_numpy(y))
+    t = threshold_for_tpr(hist, 0.95)
+    r = rates_at(hist, t)
+    assert r["tpr"] >= 0.95 and rates_at(hist, t + 1 / 4096)["tpr"] < 0.95
+    brute_tp = ((s >= t) & y).sum()
+    assert r["tpr"] == pytest.approx(brute_tp / y.sum()) and r["fpr"] == pytest.approx(((s >= t) & ~y).sum() / (~y).sum())
+    assert r["iou"] == pytest.approx(brute_tp / ((s >= t) | y).sum())
+    rng = np.random.default_rng(0)
+    cov = CoverageHistogram(3)
+    tt, pp = rng.integers(0, 3, 20000), rng.integers(0, 3, 20000)
+    cov.update(torch.from_numpy(s), torch.from_numpy(pp), torch.from_numpy(tt))
+    for c in (0.9, 0.6, 0.4):
+        thr = threshold_for_coverage(cov, c)
+        got = selective_at(cov, thr)
+        assert got["coverage"] >= c and got["coverage"] == pytest.approx(cov.curve((c,))[0]["achieved_coverage"])
+        accepted = s < thr
+        assert got["coverage"] == pytest.approx(accepted.mean())

@@ -39,7 +39,7 @@ def finite(value):
 
 def run_evaluate(checkpoint: str, images: str, labels: str, out: str, ood_id: int = 254, ignore_id: int = 255,
                  ood_only: bool = False, resize: tuple[int, int] | None = None, score: str = "ood_decoder",
-                 class_table: str | None = None, batch_size: int = 4) -> dict:
+                 class_table: str | None = None, batch_size: int = 4, calibration: str | None = None) -> dict:
     start = time.time()
     if score not in SCORERS:
         raise ConfigError(f"--score {score!r} is not a scorer; known: {sorted(SCORERS)}")
@@ -52,8 +52,18 @@ def run_evaluate(checkpoint: str, images: str, labels: str, out: str, ood_id: in
     ev = evaluate(model, data, names, batch_size)
     seg = ev.segmentation()
     per_scorer = {name: {"ood": ev.ood()[name], "coverage": seg["coverage"][name]} for name in SCORERS}
+    if calibration is not None:
+        from selseg.cli.calibrate import calibrated_metrics
+
+        cal = json.loads(Path(calibration).read_text())
+        if cal.get("class_table") != table["name"]:
+            raise ConfigError(f"{calibration}: calibrated for class table {cal.get('class_table')!r}, "
+                              f"the checkpoint has {table['name']!r}")
+        for name, res in calibrated_metrics(ev, cal).items():
+            per_scorer[name]["calibrated"] = res
     metrics = {
         "score": score, "ood": per_scorer[score]["ood"], "seg": seg["seg"], "coverage": per_scorer[score]["coverage"],
+        "calibrated": per_scorer[score].get("calibrated"),
         "scorers": per_scorer,
         "manifest": {"checkpoint": str(checkpoint), "class_table": table["name"], "config": meta["config"],
                      "git_commit": git_commit(), "images": str(images), "labels": str(labels),
@@ -61,7 +71,8 @@ def run_evaluate(checkpoint: str, images: str, labels: str, out: str, ood_id: in
                                                                                    + [p.label for p in data.pairs]),
                      "ood_id": ood_id, "ignore_id": ignore_id, "ood_only": ood_only,
                      "resize": list(resize) if resize else None, "seed": meta["config"].get("seed"),
-                     "command": " ".join(sys.argv), "wall_time_s": round(time.time() - start, 1)},
+                     "calibration": calibration, "command": " ".join(sys.argv),
+                     "wall_time_s": round(time.time() - start, 1)},
     }
     out_dir = Path(out)
     out_dir.mkdir(parents=True, exist_ok=True)

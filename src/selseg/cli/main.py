@@ -84,15 +84,42 @@ def _add_evaluate(sub) -> None:
     p.add_argument("--score", default="ood_decoder", help="the headline scorer (every scorer is in metrics.json)")
     p.add_argument("--class-table", help="refuse a checkpoint trained on another class table")
     p.add_argument("--batch-size", type=int, default=4)
+    p.add_argument("--calibration", help="a calibration file from selseg calibrate: also report the test "
+                                         "metrics at its validation-chosen thresholds")
     p.add_argument("--out", required=True, help="folder for metrics.json")
     p.set_defaults(func=_cmd_evaluate)
+
+
+def _add_calibrate(sub) -> None:
+    p = sub.add_parser("calibrate", help="choose thresholds on a validation set (95%% TPR, target coverages)")
+    p.add_argument("--checkpoint", required=True)
+    p.add_argument("--images", required=True, help="validation images (generic labelled OoD format)")
+    p.add_argument("--labels", required=True)
+    p.add_argument("--ood-id", type=int, default=254)
+    p.add_argument("--ignore-id", type=int, default=255)
+    p.add_argument("--ood-only", action="store_true")
+    p.add_argument("--resize", type=int, nargs=2, metavar=("H", "W"))
+    p.add_argument("--tpr", type=float, default=0.95)
+    p.add_argument("--coverages", type=float, nargs="+", default=[0.9, 0.8, 0.6, 0.4])
+    p.add_argument("--out", help="calibration file (default: CHECKPOINT.calibration.json)")
+    p.set_defaults(func=_cmd_calibrate)
+
+
+def _cmd_calibrate(args) -> int:
+    from selseg.cli.calibrate import run_calibrate
+
+    path = run_calibrate(args.checkpoint, args.images, args.labels, args.ood_id, args.ignore_id, args.ood_only,
+                         tuple(args.resize) if args.resize else None, args.tpr, tuple(args.coverages), out=args.out)
+    print(f"selseg: wrote {path}")
+    return 0
 
 
 def _cmd_evaluate(args) -> int:
     from selseg.cli.evaluate import run_evaluate
 
     m = run_evaluate(args.checkpoint, args.images, args.labels, args.out, args.ood_id, args.ignore_id, args.ood_only,
-                     tuple(args.resize) if args.resize else None, args.score, args.class_table, args.batch_size)
+                     tuple(args.resize) if args.resize else None, args.score, args.class_table, args.batch_size,
+                     args.calibration)
     print(f"selseg: {args.score}: OoD best IoU {m['ood']['best_iou']:.3f}, AUROC {m['ood']['auroc']:.3f}, "
           f"AP {m['ood']['ap']:.3f}, FPR95 {m['ood']['fpr95']:.3f}; seg mIoU {m['seg']['miou']:.3f}; "
           f"wrote {Path(args.out) / 'metrics.json'}")
@@ -175,6 +202,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_export(sub)
     _add_evaluate(sub)
     _add_make_testset(sub)
+    _add_calibrate(sub)
     return parser
 
 

@@ -106,3 +106,40 @@ def coverage_aurc(hist: CoverageHistogram) -> float:
     counts = cells.sum(dim=(1, 2))
     correct = cells.diagonal(dim1=1, dim2=2).sum(1)
     return aurc_from_bins(counts, counts - correct)
+
+
+def threshold_for_tpr(hist: OoDHistogram, tpr: float = 0.95) -> float:
+    """The highest bin edge t with TPR(score >= t) >= ``tpr``: calibrate on validation data."""
+    curve = hist.curve()
+    if curve.positives == 0:
+        raise ValueError("no OoD pixels to calibrate a TPR threshold on")
+    first = int(torch.nonzero(curve.tp / curve.positives >= tpr - 1e-12)[0])
+    return float(curve.thresholds[first])
+
+
+def rates_at(hist: OoDHistogram, threshold: float) -> dict[str, float]:
+    """IoU, TPR and FPR of the region ``score >= threshold``."""
+    edges = torch.arange(hist.bins, dtype=torch.float64) / hist.bins
+    flagged = edges >= threshold - 1e-12
+    tp, fp = float(hist.counts[1][flagged].sum()), float(hist.counts[0][flagged].sum())
+    pos, neg = float(hist.counts[1].sum()), float(hist.counts[0].sum())
+    return {"threshold": threshold, "iou": tp / (pos + fp) if pos + fp else float("nan"),
+            "tpr": tp / pos if pos else float("nan"), "fpr": fp / neg if neg else float("nan")}
+
+
+def threshold_for_coverage(hist: CoverageHistogram, coverage: float) -> float:
+    """The score threshold (accept ``score < t``) that reaches ``coverage`` on this data."""
+    totals = torch.cumsum(hist.counts.sum(1), 0)
+    need = max(1, math.ceil(coverage * int(totals[-1]) - 1e-9))
+    b = min(int(torch.searchsorted(totals, torch.tensor(need, dtype=totals.dtype))), hist.bins - 1)
+    return (b + 1) / hist.bins
+
+
+def selective_at(hist: CoverageHistogram, threshold: float) -> dict[str, float]:
+    """Coverage and mIoU of the pixels with ``score < threshold``."""
+    upto = max(0, min(hist.bins, round(threshold * hist.bins)))
+    cells = hist.counts[:upto].sum(0).view(hist.k, hist.k)
+    total = int(hist.counts.sum())
+    cm = ConfusionMatrix.from_matrix(cells)
+    return {"threshold": threshold, "coverage": int(cells.sum()) / total if total else float("nan"),
+            "miou": cm.miou(), "risk": 1.0 - cm.pixel_accuracy()}
