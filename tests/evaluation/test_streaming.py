@@ -135,3 +135,23 @@ def test_calibrated_thresholds_reach_their_targets():
         assert got["coverage"] >= c and got["coverage"] == pytest.approx(cov.curve((c,))[0]["achieved_coverage"])
         accepted = s < thr
         assert got["coverage"] == pytest.approx(accepted.mean())
+
+
+def test_bootstrap_over_images():
+    from selseg.evaluation.streaming import PerImageSummaries
+
+    rng = np.random.default_rng(5)
+    per = PerImageSummaries(3, ("s",), bins=256)
+    full = OoDHistogram(256)
+    for _ in range(40):
+        y = torch.from_numpy(rng.random(500) < 0.2)
+        s = torch.from_numpy(np.clip(rng.normal(0.4, 0.15, 500) + 0.25 * y.numpy(), 0, 1))
+        t = torch.from_numpy(rng.integers(0, 3, 500))
+        per.update_image({"s": s}, y, torch.ones(500, dtype=torch.bool), t, t)
+        full.update(s, y)
+    out = per.bootstrap(200, seed=0)
+    lo, hi = out["ood"]["s"]["auroc"]
+    point = full.metrics()["auroc"]
+    assert lo < point < hi and hi - lo < 0.1
+    assert out["seg.miou"] == [1.0, 1.0]  # perfect predictions: no spread
+    assert per.bootstrap(200, seed=0) == out  # reproducible by seed

@@ -39,7 +39,8 @@ def finite(value):
 
 def run_evaluate(checkpoint: str, images: str, labels: str, out: str, ood_id: int = 254, ignore_id: int = 255,
                  ood_only: bool = False, resize: tuple[int, int] | None = None, score: str = "ood_decoder",
-                 class_table: str | None = None, batch_size: int = 4, calibration: str | None = None) -> dict:
+                 class_table: str | None = None, batch_size: int = 4, calibration: str | None = None,
+                 bootstrap: int = 0) -> dict:
     start = time.time()
     if score not in SCORERS:
         raise ConfigError(f"--score {score!r} is not a scorer; known: {sorted(SCORERS)}")
@@ -49,7 +50,7 @@ def run_evaluate(checkpoint: str, images: str, labels: str, out: str, ood_id: in
         raise ConfigError(f"{checkpoint}: trained on class table {table['name']!r}, not {class_table!r}")
     names = tuple(table["class_names"])
     data = LabelledOoDFolder(images, labels, len(names), ood_id, ignore_id, ood_only, resize)
-    ev = evaluate(model, data, names, batch_size)
+    ev = evaluate(model, data, names, batch_size, per_image=bootstrap > 0)
     seg = ev.segmentation()
     per_scorer = {name: {"ood": ev.ood()[name], "coverage": seg["coverage"][name]} for name in SCORERS}
     if calibration is not None:
@@ -64,6 +65,7 @@ def run_evaluate(checkpoint: str, images: str, labels: str, out: str, ood_id: in
     metrics = {
         "score": score, "ood": per_scorer[score]["ood"], "seg": seg["seg"], "coverage": per_scorer[score]["coverage"],
         "calibrated": per_scorer[score].get("calibrated"),
+        "bootstrap": ev.per_image.bootstrap(bootstrap) if bootstrap > 0 else None,
         "scorers": per_scorer,
         "manifest": {"checkpoint": str(checkpoint), "class_table": table["name"], "config": meta["config"],
                      "git_commit": git_commit(), "images": str(images), "labels": str(labels),

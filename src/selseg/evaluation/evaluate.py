@@ -10,7 +10,7 @@ from selseg.conventions import IGNORE_INDEX, OOD
 from selseg.evaluation.confusion import ConfusionMatrix
 from selseg.evaluation.scores import SCORERS
 from selseg.evaluation.selective import COVERAGES, miou_at
-from selseg.evaluation.streaming import CoverageHistogram, OoDHistogram, coverage_aurc
+from selseg.evaluation.streaming import CoverageHistogram, OoDHistogram, PerImageSummaries, coverage_aurc
 from selseg.training.module import Normalize
 
 MIOU_COVERAGES = (0.9, 0.8, 0.6, 0.4)
@@ -24,7 +24,8 @@ class Evaluator:
     ``ood_target``); ``segmentation()`` and ``ood()`` give the metric dicts.
     """
 
-    def __init__(self, class_names: tuple[str, ...], scorers: tuple[str, ...] = tuple(SCORERS)) -> None:
+    def __init__(self, class_names: tuple[str, ...], scorers: tuple[str, ...] = tuple(SCORERS),
+                 per_image: bool = False) -> None:
         unknown = sorted(set(scorers) - set(SCORERS))
         if unknown:
             raise KeyError(f"unknown scorers {unknown}; known: {sorted(SCORERS)}")
@@ -33,6 +34,8 @@ class Evaluator:
         self.coverage = {s: CoverageHistogram(len(class_names)) for s in scorers}
         self.ood_hist = {s: OoDHistogram() for s in scorers}
         self.images = 0
+        # per-image summaries for the bootstrap: memory grows with the images, so opt-in
+        self.per_image = PerImageSummaries(len(class_names), tuple(scorers)) if per_image else None
 
     def update(self, outputs: dict[str, torch.Tensor], batch: dict) -> None:
         prediction = outputs["seg_logits"].argmax(1).cpu()
@@ -44,12 +47,18 @@ class Evaluator:
         self.confusion.update(prediction, seg)
         self.images += seg.shape[0]
         ood = batch.get("ood_target")
-        for name in self.scorers:
-            score = SCORERS[name](outputs).cpu()
+        ood = None if ood is None else ood.cpu()
+        scores = {name: SCORERS[name](outputs).cpu() for name in self.scorers}
+        for name, score in scores.items():
             self.coverage[name].update(score[labelled], prediction[labelled], seg[labelled])
             if ood is not None:
-                valid = ood.cpu() != IGNORE_INDEX
-                self.ood_hist[name].update(score[valid], ood.cpu()[valid] == OOD)
+                valid = ood != IGNORE_INDEX
+                self.ood_hist[name].update(score[valid], ood[valid] == OOD)
+        if self.per_image is not None:
+            for i in range(seg.shape[0]):
+                self.per_image.update_image({n: s[i] for n, s in scores.items()},
+                                            None if ood is None else ood[i] == OOD,
+                                            None if ood is None else ood[i] != IGNORE_INDEX, prediction[i], seg[i])
 
     def segmentation(self) -> dict:
         """mIoU, per-class IoU, and per scorer the coverage curve, mIoU at 90/80/60/40% and AURC."""
@@ -69,12 +78,12 @@ class Evaluator:
 
 @torch.no_grad()
 def evaluate(model: torch.nn.Module, dataset: Dataset, class_names: tuple[str, ...], batch_size: int = 4,
-             device: str = "cpu", scorers: tuple[str, ...] = tuple(SCORERS)) -> Evaluator:
+             device: str = "cpu", scorers: tuple[str, ...] = tuple(SCORERS), per_image: bool = False) -> Evaluator:
     """Runs ``model`` (eval mode) over ``dataset`` (items with uint8 ``image``, ``seg`` and
     optionally ``ood_target``) and returns the filled :class:`Evaluator`."""
     model = model.to(device).eval()
     normalize = Normalize().to(device)
-    evaluator = Evaluator(class_names, scorers)
+    evaluator = Evaluator(class_names, scorers, per_image)
     for batch in DataLoader(dataset, batch_size=batch_size, shuffle=False):
         evaluator.update(model(normalize(batch["image"].to(device))), batch)
     return evaluator

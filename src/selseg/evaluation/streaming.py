@@ -143,3 +143,60 @@ def selective_at(hist: CoverageHistogram, threshold: float) -> dict[str, float]:
     cm = ConfusionMatrix.from_matrix(cells)
     return {"threshold": threshold, "coverage": int(cells.sum()) / total if total else float("nan"),
             "miou": cm.miou(), "risk": 1.0 - cm.pixel_accuracy()}
+
+
+class PerImageSummaries:
+    """Per-image coarse OoD histograms and confusion matrices, for a bootstrap over images.
+
+    Unlike the other accumulators its memory grows with the number of images (2 x ``bins``
+    int32 per scorer plus K x K int64 per image: about 9 KiB an image at 1024 bins, K = 19),
+    so it is only kept when a bootstrap is asked for.
+    """
+
+    def __init__(self, num_classes: int, scorers: tuple[str, ...], bins: int = 1024) -> None:
+        self.k, self.scorers, self.bins = num_classes, scorers, bins
+        self.ood: dict[str, list[torch.Tensor]] = {s: [] for s in scorers}
+        self.confusion: list[torch.Tensor] = []
+
+    def update_image(self, scores: dict[str, torch.Tensor], is_ood: torch.Tensor | None, valid_ood: torch.Tensor | None,
+                     prediction: torch.Tensor, target: torch.Tensor) -> None:
+        cm = ConfusionMatrix(self.k)
+        cm.update(prediction, target)
+        self.confusion.append(cm.matrix)
+        for name in self.scorers:
+            h = torch.zeros(2, self.bins, dtype=torch.int32)
+            if is_ood is not None and valid_ood.any():
+                idx = _bin(scores[name][valid_ood], self.bins) + self.bins * is_ood[valid_ood].long()
+                h = torch.bincount(idx, minlength=2 * self.bins).view(2, self.bins).int()
+            self.ood[name].append(h)
+
+    def bootstrap(self, resamples: int = 1000, seed: int = 0, level: float = 0.95) -> dict:
+        """Percentile intervals of AUROC, AP, FPR95, best IoU (per scorer) and mIoU."""
+        n = len(self.confusion)
+        if n == 0:
+            return {}
+        g = torch.Generator().manual_seed(seed)
+        weights = torch.stack([torch.bincount(torch.randint(n, (n,), generator=g), minlength=n)
+                               for _ in range(resamples)]).double()  # [R, n] image multiplicities
+        lo_q, hi_q = (1 - level) / 2, 1 - (1 - level) / 2
+
+        def interval(values: list[float]) -> list[float]:
+            v = torch.tensor([x for x in values if x == x], dtype=torch.float64)
+            return [float(torch.quantile(v, lo_q)), float(torch.quantile(v, hi_q))] if v.numel() else [float("nan")] * 2
+
+        conf = torch.stack(self.confusion).double()  # [n, K, K]
+        mious = [ConfusionMatrix.from_matrix(torch.einsum("n,nij->ij", w, conf).round().long()).miou() for w in weights]
+        out: dict = {"level": level, "resamples": resamples, "images": n, "seg.miou": interval(mious), "ood": {}}
+        for name in self.scorers:
+            hists = torch.stack(self.ood[name]).double()  # [n, 2, bins]
+            if not hists[:, 1].sum():
+                continue
+            rows = {"auroc": [], "ap": [], "fpr95": [], "best_iou": []}
+            for w in weights:
+                h = OoDHistogram(self.bins)
+                h.counts = torch.einsum("n,nkb->kb", w, hists).round().long()
+                m = h.metrics()
+                for key in rows:
+                    rows[key].append(m[key])
+            out["ood"][name] = {key: interval(v) for key, v in rows.items()}
+        return out
