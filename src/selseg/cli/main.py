@@ -107,6 +107,28 @@ def _add_calibrate(sub) -> None:
     p.set_defaults(func=_cmd_calibrate)
 
 
+def _add_predict(sub) -> None:
+    p = sub.add_parser("predict", help="segment images: palette + raw ids, OoD score (.npy, PNG), rejected mask, overlay")
+    p.add_argument("--checkpoint", required=True)
+    p.add_argument("inputs", nargs="+", metavar="INPUT", help="image files or folders")
+    p.add_argument("--out", required=True)
+    p.add_argument("--threshold", type=float, help="reject pixels with score >= this")
+    p.add_argument("--coverage", type=float, help="reject to reach this coverage, with the threshold calibrated "
+                                                  "by selseg calibrate (CHECKPOINT.calibration.json)")
+    p.add_argument("--score", default="ood_decoder")
+    p.add_argument("--resize", type=int, nargs=2, metavar=("H", "W"))
+    p.set_defaults(func=_cmd_predict)
+
+
+def _cmd_predict(args) -> int:
+    from selseg.cli.predict import run_predict
+
+    files = run_predict(args.checkpoint, args.inputs, args.out, args.threshold, args.coverage, args.score,
+                        tuple(args.resize) if args.resize else None)
+    print(f"selseg: {len(files)} images -> {args.out}")
+    return 0
+
+
 def _cmd_calibrate(args) -> int:
     from selseg.cli.calibrate import run_calibrate
 
@@ -205,6 +227,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_evaluate(sub)
     _add_make_testset(sub)
     _add_calibrate(sub)
+    _add_predict(sub)
     return parser
 
 

@@ -1,0 +1,44 @@
+import json
+from importlib import resources
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from selseg.cli.main import main
+from selseg.config import load_config
+from selseg.training.runner import train
+from tests.fakedata import tiny_overrides, write_ood_folder, write_segnet_tree
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("predict")
+    trees = write_segnet_tree(tmp / "id"), write_ood_folder(tmp / "ood")
+    ckpt = train(load_config(resources.files("selseg") / "configs" / "demo.yaml",
+                             tiny_overrides(tmp, *trees, (2, 2)))).run.stage_checkpoint("stage2")
+    return ckpt, trees[0]
+
+
+def test_predict_writes_every_output(trained, tmp_path):
+    ckpt, frames = trained
+    assert main(["predict", "--checkpoint", str(ckpt), str(frames / "test"), "--out", str(tmp_path / "p"),
+                 "--threshold", "0.5"]) == 0
+    for stem in ("f0000", "f0001", "f0002"):
+        ids = np.asarray(Image.open(tmp_path / "p" / f"{stem}_seg_ids.png"))
+        score = np.load(tmp_path / "p" / f"{stem}_ood.npy")
+        rejected = np.asarray(Image.open(tmp_path / "p" / f"{stem}_rejected.png")) > 0
+        assert ids.shape == score.shape == rejected.shape == (40, 48) and ids.max() < 5
+        assert np.array_equal(rejected, score >= 0.5)
+        for suffix in ("_seg.png", "_ood.png", "_overlay.png"):
+            assert (tmp_path / "p" / f"{stem}{suffix}").is_file()
+    assert json.loads((tmp_path / "p" / "predict.json").read_text())["threshold"] == 0.5
+
+
+def test_predict_coverage_needs_a_calibration(trained, tmp_path, capsys):
+    ckpt, frames = trained
+    assert main(["predict", "--checkpoint", str(ckpt), str(frames / "test"), "--out", str(tmp_path / "p"),
+                 "--coverage", "0.8"]) == 2
+    assert "run selseg calibrate" in capsys.readouterr().err
+    assert main(["predict", "--checkpoint", str(ckpt), str(tmp_path / "nothing.png"), "--out", str(tmp_path / "p")]) == 2
+    assert "not an image file or folder" in capsys.readouterr().err
