@@ -42,3 +42,25 @@ def test_predict_coverage_needs_a_calibration(trained, tmp_path, capsys):
     assert "run selseg calibrate" in capsys.readouterr().err
     assert main(["predict", "--checkpoint", str(ckpt), str(tmp_path / "nothing.png"), "--out", str(tmp_path / "p")]) == 2
     assert "not an image file or folder" in capsys.readouterr().err
+
+
+def test_select_hardest_picks_the_lowest_miou(trained, tmp_path):
+    from selseg.cli.export import model_from_checkpoint
+    from selseg.cli.select_hardest import per_image_scores
+    from selseg.data.labelled_ood_folder import LabelledOoDFolder
+
+    ckpt, frames = trained
+    # the generic format: raw ids are the train ids here (void 5 -> ignore 255)
+    (tmp_path / "labels").mkdir()
+    for p in sorted((frames / "trainannot").iterdir()):
+        raw = np.asarray(Image.open(p))
+        Image.fromarray(np.where(raw == 5, 255, raw).astype(np.uint8)).save(tmp_path / "labels" / p.name)
+    args = ["select-hardest", "--checkpoint", str(ckpt), "--images", str(frames / "train"), "--labels",
+            str(tmp_path / "labels"), "--count", "3", "--out", str(tmp_path / "hard.json"), "--copy-to", str(tmp_path / "hard")]
+    assert main(args) == 0
+    chosen = json.loads((tmp_path / "hard.json").read_text())["images"]
+    model, _ = model_from_checkpoint(ckpt)
+    every = per_image_scores(model, LabelledOoDFolder(frames / "train", tmp_path / "labels", 5), 5)
+    worst = sorted(r["miou"] for r in every)[:3]
+    assert [r["miou"] for r in chosen] == pytest.approx(worst)
+    assert sorted(p.stem for p in (tmp_path / "hard" / "images").iterdir()) == sorted(r["name"] for r in chosen)

@@ -155,3 +155,26 @@ def test_bootstrap_over_images():
     assert lo < point < hi and hi - lo < 0.1
     assert out["seg.miou"] == [1.0, 1.0]  # perfect predictions: no spread
     assert per.bootstrap(200, seed=0) == out  # reproducible by seed
+
+
+def test_failure_metrics_match_sklearn_and_brute_force():
+    from selseg.evaluation.streaming import failure_metrics
+
+    rng = np.random.default_rng(9)
+    n, k = 20000, 3
+    t = rng.integers(0, k, n)
+    wrong = rng.random(n) < 0.2
+    p = np.where(wrong, (t + 1) % k, t)
+    bins = 4096
+    s = (rng.permutation(bins * 8)[:n] % bins + 0.5) / bins  # bin-aligned scores with ties
+    s = np.where(wrong, np.minimum(s + 819 / bins, (bins - 0.5) / bins), s)  # still bin centres
+    hist = CoverageHistogram(k, bins)
+    hist.update(torch.from_numpy(s), torch.from_numpy(p), torch.from_numpy(t))
+    m = failure_metrics(hist)
+    assert m["auroc"] == pytest.approx(roc_auc_score(wrong, s), abs=1e-9)
+    assert m["aupr_error"] == pytest.approx(average_precision_score(wrong, s), abs=1e-9)
+    # generalized risk with ties spread evenly: the mean over random tie orders converges to it
+    order_keys = s + rng.random((20, n)) * 1e-9
+    augrc = np.mean([np.mean(np.cumsum(wrong[np.argsort(o)]) / n) for o in order_keys])
+    assert m["augrc"] == pytest.approx(augrc, rel=2e-3)
+    assert m["aurc"] == pytest.approx(coverage_aurc(hist))

@@ -52,7 +52,8 @@ def run_evaluate(checkpoint: str, images: str, labels: str, out: str, ood_id: in
     data = LabelledOoDFolder(images, labels, len(names), ood_id, ignore_id, ood_only, resize)
     ev = evaluate(model, data, names, batch_size, per_image=bootstrap > 0)
     seg = ev.segmentation()
-    per_scorer = {name: {"ood": ev.ood()[name], "coverage": seg["coverage"][name]} for name in SCORERS}
+    per_scorer = {name: {"ood": ev.ood()[name], "coverage": seg["coverage"][name], "failure": seg["failure"][name]}
+                  for name in SCORERS}
     if calibration is not None:
         from selseg.cli.calibrate import calibrated_metrics
 
@@ -64,7 +65,7 @@ def run_evaluate(checkpoint: str, images: str, labels: str, out: str, ood_id: in
             per_scorer[name]["calibrated"] = res
     metrics = {
         "score": score, "ood": per_scorer[score]["ood"], "seg": seg["seg"], "coverage": per_scorer[score]["coverage"],
-        "calibrated": per_scorer[score].get("calibrated"),
+        "failure": per_scorer[score]["failure"], "calibrated": per_scorer[score].get("calibrated"),
         "bootstrap": ev.per_image.bootstrap(bootstrap) if bootstrap > 0 else None,
         "scorers": per_scorer,
         "manifest": {"checkpoint": str(checkpoint), "class_table": table["name"], "config": meta["config"],

@@ -129,6 +129,30 @@ def _cmd_predict(args) -> int:
     return 0
 
 
+def _add_select_hardest(sub) -> None:
+    p = sub.add_parser("select-hardest", help="list (and copy) the N images a checkpoint segments worst")
+    p.add_argument("--checkpoint", required=True)
+    p.add_argument("--images", required=True)
+    p.add_argument("--labels", required=True, help="label PNGs (generic labelled format: class ids, --ood-id, --ignore-id)")
+    p.add_argument("--count", type=int, required=True)
+    p.add_argument("--by", choices=("miou", "pixel_accuracy"), default="miou")
+    p.add_argument("--ood-id", type=int, default=254)
+    p.add_argument("--ignore-id", type=int, default=255)
+    p.add_argument("--resize", type=int, nargs=2, metavar=("H", "W"))
+    p.add_argument("--out", required=True, help="JSON file with the chosen images and their scores")
+    p.add_argument("--copy-to", help="also copy them as a new images/ + labels/ test set")
+    p.set_defaults(func=_cmd_select_hardest)
+
+
+def _cmd_select_hardest(args) -> int:
+    from selseg.cli.select_hardest import run_select_hardest
+
+    chosen = run_select_hardest(args.checkpoint, args.images, args.labels, args.count, args.out, args.by, args.ood_id,
+                                args.ignore_id, tuple(args.resize) if args.resize else None, args.copy_to)
+    print(f"selseg: {len(chosen)} hardest images by {args.by} -> {args.out}")
+    return 0
+
+
 def _cmd_calibrate(args) -> int:
     from selseg.cli.calibrate import run_calibrate
 
@@ -228,6 +252,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_make_testset(sub)
     _add_calibrate(sub)
     _add_predict(sub)
+    _add_select_hardest(sub)
     return parser
 
 

@@ -10,7 +10,8 @@ from selseg.conventions import IGNORE_INDEX, OOD
 from selseg.evaluation.confusion import ConfusionMatrix
 from selseg.evaluation.scores import SCORERS
 from selseg.evaluation.selective import COVERAGES, miou_at
-from selseg.evaluation.streaming import CoverageHistogram, OoDHistogram, PerImageSummaries, coverage_aurc
+from selseg.evaluation.streaming import (CoverageHistogram, OoDHistogram, PerImageSummaries, coverage_aurc,
+                                        failure_metrics)
 from selseg.training.module import Normalize
 
 MIOU_COVERAGES = (0.9, 0.8, 0.6, 0.4)
@@ -61,7 +62,8 @@ class Evaluator:
                                             None if ood is None else ood[i] != IGNORE_INDEX, prediction[i], seg[i])
 
     def segmentation(self) -> dict:
-        """mIoU, per-class IoU, and per scorer the coverage curve, mIoU at 90/80/60/40% and AURC."""
+        """mIoU, per-class IoU, and per scorer the coverage curve, mIoU at 90/80/60/40% and AURC,
+        and failure detection (misclassified pixels as positives: AUROC, AUPR-error, AURC, AUGRC)."""
         result = {"seg": {"miou": self.confusion.miou(), "pixel_accuracy": self.confusion.pixel_accuracy(),
                           "per_class_iou": dict(zip(self.class_names, self.confusion.iou().tolist()))},
                   "coverage": {}}
@@ -69,6 +71,7 @@ class Evaluator:
             curve = hist.curve(COVERAGES)
             result["coverage"][name] = {"curve": curve, "aurc": coverage_aurc(hist),
                                         "miou_at": {str(c): miou_at(curve, c) for c in MIOU_COVERAGES}}
+            result.setdefault("failure", {})[name] = failure_metrics(hist)
         return result
 
     def ood(self) -> dict:

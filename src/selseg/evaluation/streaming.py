@@ -200,3 +200,30 @@ class PerImageSummaries:
                     rows[key].append(m[key])
             out["ood"][name] = {key: interval(v) for key, v in rows.items()}
         return out
+
+
+def augrc_from_bins(counts: torch.Tensor, errors: torch.Tensor) -> float:
+    """Area under the generalized risk-coverage curve (Traub et al., 2024):
+    ``mean_{n=1..N} errors(first n) / N``, errors of a bin spread evenly over its pixels."""
+    n_b, e_b = counts.double(), errors.double()
+    total = float(n_b.sum())
+    if not total:
+        return float("nan")
+    err_before = torch.cumsum(e_b, 0) - e_b
+    # sum_{j=1..n} (E + e j / n) = E n + e (n + 1) / 2
+    per_bin = err_before * n_b + torch.where(n_b > 0, e_b * (n_b + 1) / 2, 0.0)
+    return float(per_bin.sum()) / total / total
+
+
+def failure_metrics(hist: CoverageHistogram) -> dict[str, float]:
+    """Failure detection from a CoverageHistogram: the score should rank misclassified pixels
+    (positive) above correct ones. AUROC, AUPR-error (AP with errors positive), AURC, AUGRC;
+    ties within a bin."""
+    cells = hist.counts.view(hist.bins, hist.k, hist.k)
+    counts = cells.sum(dim=(1, 2))
+    errors = counts - cells.diagonal(dim1=1, dim2=2).sum(1)
+    as_ood = OoDHistogram(hist.bins)
+    as_ood.counts = torch.stack([counts - errors, errors])
+    curve = as_ood.curve()
+    return {"auroc": auroc(curve), "aupr_error": average_precision(curve),
+            "aurc": aurc_from_bins(counts, errors), "augrc": augrc_from_bins(counts, errors)}
