@@ -64,3 +64,20 @@ def test_select_hardest_picks_the_lowest_miou(trained, tmp_path):
     worst = sorted(r["miou"] for r in every)[:3]
     assert [r["miou"] for r in chosen] == pytest.approx(worst)
     assert sorted(p.stem for p in (tmp_path / "hard" / "images").iterdir()) == sorted(r["name"] for r in chosen)
+
+
+def test_compare_reads_both_metrics_layouts(tmp_path):
+    curve = [{"coverage": c, "miou": 0.5 + (1 - c) / 4} for c in (1.0, 0.8, 0.6)]
+    ood = {"best_iou": 0.4, "auroc": 0.9, "ap": 0.6, "fpr95": 0.3, "roc": {"fpr": [0, 1], "tpr": [0, 1]},
+           "pr": {"recall": [0, 1], "precision": [1, 0.2]}}
+    cov = {"curve": curve, "miou_at": {"0.6": 0.6}, "aurc": 0.1}
+    (tmp_path / "trainrun").mkdir()
+    (tmp_path / "trainrun" / "metrics.json").write_text(json.dumps({"ood": {"ood_decoder": ood}, "coverage": {"ood_decoder": cov}}))
+    (tmp_path / "ev").mkdir()
+    (tmp_path / "ev" / "metrics.json").write_text(json.dumps({"scorers": {"max_softmax": {"ood": ood, "coverage": cov}}}))
+    assert main(["compare", str(tmp_path / "trainrun"), str(tmp_path / "ev" / "metrics.json"), "--out", str(tmp_path / "cmp")]) == 0
+    table = (tmp_path / "cmp" / "table.md").read_text()
+    assert "| trainrun | ood_decoder | 0.400 | 0.900 | 0.600 | 0.300 | 0.500 | 0.600 | 0.100 |" in table
+    assert "| ev | max_softmax |" in table
+    assert (tmp_path / "cmp" / "coverage.png").stat().st_size > 1000 and (tmp_path / "cmp" / "roc_pr.png").is_file()
+    assert main(["compare", str(tmp_path / "nothing"), "--out", str(tmp_path / "c2")]) == 2

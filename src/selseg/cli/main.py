@@ -153,6 +153,22 @@ def _cmd_select_hardest(args) -> int:
     return 0
 
 
+def _add_compare(sub) -> None:
+    p = sub.add_parser("compare", help="Table-I-like markdown, coverage plot and ROC/PR plots of several runs")
+    p.add_argument("runs", nargs="+", metavar="RUN", help="run folders or metrics.json files")
+    p.add_argument("--out", required=True)
+    p.add_argument("--scores", nargs="+", default=["ood_decoder", "max_softmax"])
+    p.set_defaults(func=_cmd_compare)
+
+
+def _cmd_compare(args) -> int:
+    from selseg.cli.compare import run_compare
+
+    out = run_compare(args.runs, args.out, tuple(args.scores))
+    print(f"selseg: wrote {out}/table.md, {out}/coverage.png, {out}/roc_pr.png")
+    return 0
+
+
 def _cmd_calibrate(args) -> int:
     from selseg.cli.calibrate import run_calibrate
 
@@ -253,6 +269,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_calibrate(sub)
     _add_predict(sub)
     _add_select_hardest(sub)
+    _add_compare(sub)
     return parser
 
 

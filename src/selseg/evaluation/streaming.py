@@ -41,11 +41,18 @@ class OoDHistogram:
         edges = (torch.arange(self.bins - 1, -1, -1, dtype=torch.float64) / self.bins)[present]
         return OoDCurve(edges, tp, fp, int(self.counts[1].sum()), int(self.counts[0].sum()))
 
-    def metrics(self) -> dict[str, float]:
+    def metrics(self, curve_points: int = 200) -> dict:
+        """The headline numbers, plus ROC and PR curves thinned to ``curve_points`` points."""
         curve = self.curve()
         iou, threshold = best_iou(curve)
-        return {"best_iou": iou, "best_threshold": threshold, "auroc": auroc(curve),
-                "ap": average_precision(curve), "fpr95": fpr_at_tpr(curve, 0.95)}
+        out = {"best_iou": iou, "best_threshold": threshold, "auroc": auroc(curve),
+               "ap": average_precision(curve), "fpr95": fpr_at_tpr(curve, 0.95)}
+        if curve.positives and curve.negatives and curve_points:
+            keep = torch.unique(torch.linspace(0, curve.tp.numel() - 1, curve_points).round().long())
+            tp, fp = curve.tp[keep], curve.fp[keep]
+            out["roc"] = {"fpr": (fp / curve.negatives).tolist(), "tpr": (tp / curve.positives).tolist()}
+            out["pr"] = {"recall": (tp / curve.positives).tolist(), "precision": (tp / (tp + fp)).tolist()}
+        return out
 
     def iou_at(self, threshold: float) -> float:
         return iou_at(self.curve(), threshold)

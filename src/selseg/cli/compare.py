@@ -1,0 +1,72 @@
+"""``selseg compare RUN...``: one table like the paper's Table I, one coverage plot like its
+Fig. 5, and ROC / PR plots, from the metrics.json of training runs or of ``selseg evaluate``."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+
+def load_metrics(path: str | Path) -> tuple[str, dict]:
+    """(label, metrics) from a run folder or a metrics.json file."""
+    path = Path(path)
+    file = path / "metrics.json" if path.is_dir() else path
+    if not file.is_file():
+        raise FileNotFoundError(f"{file}: no metrics.json (train with evaluation, or run selseg evaluate)")
+    return (path.name if path.is_dir() else path.parent.name), json.loads(file.read_text())
+
+
+def scorer_blocks(metrics: dict) -> dict[str, dict]:
+    """{scorer: {"ood": ..., "coverage": ...}} for both metrics.json layouts."""
+    if "scorers" in metrics:
+        return metrics["scorers"]
+    return {name: {"ood": metrics.get("ood", {}).get(name), "coverage": metrics["coverage"].get(name)}
+            for name in metrics.get("coverage", {})}
+
+
+def _fmt(x) -> str:
+    return "n/a" if x is None else f"{x:.3f}"
+
+
+def run_compare(runs: list[str], out: str, scores: tuple[str, ...] = ("ood_decoder", "max_softmax")) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out_dir = Path(out)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    rows = ["| run | score | best IoU | AUROC | AP | FPR95 | mIoU | mIoU @ 60% | AURC |", "|---|---|---|---|---|---|---|---|---|"]
+    fig_c, ax_c = plt.subplots(figsize=(5.5, 4))
+    fig_r, (ax_roc, ax_pr) = plt.subplots(1, 2, figsize=(10, 4))
+    for run in runs:
+        label, metrics = load_metrics(run)
+        for score, block in scorer_blocks(metrics).items():
+            if score not in scores:
+                continue
+            ood, cov = block.get("ood") or {}, block.get("coverage") or {}
+            curve = cov.get("curve") or []
+            rows.append(f"| {label} | {score} | {_fmt(ood.get('best_iou'))} | {_fmt(ood.get('auroc'))} | "
+                        f"{_fmt(ood.get('ap'))} | {_fmt(ood.get('fpr95'))} | {_fmt(curve[0]['miou'] if curve else None)} | "
+                        f"{_fmt((cov.get('miou_at') or {}).get('0.6'))} | {_fmt(cov.get('aurc'))} |")
+            name = f"{label}: {score}"
+            if curve:
+                ax_c.plot([p["coverage"] for p in curve], [p["miou"] for p in curve], marker="o", ms=2.5, label=name)
+            if "roc" in ood:
+                ax_roc.plot(ood["roc"]["fpr"], ood["roc"]["tpr"], label=name)
+                ax_pr.plot(ood["pr"]["recall"], ood["pr"]["precision"], label=name)
+    ax_c.set(xlabel="coverage", ylabel="mIoU of accepted pixels")
+    ax_c.invert_xaxis()
+    ax_roc.set(xlabel="false positive rate", ylabel="true positive rate", title="ROC (OoD pixels)")
+    ax_pr.set(xlabel="recall", ylabel="precision", title="precision-recall (OoD pixels)")
+    for ax in (ax_c, ax_roc, ax_pr):
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig_c.tight_layout()
+    fig_c.savefig(out_dir / "coverage.png", dpi=150)
+    fig_r.tight_layout()
+    fig_r.savefig(out_dir / "roc_pr.png", dpi=150)
+    plt.close("all")
+    (out_dir / "table.md").write_text("\n".join(rows) + "\n\nbest IoU at the best threshold on the test set itself "
+                                      "(the paper's Table I convention).\n")
+    return out_dir
