@@ -47,12 +47,17 @@ def test_ood_histogram_is_exact_on_bin_aligned_scores():
         assert got[key] == pytest.approx(exact[key], abs=1e-12)
 
 
+def labels_with_errors(rng, n, k, error_rate):
+    """True classes, predictions wrong on a random ``error_rate`` of pixels, and the error mask."""
+    t = rng.integers(0, k, n)
+    wrong = rng.random(n) < error_rate
+    return t, np.where(wrong, (t + 1) % k, t), wrong
+
+
 def test_coverage_histogram_equals_the_exact_prefix():
     rng = np.random.default_rng(2)
     n, k = 30000, 4
-    t = rng.integers(0, k, n)
-    wrong = rng.random(n) < 0.25
-    p = np.where(wrong, (t + 1) % k, t)
+    t, p, wrong = labels_with_errors(rng, n, k, 0.25)
     s = np.clip(rng.random(n) * 0.7 + 0.3 * wrong, 0, 1)
     hist = CoverageHistogram(k)
     hist.update(torch.from_numpy(s), torch.from_numpy(p), torch.from_numpy(t))
@@ -162,9 +167,7 @@ def test_failure_metrics_match_sklearn_and_brute_force():
 
     rng = np.random.default_rng(9)
     n, k = 20000, 3
-    t = rng.integers(0, k, n)
-    wrong = rng.random(n) < 0.2
-    p = np.where(wrong, (t + 1) % k, t)
+    t, p, wrong = labels_with_errors(rng, n, k, 0.2)
     bins = 4096
     s = (rng.permutation(bins * 8)[:n] % bins + 0.5) / bins  # bin-aligned scores with ties
     s = np.where(wrong, np.minimum(s + 819 / bins, (bins - 0.5) / bins), s)  # still bin centres

@@ -25,7 +25,7 @@ class UnlabelledImageFolder(Dataset):
     """Every jpg/png/webp under ``root`` (recursive), labels ignored.
 
     Args:
-        root: folder of images (nested folders such as ImageNet's ``nXXXXXXXX/`` are fine).
+        root: folder of images (nested folders such as ImageNet's ``n01440764/`` are fine).
         part: ``all``, ``train`` or ``holdout`` (see :func:`holdout_part`).
         holdout_fraction: share of files in the held-out part.
         transform: callable on a uint8 [3, H, W] tensor.
