@@ -117,6 +117,9 @@ def test_evaluate_command_writes_documented_keys(tmp_path, capsys):
                  str(tmp_path / "set" / "labels"), "--out", str(tmp_path / "cal.json")]) == 0
     assert main(["evaluate", "--checkpoint", str(ckpt), "--images", str(tmp_path / "set" / "images"), "--labels",
                  str(tmp_path / "set" / "labels"), "--out", str(tmp_path / "e1"), "--calibration", str(tmp_path / "cal.json")]) == 0
+    assert main(["evaluate", "--checkpoint", str(ckpt), "--images", str(tmp_path / "set" / "images"), "--labels",
+                 str(tmp_path / "set" / "labels"), "--out", str(tmp_path / "e3"), "--examples", "2"]) == 0
+    assert (tmp_path / "e3" / "examples_worst.png").is_file() and (tmp_path / "e3" / "examples_best.png").is_file()
     cal = json.loads((tmp_path / "e1" / "metrics.json").read_text())["calibrated"]
     assert cal["ood_at_tpr"]["tpr"] >= 0.95
     assert cal["coverage"]["0.6"]["coverage"] >= 0.6

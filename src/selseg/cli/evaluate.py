@@ -40,7 +40,7 @@ def finite(value):
 def run_evaluate(checkpoint: str, images: str, labels: str, out: str, ood_id: int = 254, ignore_id: int = 255,
                  ood_only: bool = False, resize: tuple[int, int] | None = None, score: str = "ood_decoder",
                  class_table: str | None = None, batch_size: int = 4, calibration: str | None = None,
-                 bootstrap: int = 0) -> dict:
+                 bootstrap: int = 0, examples: int = 0) -> dict:
     start = time.time()
     if score not in SCORERS:
         raise ConfigError(f"--score {score!r} is not a scorer; known: {sorted(SCORERS)}")
@@ -80,4 +80,24 @@ def run_evaluate(checkpoint: str, images: str, labels: str, out: str, ood_id: in
     out_dir = Path(out)
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "metrics.json").write_text(json.dumps(finite(metrics), indent=2))
+    if examples > 0:
+        write_worst_best(model, data, meta, examples, out_dir)
     return metrics
+
+
+def write_worst_best(model, data, meta: dict, count: int, out_dir: Path) -> list[Path]:
+    """examples_worst.png / examples_best.png: the images with the lowest / highest mIoU
+    (image | ground truth | segmentation | OoD decoder score, OoD label outlined)."""
+    from selseg.cli.select_hardest import per_image_scores
+    from selseg.data.class_table import ClassTable
+    from selseg.evaluation.plots import plot_examples
+    from selseg.evaluation.report import example_rows
+
+    table = ClassTable.from_dict(meta["class_table"])
+    scores = per_image_scores(model, data, table.num_classes)
+    ranked = sorted((i for i, r in enumerate(scores) if r["labelled_pixels"]), key=lambda i: (scores[i]["miou"], i))
+    written = []
+    for name, picks in (("worst", ranked[:count]), ("best", ranked[::-1][:count])):
+        captions = [f"mIoU {scores[i]['miou']:.2f}" for i in picks]
+        written.append(plot_examples(example_rows(model, data, table, picks, captions), out_dir / f"examples_{name}.png"))
+    return written

@@ -88,6 +88,8 @@ def _add_evaluate(sub) -> None:
                                          "metrics at its validation-chosen thresholds")
     p.add_argument("--bootstrap", type=int, default=0, metavar="N",
                    help="95%% intervals from N resamples of the images (AUROC, AP, FPR95, best IoU, mIoU)")
+    p.add_argument("--examples", type=int, default=0, metavar="N",
+                   help="also draw the N worst and N best images by mIoU (examples_worst.png, examples_best.png)")
     p.add_argument("--out", required=True, help="folder for metrics.json")
     p.set_defaults(func=_cmd_evaluate)
 
@@ -183,7 +185,7 @@ def _cmd_evaluate(args) -> int:
 
     m = run_evaluate(args.checkpoint, args.images, args.labels, args.out, args.ood_id, args.ignore_id, args.ood_only,
                      tuple(args.resize) if args.resize else None, args.score, args.class_table, args.batch_size,
-                     args.calibration, args.bootstrap)
+                     args.calibration, args.bootstrap, args.examples)
     print(f"selseg: {args.score}: OoD best IoU {m['ood']['best_iou']:.3f}, AUROC {m['ood']['auroc']:.3f}, "
           f"AP {m['ood']['ap']:.3f}, FPR95 {m['ood']['fpr95']:.3f}; seg mIoU {m['seg']['miou']:.3f}; "
           f"wrote {Path(args.out) / 'metrics.json'}")

@@ -63,9 +63,7 @@ def run_predict(checkpoint: str, inputs: list[str], out: str, threshold: float |
         raise ConfigError(f"--score {score!r} is not a scorer; known: {sorted(SCORERS)}")
     t = resolve_threshold(checkpoint, threshold, coverage, score)
     model, meta = model_from_checkpoint(checkpoint)
-    t_dict = meta["class_table"]
-    table = ClassTable(t_dict["name"], tuple(t_dict["class_names"]), tuple(t_dict["raw_ids"]),
-                       tuple(t_dict["void_ids"]), tuple(tuple(c) for c in t_dict["palette"]))
+    table = ClassTable.from_dict(meta["class_table"])
     out_dir = Path(out)
     out_dir.mkdir(parents=True, exist_ok=True)
     normalize = Normalize()

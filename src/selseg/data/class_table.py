@@ -67,6 +67,12 @@ class ClassTable:
             "palette": [list(c) for c in self.palette],
         }
 
+    @classmethod
+    def from_dict(cls, d: dict) -> "ClassTable":
+        """The inverse of :meth:`to_dict` (as stored in checkpoints)."""
+        return cls(d["name"], tuple(d["class_names"]), tuple(d["raw_ids"]), tuple(d["void_ids"]),
+                   tuple(tuple(c) for c in d["palette"]))
+
     def colorize(self, train_ids: np.ndarray) -> np.ndarray:
         """[H, W] train ids -> [H, W, 3] uint8 RGB (ignore pixels black)."""
         colours = np.zeros((256, 3), dtype=np.uint8)

@@ -32,10 +32,11 @@ def git_commit() -> str | None:
         return None
 
 
-def _example_rows(model, dataset, table, count: int) -> list[dict]:
+def example_rows(model, dataset, table, indices, captions: list[str] | None = None) -> list[dict]:
+    """Rows for :func:`plot_examples`: image, ground truth, segmentation, OoD decoder score."""
     normalize = Normalize()
     rows = []
-    for i in np.linspace(0, len(dataset) - 1, num=min(count, len(dataset))).round().astype(int):
+    for j, i in enumerate(indices):
         item = dataset[int(i)]
         with torch.no_grad():
             out = model.eval()(normalize(item["image"][None]))
@@ -44,8 +45,12 @@ def _example_rows(model, dataset, table, count: int) -> list[dict]:
                      "segmentation": table.colorize(out["seg_logits"][0].argmax(0).numpy().astype(np.uint8)),
                      "score": SCORERS["ood_decoder"](out)[0].numpy(),
                      "ood_mask": (item["ood_target"] == OOD).numpy() if "ood_target" in item else None,
-                     "name": item["name"]})
+                     "name": item["name"] + (f" ({captions[j]})" if captions else "")})
     return rows
+
+
+def spaced_indices(n: int, count: int) -> list[int]:
+    return [int(i) for i in np.linspace(0, n - 1, num=min(count, n)).round()]
 
 
 def _fmt(x: float) -> str:
@@ -78,7 +83,8 @@ def write_report(cfg, model: torch.nn.Module, run_dir: Path, table, wall_time_s:
         "loss_curves.png": plot_loss_curves({s: RunFolder(run_dir).metrics_csvs(s) for s in cfg.stages}, run_dir / "loss_curves.png"),
         "coverage.png": plot_coverage({k: v["curve"] for k, v in seg_result["coverage"].items()}, run_dir / "coverage.png",
                                       "test split"),
-        "examples.png": plot_examples(_example_rows(model, pasted, table, cfg.evaluation.num_examples), run_dir / "examples.png"),
+        "examples.png": plot_examples(example_rows(model, pasted, table, spaced_indices(len(pasted), cfg.evaluation.num_examples)),
+                                      run_dir / "examples.png"),
     }
     stages = ", ".join(f"{s} ({st.max_steps} steps: {' + '.join(st.losses)})" for s, st in cfg.stages.items())
     lines = [f"# selseg run `{cfg.name}`", "",
