@@ -5,7 +5,7 @@ Layout::
     RUN/config.yaml                  the resolved config
     RUN/status.json                  state (running | interrupted | finished), stages done, wall time
     RUN/class_stats.json             training-label pixel counts and the CE class weights
-    RUN/checkpoints/STAGE/last.ckpt  rolling checkpoint of the stage in progress
+    RUN/checkpoints/STAGE/last.ckpt  link to the newest rolling checkpoint of the stage in progress
     RUN/checkpoints/STAGE.ckpt       the weights a stage ended with
     RUN/logs/STAGE/                  TensorBoard events
     RUN/logs/STAGE/attemptN/         metrics.csv (CSVLogger) of the N-th start of the stage

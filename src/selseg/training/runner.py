@@ -66,7 +66,7 @@ def load_model_weights(model: torch.nn.Module, checkpoint: Path) -> None:
 def _trainer(cfg, stage_name: str, stage, run: RunFolder, callbacks: list) -> L.Trainer:
     t = cfg.trainer
     checkpoints = ModelCheckpoint(dirpath=run.stage_dir(stage_name), filename="step{step}", auto_insert_metric_name=False,
-                                  every_n_train_steps=stage.checkpoint_every_n_steps, save_last=True, save_top_k=1)
+                                  every_n_train_steps=stage.checkpoint_every_n_steps, save_last="link", save_top_k=1)
     # one CSV folder per attempt: Lightning's CSVLogger rewrites metrics.csv on resume
     attempt = len(list((run.log_dir() / stage_name).glob("attempt*")))
     loggers = [CSVLogger(run.log_dir(), name=stage_name, version=f"attempt{attempt}"),
