@@ -52,7 +52,8 @@ def run_evaluate(checkpoint: str, images: str, labels: str, out: str, ood_id: in
     data = LabelledOoDFolder(images, labels, len(names), ood_id, ignore_id, ood_only, resize)
     ev = evaluate(model, data, names, batch_size, per_image=bootstrap > 0)
     seg = ev.segmentation()
-    per_scorer = {name: {"ood": ev.ood()[name], "coverage": seg["coverage"][name], "failure": seg["failure"][name]}
+    ood = ev.ood()  # once: each call computes every scorer's curves over 2^20 bins
+    per_scorer = {name: {"ood": ood[name], "coverage": seg["coverage"][name], "failure": seg["failure"][name]}
                   for name in SCORERS}
     if calibration is not None:
         from selseg.cli.calibrate import calibrated_metrics

@@ -79,7 +79,11 @@ def iou_at(curve: OoDCurve, threshold: float) -> float:
 
 
 def ood_metrics(scores: torch.Tensor, is_ood: torch.Tensor) -> dict[str, float]:
-    curve = ood_curve(scores, is_ood)
+    return curve_metrics(ood_curve(scores, is_ood))
+
+
+def curve_metrics(curve: OoDCurve) -> dict[str, float]:
+    """Best IoU and its threshold, AUROC, AP and FPR95 of one curve."""
     iou, threshold = best_iou(curve)
     return {"best_iou": iou, "best_threshold": threshold, "auroc": auroc(curve),
             "ap": average_precision(curve), "fpr95": fpr_at_tpr(curve, 0.95)}

@@ -15,7 +15,7 @@ import math
 import torch
 
 from selseg.evaluation.confusion import ConfusionMatrix
-from selseg.evaluation.ood_metrics import OoDCurve, auroc, average_precision, best_iou, fpr_at_tpr, iou_at
+from selseg.evaluation.ood_metrics import OoDCurve, auroc, average_precision, curve_metrics
 
 
 def _bin(scores: torch.Tensor, bins: int) -> torch.Tensor:
@@ -44,18 +44,13 @@ class OoDHistogram:
     def metrics(self, curve_points: int = 200) -> dict:
         """The headline numbers, plus ROC and PR curves thinned to ``curve_points`` points."""
         curve = self.curve()
-        iou, threshold = best_iou(curve)
-        out = {"best_iou": iou, "best_threshold": threshold, "auroc": auroc(curve),
-               "ap": average_precision(curve), "fpr95": fpr_at_tpr(curve, 0.95)}
+        out: dict = curve_metrics(curve)
         if curve.positives and curve.negatives and curve_points:
             keep = torch.unique(torch.linspace(0, curve.tp.numel() - 1, curve_points).round().long())
             tp, fp = curve.tp[keep], curve.fp[keep]
             out["roc"] = {"fpr": (fp / curve.negatives).tolist(), "tpr": (tp / curve.positives).tolist()}
             out["pr"] = {"recall": (tp / curve.positives).tolist(), "precision": (tp / (tp + fp)).tolist()}
         return out
-
-    def iou_at(self, threshold: float) -> float:
-        return iou_at(self.curve(), threshold)
 
 
 class CoverageHistogram:
@@ -107,12 +102,16 @@ def aurc_from_bins(counts: torch.Tensor, errors: torch.Tensor) -> float:
     return float(per_bin.sum()) / total if total else float("nan")
 
 
-def coverage_aurc(hist: CoverageHistogram) -> float:
-    """AURC of a CoverageHistogram (risk = 1 - pixel accuracy of the accepted pixels)."""
+def pixels_and_errors(hist: CoverageHistogram) -> tuple[torch.Tensor, torch.Tensor]:
+    """Per bin: labelled pixels and misclassified pixels."""
     cells = hist.counts.view(hist.bins, hist.k, hist.k)
     counts = cells.sum(dim=(1, 2))
-    correct = cells.diagonal(dim1=1, dim2=2).sum(1)
-    return aurc_from_bins(counts, counts - correct)
+    return counts, counts - cells.diagonal(dim1=1, dim2=2).sum(1)
+
+
+def coverage_aurc(hist: CoverageHistogram) -> float:
+    """AURC of a CoverageHistogram (risk = 1 - pixel accuracy of the accepted pixels)."""
+    return aurc_from_bins(*pixels_and_errors(hist))
 
 
 def threshold_for_tpr(hist: OoDHistogram, tpr: float = 0.95) -> float:
@@ -226,9 +225,7 @@ def failure_metrics(hist: CoverageHistogram) -> dict[str, float]:
     """Failure detection from a CoverageHistogram: the score should rank misclassified pixels
     (positive) above correct ones. AUROC, AUPR-error (AP with errors positive), AURC, AUGRC;
     ties within a bin."""
-    cells = hist.counts.view(hist.bins, hist.k, hist.k)
-    counts = cells.sum(dim=(1, 2))
-    errors = counts - cells.diagonal(dim1=1, dim2=2).sum(1)
+    counts, errors = pixels_and_errors(hist)
     as_ood = OoDHistogram(hist.bins)
     as_ood.counts = torch.stack([counts - errors, errors])
     curve = as_ood.curve()
