@@ -27,11 +27,12 @@ def write_ood_folder(root: Path, count: int = 10, size: tuple[int, int] = (30, 4
     return root
 
 
-def tiny_overrides(tmp: Path, id_root: Path, ood_root: Path, steps: tuple[int, int] = (3, 2)) -> list[str]:
-    """Overrides that make the demo config train in seconds on the fake trees."""
-    return [f"data.in_dist.root={id_root}", f"data.ood.root={ood_root}", "data.ood.part=all",
+def tiny_overrides(tmp: Path, id_root: Path, ood_root: Path, steps: tuple[int, ...] = (3, 2),
+                   stages: tuple[str, ...] = ("stage1", "stage2"), ood_part: str = "all") -> list[str]:
+    """Overrides that make a config (by default the demo's two stages) train in seconds on the
+    fake trees; ``steps[i]`` for ``stages[i]``."""
+    per_stage = [item for name, n in zip(stages, steps) for item in (
+        f"stages.{name}.max_steps={n}", f"stages.{name}.val_every_n_steps=null", f"stages.{name}.checkpoint_every_n_steps=2")]
+    return [f"data.in_dist.root={id_root}", f"data.ood.root={ood_root}", f"data.ood.part={ood_part}",
             f"run_dir={tmp / 'run'}", "data.crop_size=[32,32]", "data.batch_size=4", "data.val_batch_size=2",
-            f"stages.stage1.max_steps={steps[0]}", f"stages.stage2.max_steps={steps[1]}",
-            "stages.stage1.val_every_n_steps=null", "stages.stage2.val_every_n_steps=null",
-            "stages.stage1.checkpoint_every_n_steps=2", "stages.stage2.checkpoint_every_n_steps=2",
-            "trainer.enable_progress_bar=false", "trainer.log_every_n_steps=1", "evaluation.num_examples=2"]
+            *per_stage, "trainer.enable_progress_bar=false", "trainer.log_every_n_steps=1", "evaluation.num_examples=2"]

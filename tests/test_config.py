@@ -64,12 +64,22 @@ def test_missing_roots_and_stages(tmp_path):
 
 
 def test_shipped_configs_load():
-    from importlib import resources
-    from pathlib import Path
+    from tests.training.test_shipped_configs import CONFIGS
 
-    runnable = [p for p in Path(__file__).parents[1].joinpath("configs").rglob("*.yaml") if p.name != "base.yaml"]
-    runnable.append(Path(str(resources.files("selseg") / "configs" / "demo.yaml")))
-    assert len(runnable) >= 2
-    for path in runnable:
+    assert len(CONFIGS) >= 8
+    for path in CONFIGS:
         cfg = load_config(path, ["data.in_dist.root=/x", "data.ood.root=/y"])
         assert cfg.stages
+
+
+def test_base_list_merges_in_order(tmp_path):
+    (tmp_path / "a.yaml").write_text("seed: 1\nloss: {temperature: 0.5}\n")
+    (tmp_path / "b.yaml").write_text("seed: 2\n")
+    (tmp_path / "c.yaml").write_text("_base_: [a.yaml, b.yaml]\nname: c\n")
+    cfg = load_config(tmp_path / "c.yaml", ["data.in_dist.root=/x", "data.ood.root=/y", "stages.s.losses.ce=1"])
+    assert (cfg.seed, cfg.loss.temperature, cfg.name) == (2, 0.5, "c")
+
+
+def test_no_ood_part_needs_no_paste_augmentation():
+    with pytest.raises(ConfigError, match="augmentation.name=none"):
+        load_config(None, ["data.in_dist.root=/x", "data.ood.root=/y", "stages.s.losses.ce=1", "data.ood.part=none"])

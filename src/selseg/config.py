@@ -1,7 +1,8 @@
 """The experiment configuration: a typed schema, YAML files, ``key=value`` overrides.
 
-A YAML file may name a parent with ``_base_: relative/path.yaml``; the file's keys override
-the parent's. Unknown keys and values of the wrong type are errors that name the key and the
+A YAML file may name a parent with ``_base_: relative/path.yaml`` (or a list of them, merged
+in order, e.g. a method file and a shared augmentation fragment); the file's keys override
+its parents'. Unknown keys and values of the wrong type are errors that name the key and the
 file, raised before anything is trained.
 """
 
@@ -35,7 +36,10 @@ class InDistDataConfig:
 @dataclass
 class OoDDataConfig:
     root: str = "???"
-    part: str = "train"  # all | train | holdout (fixed CRC32 rule, see data/image_folder.py)
+    # the part trained on: all | train | holdout (fixed CRC32 rule, see data/image_folder.py) |
+    # none (no OoD images in training: the segmentation-only baseline; the held-out part
+    # still serves the report's pasted-OoD test)
+    part: str = "train"
     holdout_fraction: float = 0.2
     scale: tuple[float, float] = (0.25, 1.0)  # random-resized-crop area range of OoD images
 
@@ -157,7 +161,9 @@ def _read_yaml(path: Path, seen: tuple[Path, ...] = ()) -> DictConfig:
     base = node.pop("_base_", None)
     if base is None:
         return node
-    return OmegaConf.merge(_read_yaml(path.parent / str(base), seen + (path,)), node)
+    bases = [base] if isinstance(base, str) else list(base)
+    parents = [_read_yaml(path.parent / str(b), seen + (path,)) for b in bases]
+    return OmegaConf.merge(*parents, node)
 
 
 def _apply(schema: DictConfig, node: DictConfig, source: str) -> DictConfig:
@@ -203,6 +209,11 @@ def validate(cfg: DictConfig, source: str) -> None:
     aug = cfg.augmentation
     if aug.name not in ("none", "cutmix", "domainmix"):
         raise ConfigError(f"{source}: augmentation.name must be 'none', 'cutmix' or 'domainmix', got {aug.name!r}")
+    if cfg.data.ood.part not in ("all", "train", "holdout", "none"):
+        raise ConfigError(f"{source}: data.ood.part must be 'all', 'train', 'holdout' or 'none', got {cfg.data.ood.part!r}")
+    if cfg.data.ood.part == "none" and aug.name != "none":
+        raise ConfigError(f"{source}: data.ood.part=none (no OoD images) needs augmentation.name=none, "
+                          f"got {aug.name!r}")
     if aug.border_label not in ("hard", "ignore"):
         raise ConfigError(f"{source}: augmentation.border_label must be 'hard' or 'ignore'")
     for key in ("probability", "ood_background_probability", "same_dataset_probability"):

@@ -99,6 +99,12 @@ def test_scorers_are_in_unit_range_and_monotone():
     for name in ("max_logit", "energy", "max_softmax", "entropy"):
         assert SCORERS[name](hi).item() < SCORERS[name](lo).item(), name  # more confident = less OoD
     assert math.isclose(SCORERS["max_logit"](lo).item(), 1 / (1 + math.exp(0.25)), rel_tol=1e-6)
+    # combined = 1 - (1 - sigmoid(ood logit)) x max softmax: OoD logit 0 and softmax (e/(1+e), ...)
+    two = {"seg_logits": torch.tensor([1.0, 0.0]).view(1, 2, 1, 1), "ood_logits": torch.zeros(1, 1, 1, 1)}
+    assert SCORERS["combined"](two).item() == pytest.approx(1 - 0.5 * math.e / (1 + math.e))
+    more_ood = {**two, "ood_logits": torch.full((1, 1, 1, 1), 2.0)}
+    assert SCORERS["combined"](more_ood).item() > SCORERS["combined"](two).item()
+    assert SCORERS["combined"]({**hi, "ood_logits": two["ood_logits"]}).item() < SCORERS["combined"](two).item()
 
 
 def test_evaluator_refuses_labels_outside_the_class_table():

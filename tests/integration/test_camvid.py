@@ -11,7 +11,7 @@ from selseg.data.image_folder import UnlabelledImageFolder
 
 ROOT = Path(__file__).resolve().parents[2]
 DATA = ROOT.parent / "shared" / "data"
-CONFIG = ROOT / "configs" / "camvid" / "oodcon.yaml"
+CONFIG = ROOT / "configs" / "camvid" / "oodcon_cutmix.yaml"
 
 pytestmark = [pytest.mark.integration,
               pytest.mark.skipif(not (DATA / "camvid").is_dir(), reason=f"{DATA} is absent")]

@@ -11,7 +11,6 @@ from torch.utils.data import DataLoader
 from selseg.augmentation import DomainMix, build_augmentation
 from selseg.conventions import IGNORE_INDEX, OOD
 from selseg.data.datamodule import SelSegDataModule
-from selseg.data.paired_with_ood import WithOoDImage
 from selseg.training.module import initial_ood_target
 
 
@@ -21,7 +20,7 @@ def augmented_samples(cfg, count: int, seed: int = 0) -> dict:
     directions are shown whatever the configured probability."""
     torch.manual_seed(seed)
     dm = SelSegDataModule(cfg.data)
-    loader = DataLoader(WithOoDImage(dm.train_set, dm.ood_set), batch_size=count, shuffle=True)
+    loader = DataLoader(dm.training_items(), batch_size=count, shuffle=True)
     batch = next(iter(loader))
     batch["ood_target"] = initial_ood_target(batch["seg"], cfg.data.void_is_ood)
     aug = build_augmentation(cfg.augmentation)

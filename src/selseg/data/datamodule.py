@@ -46,17 +46,25 @@ class SelSegDataModule(L.LightningDataModule):
         self.train_set = build_labelled(data_cfg, data_cfg.in_dist.train_split, train_tf)
         self.val_set = build_labelled(data_cfg, data_cfg.in_dist.val_split, eval_transform(data_cfg))
         ood_cfg = data_cfg.ood
-        self.ood_set = UnlabelledImageFolder(ood_cfg.root, ood_cfg.part, ood_cfg.holdout_fraction,
-                                             OoDImageTransform(tuple(data_cfg.crop_size), tuple(ood_cfg.scale), data_cfg.hflip))
+        # part "none": training never reads an OoD image (the segmentation-only baseline)
+        self.ood_set = None if ood_cfg.part == "none" else UnlabelledImageFolder(
+            ood_cfg.root, ood_cfg.part, ood_cfg.holdout_fraction,
+            OoDImageTransform(tuple(data_cfg.crop_size), tuple(ood_cfg.scale), data_cfg.hflip))
         if len(self.train_set) < data_cfg.batch_size:
             raise DatasetError(f"{self.train_set.root}/{self.train_set.split}: {len(self.train_set)} images, "
                                f"fewer than one batch of {data_cfg.batch_size}")
         self.class_pixel_counts: torch.Tensor = self.train_set.scan(data_cfg.verify_images)
         self.val_set.scan(data_cfg.verify_images)
-        self.ood_set.verify(data_cfg.verify_images)
+        if self.ood_set is not None:
+            self.ood_set.verify(data_cfg.verify_images)
+
+    def training_items(self):
+        """The training dataset: in-distribution items, each with a random OoD image unless
+        the OoD part is ``none``."""
+        return self.train_set if self.ood_set is None else WithOoDImage(self.train_set, self.ood_set)
 
     def train_dataloader(self) -> DataLoader:
-        return DataLoader(WithOoDImage(self.train_set, self.ood_set), batch_size=self.cfg.batch_size, shuffle=True,
+        return DataLoader(self.training_items(), batch_size=self.cfg.batch_size, shuffle=True,
                           drop_last=True, num_workers=self.cfg.num_workers,
                           persistent_workers=self.cfg.num_workers > 0, pin_memory=torch.cuda.is_available())
 

@@ -43,5 +43,14 @@ def energy_score(outputs: dict[str, torch.Tensor]) -> torch.Tensor:
     return torch.sigmoid(-torch.logsumexp(outputs["seg_logits"].float(), dim=1) / UNBOUNDED_SCALE)
 
 
+def combined_score(outputs: dict[str, torch.Tensor]) -> torch.Tensor:
+    """Selective-segmentation score: 1 - P(in-distribution) x max softmax, with P(in-distribution)
+    = 1 - sigmoid(OoD logit). A pixel is accepted when the OoD decoder calls it in-distribution
+    *and* the segmenter is confident, so it rejects OoD regions and the segmenter's own likely
+    errors; [B, H, W]."""
+    p_in = torch.sigmoid(-outputs["ood_logits"][:, 0].float())
+    return 1.0 - p_in * torch.softmax(outputs["seg_logits"].float(), dim=1).amax(dim=1)
+
+
 SCORERS = {"ood_decoder": ood_decoder_score, "max_softmax": max_softmax_score, "entropy": entropy_score,
-           "max_logit": max_logit_score, "energy": energy_score}
+           "max_logit": max_logit_score, "energy": energy_score, "combined": combined_score}

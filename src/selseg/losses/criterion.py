@@ -11,9 +11,10 @@ from selseg.losses.feature_labels import majority_downsample, sample_balanced
 from selseg.losses.kl_uniform import kl_to_uniform
 from selseg.losses.oodcon import oodcon_loss
 from selseg.losses.oodcon_streamed import streamed_oodcon_loss
+from selseg.losses.supcon_two_class import supcon_two_class_loss
 from selseg.losses.weighted_ce import weighted_cross_entropy
 
-LOSS_TERMS = ("ce", "oodcon", "bce", "kl_uniform")
+LOSS_TERMS = ("ce", "oodcon", "supcon", "bce", "kl_uniform")
 
 
 class Criterion(nn.Module):
@@ -49,7 +50,7 @@ class Criterion(nn.Module):
 
     @property
     def needs_embeddings(self) -> bool:
-        return "oodcon" in self.weights
+        return "oodcon" in self.weights or "supcon" in self.weights
 
     def forward(self, outputs: dict[str, torch.Tensor], seg_target: torch.Tensor,
                 ood_target: torch.Tensor) -> dict[str, torch.Tensor]:
@@ -66,11 +67,20 @@ class Criterion(nn.Module):
     def _kl_uniform(self, outputs, seg_target, ood_target) -> torch.Tensor:
         return kl_to_uniform(outputs["seg_logits"], ood_target)
 
-    def _oodcon(self, outputs, seg_target, ood_target) -> torch.Tensor:
+    def _contrastive_inputs(self, outputs, ood_target) -> tuple[torch.Tensor, torch.Tensor]:
+        """(z [N, D], is_ood [N]): projections at feature resolution with majority OoD labels,
+        balanced-sampled to ``max_vectors``."""
         if "projections" not in outputs:
-            raise KeyError("the oodcon term needs the model's projections (forward with return_embeddings=True)")
+            raise KeyError("contrastive terms need the model's projections (forward with return_embeddings=True)")
         proj = outputs["projections"]
         labels = majority_downsample(ood_target, tuple(proj.shape[-2:])).reshape(-1)
         z = proj.permute(0, 2, 3, 1).reshape(-1, proj.shape[1])
         idx = sample_balanced(labels, self.max_vectors)
-        return self._oodcon_fn(z[idx], labels[idx] == OOD, self.temperature, self.rejection_ratio)
+        return z[idx], labels[idx] == OOD
+
+    def _oodcon(self, outputs, seg_target, ood_target) -> torch.Tensor:
+        return self._oodcon_fn(*self._contrastive_inputs(outputs, ood_target), self.temperature, self.rejection_ratio)
+
+    def _supcon(self, outputs, seg_target, ood_target) -> torch.Tensor:
+        return supcon_two_class_loss(*self._contrastive_inputs(outputs, ood_target), self.temperature,
+                                     oodcon_fn=self._oodcon_fn)
