@@ -40,7 +40,7 @@ def test_base_chain_and_overrides(tmp_path):
 
 
 @pytest.mark.parametrize("override, message", [
-    ("stages.s1.losses.focal=1.0", "losses must be a non-empty subset"),
+    ("stages.s1.losses.focal=1.0", "losses must be terms of"),
     ("stages.s1.trainable=[decoder]", "trainable must be a non-empty subset"),
     ("data.crop_size=[500,500]", "exceeds data.resize"),
     ("augmentation.name=mosaic", "augmentation.name"),

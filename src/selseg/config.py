@@ -101,7 +101,7 @@ class LossConfig:
 @dataclass
 class StageConfig:
     trainable: list[str] = field(default_factory=lambda: ["encoder", "seg_decoder", "projection_head"])
-    # term -> weight; no default, since YAML dicts merge into (not replace) a default dict
+    # term -> weight (0 = off); no default, since YAML dicts merge into (not replace) a default dict
     losses: dict[str, float] = field(default_factory=dict)
     max_steps: int = 1000
     lr: float = 1e-3
@@ -200,8 +200,9 @@ def validate(cfg: DictConfig, source: str) -> None:
         if bad or not stage.trainable:
             raise ConfigError(f"{source}: stages.{name}.trainable must be a non-empty subset of {list(PARTS)}, got {list(stage.trainable)}")
         bad = sorted(set(stage.losses) - set(LOSS_TERMS))
-        if bad or not stage.losses:
-            raise ConfigError(f"{source}: stages.{name}.losses must be a non-empty subset of {list(LOSS_TERMS)}, got {sorted(stage.losses)}")
+        if bad or not any(stage.losses.values()):
+            raise ConfigError(f"{source}: stages.{name}.losses must be terms of {list(LOSS_TERMS)}, at least one with a "
+                              f"non-zero weight, got {dict(stage.losses)}")
         if stage.max_steps < 1:
             raise ConfigError(f"{source}: stages.{name}.max_steps must be >= 1")
         if stage.lr_schedule not in ("poly", "constant"):

@@ -8,8 +8,9 @@ from PIL import Image
 from selseg.cli.main import main
 from selseg.data.errors import DatasetError
 from selseg.data.labelled_ood_folder import LabelledOoDFolder
-from selseg.data.object_sources import CocoObjects, RgbaCutouts
-from tests.fakedata import write_segnet_tree
+from selseg.data.image_folder import UnlabelledImageFolder
+from selseg.data.object_sources import CocoObjects, RgbaCutouts, ShapeCutouts, random_shape_mask
+from tests.fakedata import write_ood_folder, write_segnet_tree
 
 
 def write_fake_coco(root):
@@ -60,6 +61,46 @@ def test_make_ood_testset_labels_follow_the_paste_and_are_reproducible(tmp_path)
         assert np.array_equal(image[outside], orig[outside]) and np.all(image[ood] == 40)  # the kite's grey
         assert "kite" in p["object"]
         assert np.array_equal(label, np.asarray(Image.open(tmp_path / "b" / "labels" / f"{name}.png")))
+
+
+def test_random_shape_mask_is_a_filled_polygon_spanning_its_box():
+    for seed in range(20):
+        mask = random_shape_mask(np.random.default_rng(seed), 40, 60)
+        ys, xs = np.nonzero(mask)
+        # radii vary by at most 35% and vertices are spread round the centre: the shape
+        # spans at least half its box on each axis
+        assert ys.max() - ys.min() >= 0.5 * 39 and xs.max() - xs.min() >= 0.5 * 59
+        assert mask[20, 30]  # star-shaped around the centre
+        assert 0.2 < mask.mean() < 1.0
+
+
+def test_shape_cutouts_cut_image_pixels_and_repeat_by_seed(tmp_path):
+    folder = UnlabelledImageFolder(write_ood_folder(tmp_path / "ood"))
+    a, b = ShapeCutouts(folder, seed=3, size=20), ShapeCutouts(folder, seed=3, size=20)
+    rgb, mask = a[1]
+    assert rgb.shape[:2] == mask.shape and mask.any() and rgb.shape[0] <= 20
+    assert np.array_equal(mask, b[1][1]) and np.array_equal(rgb, b[1][0])
+    assert not np.array_equal(mask, ShapeCutouts(folder, seed=4, size=20)[1][1]) or rgb.shape != ShapeCutouts(folder, seed=4, size=20)[1][0].shape
+    source = folder[1].permute(1, 2, 0).numpy()
+    # the cut-out is a window of the source image
+    h, w = rgb.shape[:2]
+    windows = [(t, l) for t in range(source.shape[0] - h + 1) for l in range(source.shape[1] - w + 1)
+               if np.array_equal(source[t:t + h, l:l + w], rgb)]
+    assert windows
+
+
+def test_make_ood_testset_from_shapes(tmp_path):
+    frames = write_segnet_tree(tmp_path / "id", {"test": 2})
+    ood = write_ood_folder(tmp_path / "ood")
+    args = ["make-ood-testset", "--in-dist", str(frames), "--class-table", "synthetic_streets", "--shapes-from",
+            str(ood), "--shapes-part", "all", "--out", str(tmp_path / "s")]
+    assert main(args) == 0
+    manifest = json.loads((tmp_path / "s" / "manifest.json").read_text())
+    for name, placed in manifest["frames"].items():
+        label = np.asarray(Image.open(tmp_path / "s" / "labels" / f"{name}.png"))
+        assert (label == 254).sum() == sum(p["pixels"] for p in placed) > 0 or len(placed) > 1
+        assert all("shape cut-out of" in p["object"] for p in placed)
+    assert main(args[:-2] + ["--cutouts", str(ood), "--out", str(tmp_path / "t")]) == 2  # two sources: refused
 
 
 def test_rgba_cutouts(tmp_path):

@@ -1,8 +1,8 @@
 """``selseg calibrate``: operating points chosen on validation data, stored beside the checkpoint.
 
 The calibration file (``CKPT.calibration.json``) holds, per scorer, the threshold reaching
-95% TPR on the validation OoD pixels and the thresholds reaching target coverages on the
-validation labelled pixels. ``selseg evaluate --calibration FILE`` reports the test metrics
+95% TPR on the validation OoD pixels, the threshold of the best OoD IoU on validation, and the
+thresholds reaching target coverages on the validation labelled pixels. ``selseg evaluate --calibration FILE`` reports the test metrics
 at those thresholds, next to the (optimistic) best-over-thresholds numbers.
 """
 
@@ -35,6 +35,7 @@ def run_calibrate(checkpoint: str, images: str, labels: str, ood_id: int = 254, 
         entry = {"coverage_thresholds": {str(c): threshold_for_coverage(ev.coverage[name], c) for c in coverages}}
         if int(ev.ood_hist[name].counts[1].sum()):
             entry["tpr_threshold"] = threshold_for_tpr(ev.ood_hist[name], tpr)
+            entry["iou_threshold"] = ev.ood_hist[name].metrics()["best_threshold"]  # best IoU on validation
         scorers[name] = entry
     path = Path(out) if out else calibration_path(checkpoint)
     path.write_text(json.dumps(finite({"checkpoint": str(checkpoint), "class_table": meta["class_table"]["name"],
@@ -53,5 +54,7 @@ def calibrated_metrics(ev, calibration: dict) -> dict:
         res = {"coverage": {c: selective_at(ev.coverage[name], t) for c, t in entry["coverage_thresholds"].items()}}
         if "tpr_threshold" in entry:
             res["ood_at_tpr"] = rates_at(ev.ood_hist[name], entry["tpr_threshold"])
+        if "iou_threshold" in entry:
+            res["ood_at_val_best_iou"] = rates_at(ev.ood_hist[name], entry["iou_threshold"])
         out[name] = res
     return out

@@ -201,6 +201,11 @@ def _add_make_testset(sub) -> None:
     p.add_argument("--coco-images", help="the folder of the COCO images")
     p.add_argument("--exclude", nargs="*", help="COCO categories never pasted (default: the driving classes)")
     p.add_argument("--cutouts", help="a folder of RGBA cut-outs (alpha = object), instead of COCO")
+    p.add_argument("--shapes-from", metavar="FOLDER", help="natural images cut with random shape masks, instead of "
+                                                          "COCO (e.g. the OoD pool, with --shapes-part holdout)")
+    p.add_argument("--shapes-part", default="holdout", choices=("all", "train", "holdout"),
+                   help="which part of --shapes-from (the fixed CRC32 split of data.ood; default holdout)")
+    p.add_argument("--shapes-holdout-fraction", type=float, default=0.2)
     p.add_argument("--out", required=True)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--objects", type=int, nargs=2, default=[1, 2], metavar=("MIN", "MAX"), help="objects per frame")
@@ -214,12 +219,13 @@ def _add_make_testset(sub) -> None:
 
 def _cmd_make_testset(args) -> int:
     from selseg.data.class_table import get_class_table
-    from selseg.data.object_sources import CocoObjects, RgbaCutouts
+    from selseg.data.image_folder import UnlabelledImageFolder
+    from selseg.data.object_sources import CocoObjects, RgbaCutouts, ShapeCutouts
     from selseg.data.segnet_layout import SegNetLayoutDataset
     from selseg.evaluation.ood_testset import make_ood_testset
 
-    if bool(args.cutouts) == bool(args.coco_annotations):
-        raise ConfigError("give either --cutouts DIR or --coco-annotations JSON --coco-images DIR")
+    if sum(map(bool, (args.cutouts, args.coco_annotations, args.shapes_from))) != 1:
+        raise ConfigError("give one of --coco-annotations JSON --coco-images DIR, --cutouts DIR, --shapes-from DIR")
     if args.coco_annotations and not args.coco_images:
         raise ConfigError("--coco-annotations needs --coco-images")
     table = get_class_table(args.class_table)
@@ -227,9 +233,14 @@ def _cmd_make_testset(args) -> int:
         raise ConfigError(f"--ood-id/--ignore-id must be above the class ids 0-{table.num_classes - 1}")
     frames = SegNetLayoutDataset(args.in_dist, args.split, table)
     frames.scan()
-    objects = (RgbaCutouts(args.cutouts) if args.cutouts else
-               CocoObjects(args.coco_annotations, args.coco_images,
-                           tuple(args.exclude) if args.exclude is not None else None))
+    if args.shapes_from:
+        objects = ShapeCutouts(UnlabelledImageFolder(args.shapes_from, args.shapes_part, args.shapes_holdout_fraction),
+                               seed=args.seed)
+    elif args.cutouts:
+        objects = RgbaCutouts(args.cutouts)
+    else:
+        objects = CocoObjects(args.coco_annotations, args.coco_images,
+                              tuple(args.exclude) if args.exclude is not None else None)
     out = make_ood_testset(frames, objects, args.out, args.seed, tuple(args.objects), tuple(args.height),
                            args.ood_id, args.ignore_id, args.limit)
     print(f"selseg: wrote {out}/images, {out}/labels (OoD id {args.ood_id}, ignore id {args.ignore_id}) "
@@ -259,6 +270,29 @@ def _cmd_demo(args) -> int:
     return 0
 
 
+def _add_experiment(sub) -> None:
+    p = sub.add_parser("experiment", help="train and evaluate every row of an experiment file, then summarise "
+                                          "(resumable: finished runs and evaluations are kept)")
+    p.add_argument("file", help="experiment YAML (see experiments/)")
+    p.add_argument("--schedule", help="one of the file's schedules (default: the first, e.g. cpu)")
+    p.add_argument("--rows", nargs="+", metavar="ROW", help="only these rows (the summary still shows every row)")
+    p.add_argument("--no-train", action="store_true", help="evaluate and summarise the finished runs only")
+    p.add_argument("--reevaluate", action="store_true", help="redo calibrations and evaluations (after a metric change)")
+    p.add_argument("--examples", type=int, default=0, metavar="N",
+                   help="worst/best N images of each row's first seed on its OoD tasks")
+    p.set_defaults(func=_cmd_experiment)
+
+
+def _cmd_experiment(args) -> int:
+    from selseg.experiment.run import run_experiment
+    from selseg.experiment.spec import load_experiment
+
+    summary = run_experiment(load_experiment(args.file), args.schedule, args.rows, train=not args.no_train,
+                             reevaluate=args.reevaluate, examples=args.examples)
+    print(f"selseg: summary {summary}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="selseg", description="Robust selective segmentation (OoDCon, DomainMix).")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -272,6 +306,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_predict(sub)
     _add_select_hardest(sub)
     _add_compare(sub)
+    _add_experiment(sub)
     return parser
 
 

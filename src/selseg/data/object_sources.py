@@ -1,11 +1,12 @@
-"""Object cut-outs to paste into test frames: COCO instance masks or a folder of RGBA images."""
+"""Object cut-outs to paste into test frames: COCO instance masks, a folder of RGBA images, or
+natural images cut with random shape masks."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
 import numpy as np
-from PIL import Image
+from PIL import Image, ImageDraw
 
 from selseg.data.errors import DatasetError
 from selseg.data.image_io import list_images, open_image, read_rgb
@@ -99,6 +100,55 @@ class CocoObjects:
             raise DatasetError(f"{self.images / info['file_name']}: image is {rgb.shape[:2]}, annotation {ann['id']} "
                                f"says {mask.shape}")
         return _crop_to_mask(rgb, mask)
+
+
+def random_shape_mask(rng: np.random.Generator, height: int, width: int, vertices: tuple[int, int] = (5, 12),
+                      roughness: float = 0.35) -> np.ndarray:
+    """bool [height, width]: a random star-shaped polygon (radii around the centre varying by
+    up to ``roughness``), filling most of the box; never empty."""
+    n = int(rng.integers(vertices[0], vertices[1] + 1))
+    # evenly spread vertices, each jittered by up to a third of the spacing
+    angles = (np.arange(n) + rng.uniform(-1 / 3, 1 / 3, n)) * 2 * np.pi / n + rng.uniform(0, 2 * np.pi)
+    radii = 1.0 - rng.uniform(0, roughness, n)
+    cy, cx, ry, rx = (height - 1) / 2, (width - 1) / 2, (height - 1) / 2, (width - 1) / 2
+    points = [(float(cx + rx * r * np.cos(a)), float(cy + ry * r * np.sin(a))) for a, r in zip(angles, radii)]
+    canvas = Image.new("L", (width, height), 0)
+    ImageDraw.Draw(canvas).polygon(points, fill=255)
+    mask = np.asarray(canvas) > 127
+    if not mask.any():
+        mask = np.zeros((height, width), bool)
+        mask[height // 2, width // 2] = True
+    return mask
+
+
+class ShapeCutouts:
+    """Natural images (e.g. the held-out part of the OoD pool) cut with random shape masks:
+    object ``i`` is image ``i`` (resized to at most ``size`` pixels high) under the polygon
+    :func:`random_shape_mask` draws from a generator seeded by ``(seed, i)``. The paper's
+    second OoD test: pasted regions whose content is OoD but whose outline says nothing.
+
+    Args:
+        images: an :class:`~selseg.data.image_folder.UnlabelledImageFolder` (no transform).
+        aspect: width / height range of the shape's box.
+    """
+
+    def __init__(self, images, seed: int = 0, size: int = 160, aspect: tuple[float, float] = (0.6, 1.6)) -> None:
+        self.images, self.seed, self.size, self.aspect = images, seed, size, aspect
+
+    def __len__(self) -> int:
+        return len(self.images)
+
+    def describe(self, index: int) -> str:
+        return f"shape cut-out of {self.images.files[index]}"
+
+    def __getitem__(self, index: int) -> tuple[np.ndarray, np.ndarray]:
+        rng = np.random.default_rng((self.seed, index))
+        rgb = self.images[index].permute(1, 2, 0).numpy()
+        h = min(self.size, rgb.shape[0])
+        w = max(4, min(rgb.shape[1], round(h * rng.uniform(*self.aspect))))
+        top, left = int(rng.integers(0, rgb.shape[0] - h + 1)), int(rng.integers(0, rgb.shape[1] - w + 1))
+        crop = np.ascontiguousarray(rgb[top:top + h, left:left + w])
+        return _crop_to_mask(crop, random_shape_mask(rng, h, w))
 
 
 def resize_object(rgb: np.ndarray, mask: np.ndarray, height: int) -> tuple[np.ndarray, np.ndarray]:

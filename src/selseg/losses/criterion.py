@@ -21,7 +21,7 @@ class Criterion(nn.Module):
     """Computes the terms named in ``weights`` and their weighted sum.
 
     Args:
-        weights: term name -> weight, terms from :data:`LOSS_TERMS`.
+        weights: term name -> weight, terms from :data:`LOSS_TERMS`; weight 0 = term off.
         class_weights: [K] weights of the CE term (ENet weights), or None.
         temperature, rejection_ratio: of the OoDCon term.
         max_vectors: at most this many feature vectors per batch enter OoDCon, balanced
@@ -37,9 +37,10 @@ class Criterion(nn.Module):
                  max_vectors: int | None = 4096, oodcon_implementation: str = "streamed") -> None:
         super().__init__()
         unknown = sorted(set(weights) - set(LOSS_TERMS))
-        if unknown or not weights:
-            raise ValueError(f"loss terms must be a non-empty subset of {list(LOSS_TERMS)}, got {sorted(weights)}")
-        self.weights = dict(weights)
+        if unknown or not any(weights.values()):
+            raise ValueError(f"loss terms must be a subset of {list(LOSS_TERMS)} with a non-zero weight, got {dict(weights)}")
+        # a zero weight switches a term off (not computed), so an override can drop an inherited term
+        self.weights = {name: w for name, w in weights.items() if w != 0}
         self.register_buffer("class_weights", None if class_weights is None else class_weights.float())
         self.temperature = temperature
         self.rejection_ratio = rejection_ratio

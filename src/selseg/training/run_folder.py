@@ -67,6 +67,14 @@ class RunFolder:
         status = self.status()
         return bool(status) and status.get("state") == "finished"
 
+    def check_config(self, cfg) -> None:
+        """Refuses a config whose resolved values differ from the run's ``config.yaml``,
+        naming the keys."""
+        saved = OmegaConf.to_container(OmegaConf.load(self.config_path))
+        differing = _differing_keys(saved, OmegaConf.to_container(cfg, resolve=True))
+        if differing:
+            raise RunFolderError(f"{self.path}: the config differs from the run's {self.config_path} at {differing}")
+
     def start(self, cfg, resume: bool) -> None:
         """Claims the folder for ``cfg``: a fresh run needs a folder without a run; resuming
         needs the same resolved config as the run it continues."""
@@ -74,11 +82,7 @@ class RunFolder:
         if resume:
             if not self.config_path.is_file():
                 raise RunFolderError(f"{self.path}: nothing to resume (no config.yaml); start it without --resume")
-            saved = OmegaConf.to_container(OmegaConf.load(self.config_path))
-            differing = _differing_keys(saved, OmegaConf.to_container(cfg, resolve=True))
-            if differing:
-                raise RunFolderError(f"{self.path}: --resume with a config that differs from the run's "
-                                     f"{self.config_path} at {differing}")
+            self.check_config(cfg)
         elif self.status_path.exists() or self.config_path.exists():
             state = (self.status() or {}).get("state", "unknown")
             raise RunFolderError(f"{self.path} already holds a run (state: {state}); pass --resume to continue "

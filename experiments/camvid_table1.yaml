@@ -1,0 +1,60 @@
+# The paper's Table I / Fig. 5 on CamVid (issue 5): every method of configs/camvid/, trained
+# on CamVid train with ../shared/data/ood-images (its training part) as the OoD dataset, then
+#   task a (OoD detection): CamVid test with pasted COCO objects (non-driving categories of
+#     coco-tiny val2017) and, second, with shape cut-outs of the *held-out* OoD images;
+#   task b (selective segmentation): clean CamVid test, mIoU against coverage.
+# Operating points come from validation sets built the same way from CamVid val (COCO
+# train2017 objects, other seeds), never from the test sets.
+#   selseg experiment experiments/camvid_table1.yaml                 # CPU schedule (~15 min a row here)
+#   selseg experiment experiments/camvid_table1.yaml --schedule gpu  # full resolution, for a GPU
+name: camvid-table1
+out: runs/experiments/camvid-table1
+in_dist: {root: ../shared/data/camvid, class_table: camvid}
+resize: [180, 240]  # evaluation size (the CPU schedule's training size)
+bootstrap: 1000
+test_sets:
+  val-coco:
+    split: val
+    coco: {annotations: ../shared/data/coco-tiny/annotations/instances_train2017.json, images: ../shared/data/coco-tiny/train2017}
+    seed: 1
+  test-coco:
+    split: test
+    coco: {annotations: ../shared/data/coco-tiny/annotations/instances_val2017.json, images: ../shared/data/coco-tiny/val2017}
+    seed: 0
+  val-shapes: {split: val, shapes: {root: ../shared/data/ood-images, part: holdout}, seed: 1}
+  test-shapes: {split: test, shapes: {root: ../shared/data/ood-images, part: holdout}, seed: 0}
+  val-clean: {images: ../shared/data/camvid/val, labels: ../shared/data/camvid/valannot, ignore_id: 11}
+  test-clean: {images: ../shared/data/camvid/test, labels: ../shared/data/camvid/testannot, ignore_id: 11}
+tasks:
+  coco: {test: test-coco, calibrate: val-coco, kind: ood}
+  shapes: {test: test-shapes, calibrate: val-shapes, kind: ood}
+  coverage: {test: test-clean, calibrate: val-clean, kind: coverage}
+schedules:
+  cpu: {}
+  # 360x480 frames, 352x352 crops, bf16, 20x the steps (12000 stage-1 steps of batch 8)
+  gpu:
+    set: ["data.resize=[360,480]", "data.crop_size=[352,352]", data.num_workers=8, trainer.accelerator=gpu,
+          trainer.precision=bf16-mixed, model.channels_last=true, loss.max_vectors=null]
+    step_factor: 20
+rows:
+  # the paper's Table I
+  - {name: baseline, config: configs/camvid/baseline.yaml, score: max_softmax}
+  - {name: kl-cutmix, config: configs/camvid/kl_cutmix.yaml, score: max_softmax}
+  - {name: kl-domainmix, config: configs/camvid/kl_domainmix.yaml, score: max_softmax}
+  - {name: bce-cutmix, config: configs/camvid/bce_cutmix.yaml, score: ood_decoder}
+  - {name: bce-domainmix, config: configs/camvid/bce_domainmix.yaml, score: ood_decoder}
+  - {name: oodcon-cutmix, config: configs/camvid/oodcon_cutmix.yaml, score: ood_decoder}
+  - {name: oodcon-domainmix, config: configs/camvid/oodcon_domainmix.yaml, score: ood_decoder}
+  # beyond the paper: the OoD decoder combined with the segmenter's confidence (no new training)
+  - {name: oodcon-domainmix+combined, scores_of: oodcon-domainmix, score: combined}
+  - {name: oodcon-cutmix+combined, scores_of: oodcon-cutmix, score: combined}
+  # ablations of OoDCon + DomainMix
+  - {name: abl-r0, config: configs/camvid/oodcon_domainmix.yaml, set: [loss.rejection_ratio=0.0], group: ablation}
+  - {name: abl-supcon, config: configs/camvid/oodcon_domainmix.yaml, set: [stages.stage1.losses.oodcon=0.0, stages.stage1.losses.supcon=1.0], group: ablation}
+  - {name: abl-r0.1, config: configs/camvid/oodcon_domainmix.yaml, set: [loss.rejection_ratio=0.1], group: ablation}
+  - {name: abl-r0.4, config: configs/camvid/oodcon_domainmix.yaml, set: [loss.rejection_ratio=0.4], group: ablation}
+  - {name: abl-no-ood-background, config: configs/camvid/oodcon_domainmix.yaml, set: [augmentation.ood_background_probability=0.0], group: ablation}
+  - {name: abl-no-same-dataset, config: configs/camvid/oodcon_domainmix.yaml, set: [augmentation.same_dataset_probability=0.0], group: ablation}
+  - {name: abl-no-blend, config: configs/camvid/oodcon_domainmix.yaml, set: ["augmentation.blend_sigma=[0.0,0.0]"], group: ablation}
+  - {name: abl-no-hue-value, config: configs/camvid/oodcon_domainmix.yaml, set: [augmentation.match_hue_value=false], group: ablation}
+  - {name: abl-no-jitter, config: configs/camvid/oodcon_domainmix.yaml, set: ["augmentation.jitter=[0.0,0.0,0.0,0.0]"], group: ablation}

@@ -1,0 +1,163 @@
+"""``selseg experiment FILE``: trains every row of an experiment (one run folder per row and
+seed), evaluates each on every task with validation-calibrated operating points, and writes
+the summary. Resumable: a finished run, an existing calibration or metrics file is kept (a
+run whose config changed is refused, naming the keys); an interrupted run is resumed."""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from selseg.cli.calibrate import run_calibrate
+from selseg.cli.evaluate import run_evaluate
+from selseg.cli.jobs import train_and_report
+from selseg.config import ConfigError, load_config
+from selseg.experiment.spec import ExperimentSpec, RowSpec, TestSetSpec
+from selseg.training.run_folder import RunFolder
+
+
+@dataclass
+class RowRun:
+    row: RowSpec
+    seed: int
+    path: Path
+    overrides: list[str]
+
+    @property
+    def folder(self) -> RunFolder:
+        return RunFolder(self.path)
+
+
+def _scaled_steps(config: str, overrides: list[str], factor: float) -> list[str]:
+    if factor == 1.0:
+        return []
+    cfg = load_config(config, overrides)
+    out = []
+    for name, stage in cfg.stages.items():
+        out.append(f"stages.{name}.max_steps={max(1, round(stage.max_steps * factor))}")
+        out.append(f"stages.{name}.checkpoint_every_n_steps={max(1, round(stage.checkpoint_every_n_steps * factor))}")
+        if stage.val_every_n_steps:
+            out.append(f"stages.{name}.val_every_n_steps={max(1, round(stage.val_every_n_steps * factor))}")
+    return out
+
+
+def output_folder(spec: ExperimentSpec, schedule: str | None) -> Path:
+    """The experiment's folder: ``out``, or ``OUT-SCHEDULE`` for a schedule other than the
+    first one listed (so CPU and GPU runs never share a run folder)."""
+    if schedule is None or not spec.schedules or schedule == next(iter(spec.schedules)):
+        return Path(spec.out)
+    return Path(f"{spec.out}-{schedule}")
+
+
+def row_runs(spec: ExperimentSpec, row: RowSpec, schedule: str | None = None) -> list[RowRun]:
+    """The runs of a row, one per seed: ``OUT/ROW/seedS`` with ``run_dir`` and ``seed`` set."""
+    trained = row if row.config else next(r for r in spec.rows if r.name == row.scores_of)
+    sched = spec.schedules[schedule] if schedule else None
+    base = [*(sched.set if sched else []), *trained.set]
+    runs = []
+    for seed in trained.seeds:
+        path = output_folder(spec, schedule) / trained.name / f"seed{seed}"
+        overrides = [*base, f"run_dir={path}", f"seed={seed}"]
+        overrides += _scaled_steps(trained.config, overrides, sched.step_factor if sched else 1.0)
+        runs.append(RowRun(row, seed, path, overrides))
+    return runs
+
+
+def train_run(run: RowRun, log=print) -> None:
+    config = run.row.config
+    folder = run.folder
+    if folder.is_finished():
+        folder.check_config(load_config(config, run.overrides))
+        return
+    resume = folder.config_path.is_file()
+    log(f"selseg experiment: {'resuming' if resume else 'training'} {run.row.name} seed {run.seed} -> {run.path}")
+    train_and_report(config, run.overrides, resume=resume, evaluate=False)
+
+
+def final_checkpoint(run: RowRun) -> Path:
+    cfg = load_config(run.folder.config_path)
+    return run.folder.stage_checkpoint(list(cfg.stages)[-1])
+
+
+def build_test_set(spec: ExperimentSpec, name: str, ts: TestSetSpec, out: Path) -> tuple[Path, Path]:
+    """(images, labels) of a test set; a built one is written once under ``OUT/test_sets``."""
+    if ts.images is not None:
+        return Path(ts.images), Path(ts.labels)
+    from selseg.data.class_table import get_class_table
+    from selseg.data.image_folder import UnlabelledImageFolder
+    from selseg.data.object_sources import CocoObjects, ShapeCutouts
+    from selseg.data.segnet_layout import SegNetLayoutDataset
+    from selseg.evaluation.ood_testset import make_ood_testset
+
+    folder = out / "test_sets" / name
+    if not (folder / "manifest.json").is_file():
+        if "root" not in spec.in_dist:
+            raise ConfigError(f"test set {name!r} is built from in_dist.root, which the experiment does not set")
+        frames = SegNetLayoutDataset(spec.in_dist["root"], ts.split, get_class_table(spec.in_dist.get("class_table", "camvid")))
+        frames.scan()
+        if ts.coco is not None:
+            objects = CocoObjects(ts.coco.annotations, ts.coco.images,
+                                  tuple(ts.coco.exclude) if ts.coco.exclude is not None else None)
+        else:
+            objects = ShapeCutouts(UnlabelledImageFolder(ts.shapes.root, ts.shapes.part, ts.shapes.holdout_fraction),
+                                   seed=ts.seed)
+        make_ood_testset(frames, objects, folder, ts.seed, tuple(ts.objects), tuple(ts.height), ts.ood_id, ts.ignore_id)
+    return folder / "images", folder / "labels"
+
+
+def evaluate_run(spec: ExperimentSpec, run: RowRun, test_sets: dict, reevaluate: bool = False,
+                 examples: int = 0) -> dict[str, Path]:
+    """Calibrates on each task's validation set and evaluates on its test set; returns
+    {task: metrics.json}."""
+    checkpoint = final_checkpoint(run)
+    resize = tuple(spec.resize) if spec.resize else None
+    table = load_config(run.folder.config_path).data.in_dist.class_table
+    out = {}
+    for task_name, task in spec.tasks.items():
+        folder = run.path / "eval" / task_name
+        folder.mkdir(parents=True, exist_ok=True)
+        calibration, metrics = folder / "calibration.json", folder / "metrics.json"
+        val_ts, test_ts = spec.test_sets[task.calibrate], spec.test_sets[task.test]
+        if reevaluate or not calibration.is_file():
+            images, labels = test_sets[task.calibrate]
+            run_calibrate(str(checkpoint), str(images), str(labels), val_ts.ood_id, val_ts.ignore_id, resize=resize,
+                          out=str(calibration))
+        if reevaluate or not metrics.is_file():
+            images, labels = test_sets[task.test]
+            run_evaluate(str(checkpoint), str(images), str(labels), str(folder), test_ts.ood_id, test_ts.ignore_id,
+                         resize=resize, score=run.row.score, class_table=table, calibration=str(calibration),
+                         bootstrap=spec.bootstrap, examples=examples if task.kind == "ood" else 0)
+        out[task_name] = metrics
+    return out
+
+
+def run_experiment(spec: ExperimentSpec, schedule: str | None = None, rows: list[str] | None = None,
+                   train: bool = True, reevaluate: bool = False, examples: int = 0, log=print) -> Path:
+    """Every (selected) row: train, evaluate; then the summary of every row that has results."""
+    from selseg.experiment.summary import write_summary
+
+    if schedule is not None and schedule not in spec.schedules:
+        raise ConfigError(f"schedule {schedule!r} is not one of {sorted(spec.schedules)}")
+    schedule = schedule or (next(iter(spec.schedules)) if spec.schedules else None)
+    out = output_folder(spec, schedule)
+    out.mkdir(parents=True, exist_ok=True)
+    unknown = sorted(set(rows or ()) - {r.name for r in spec.rows})
+    if unknown:
+        raise ConfigError(f"no rows named {unknown}; the experiment has {[r.name for r in spec.rows]}")
+    test_sets = {name: build_test_set(spec, name, ts, out) for name, ts in spec.test_sets.items()}
+    for row in spec.rows:
+        if (rows and row.name not in rows) or not row.config:  # scores_of rows reuse their row's evaluation
+            continue
+        runs = row_runs(spec, row, schedule)
+        for run in runs:
+            start = time.time()
+            if train:
+                train_run(run, log)
+            if run.folder.is_finished():
+                evaluate_run(spec, run, test_sets, reevaluate, examples if run is runs[0] else 0)
+                log(f"selseg experiment: {row.name} seed {run.seed} evaluated ({time.time() - start:.0f} s)")
+    summary = write_summary(spec, out, {r.name: row_runs(spec, r, schedule) for r in spec.rows})
+    (out / "experiment.json").write_text(json.dumps({"schedule": schedule, "rows": [r.name for r in spec.rows]}, indent=2))
+    return summary

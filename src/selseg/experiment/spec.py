@@ -1,0 +1,124 @@
+"""The experiment file: which methods (rows) to train, on which test sets to evaluate them,
+and how the summary ranks them. Read and checked before anything runs."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Optional
+
+from omegaconf import OmegaConf
+from omegaconf.errors import OmegaConfBaseException
+
+from selseg.config import ConfigError, load_config
+from selseg.evaluation.scores import SCORERS
+
+
+@dataclass
+class CocoSource:
+    annotations: str = "???"
+    images: str = "???"
+    exclude: Optional[list[str]] = None  # None: the driving categories
+
+
+@dataclass
+class ShapeSource:
+    root: str = "???"
+    part: str = "holdout"
+    holdout_fraction: float = 0.2
+
+
+@dataclass
+class TestSetSpec:
+    """A labelled OoD folder, either given (``images`` + ``labels``) or built by
+    ``make-ood-testset`` from the in-distribution ``split`` and one object source."""
+
+    images: Optional[str] = None
+    labels: Optional[str] = None
+    split: Optional[str] = None
+    coco: Optional[CocoSource] = None
+    shapes: Optional[ShapeSource] = None
+    seed: int = 0
+    objects: tuple[int, int] = (1, 2)
+    height: tuple[float, float] = (0.15, 0.4)
+    ood_id: int = 254
+    ignore_id: int = 255
+
+
+@dataclass
+class TaskSpec:
+    test: str = "???"  # a test set name
+    calibrate: str = "???"  # the validation set its operating points come from
+    kind: str = "ood"  # ood (OoD detection) | coverage (mIoU vs coverage on clean frames)
+
+
+@dataclass
+class RowSpec:
+    name: str = "???"
+    config: Optional[str] = None  # a training config; or
+    scores_of: Optional[str] = None  # another row's runs, scored differently (no training)
+    score: str = "ood_decoder"
+    set: list[str] = field(default_factory=list)  # config overrides
+    seeds: list[int] = field(default_factory=lambda: [0])
+    group: str = "main"  # main | ablation
+
+
+@dataclass
+class ScheduleSpec:
+    set: list[str] = field(default_factory=list)  # overrides for every row
+    step_factor: float = 1.0  # every stage's steps (and its validation / checkpoint intervals) times this
+
+
+@dataclass
+class ExperimentSpec:
+    name: str = "experiment"
+    out: str = "runs/experiments/${name}"
+    in_dist: dict[str, Any] = field(default_factory=dict)  # root, class_table (for building test sets)
+    resize: Optional[tuple[int, int]] = None  # evaluation size (H, W)
+    bootstrap: int = 0  # resamples for the 95% intervals
+    test_sets: dict[str, TestSetSpec] = field(default_factory=dict)
+    tasks: dict[str, TaskSpec] = field(default_factory=dict)
+    schedules: dict[str, ScheduleSpec] = field(default_factory=dict)
+    rows: list[RowSpec] = field(default_factory=list)
+
+
+def load_experiment(path: str | Path) -> ExperimentSpec:
+    """The experiment file, merged onto the schema and checked (rows' configs load, names are
+    unique, references resolve, scores exist)."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"{path}: experiment file not found")
+    try:
+        raw = OmegaConf.load(path)
+    except Exception as err:
+        raise ConfigError(f"{path}: not valid YAML ({err})") from None
+    try:
+        node = OmegaConf.merge(OmegaConf.structured(ExperimentSpec), raw)
+    except OmegaConfBaseException as err:
+        raise ConfigError(f"{path}: invalid experiment key {getattr(err, 'full_key', None)!r}: "
+                          f"{str(err).splitlines()[0]}") from None
+    spec: ExperimentSpec = OmegaConf.to_object(node)
+    names = [r.name for r in spec.rows]
+    if len(set(names)) != len(names) or not names:
+        raise ConfigError(f"{path}: rows need unique names, got {names}")
+    trained = {r.name for r in spec.rows if r.config}
+    for row in spec.rows:
+        if bool(row.config) == bool(row.scores_of):
+            raise ConfigError(f"{path}: row {row.name!r} needs exactly one of config / scores_of")
+        if row.scores_of and row.scores_of not in trained:
+            raise ConfigError(f"{path}: row {row.name!r}: scores_of {row.scores_of!r} is not a trained row")
+        if row.score not in SCORERS:
+            raise ConfigError(f"{path}: row {row.name!r}: score {row.score!r} is not one of {sorted(SCORERS)}")
+        if row.config:
+            load_config(row.config, list(row.set))  # fails now, naming the key, not after hours
+    for name, task in spec.tasks.items():
+        for ref in (task.test, task.calibrate):
+            if ref not in spec.test_sets:
+                raise ConfigError(f"{path}: task {name!r} names test set {ref!r}, not in test_sets")
+        if task.kind not in ("ood", "coverage"):
+            raise ConfigError(f"{path}: task {name!r}: kind must be 'ood' or 'coverage'")
+    for name, ts in spec.test_sets.items():
+        given, built = ts.images is not None and ts.labels is not None, ts.split is not None
+        if given == built or (built and (ts.coco is None) == (ts.shapes is None)):
+            raise ConfigError(f"{path}: test set {name!r} needs images + labels, or split + one of coco / shapes")
+    return spec

@@ -1,0 +1,122 @@
+"""The experiment summary: per task, one table row per experiment row (mean over seeds, each
+seed's value and the bootstrap interval beside it), the coverage plot with every row, and
+``summary.json`` with every number the tables show."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+OOD_KEYS = ("best_iou", "val_iou", "auroc", "ap", "fpr95")
+COVERAGE_KEYS = ("miou", "miou@0.9", "miou@0.8", "miou@0.6", "miou@0.4", "aurc", "val_miou@0.6")
+
+
+def row_numbers(metrics: dict, score: str, kind: str) -> dict[str, float | None]:
+    """The summary's numbers of one evaluation, for one scorer."""
+    block = metrics["scorers"][score]
+    cal = block.get("calibrated") or {}
+    if kind == "ood":
+        ood = block["ood"]
+        return {"best_iou": ood.get("best_iou"), "val_iou": (cal.get("ood_at_val_best_iou") or {}).get("iou"),
+                "auroc": ood.get("auroc"), "ap": ood.get("ap"), "fpr95": ood.get("fpr95")}
+    cov = block["coverage"]
+    at = cov.get("miou_at") or {}
+    return {"miou": metrics["seg"]["miou"], **{f"miou@{c}": at.get(c) for c in ("0.9", "0.8", "0.6", "0.4")},
+            "aurc": cov.get("aurc"), "val_miou@0.6": ((cal.get("coverage") or {}).get("0.6") or {}).get("miou")}
+
+
+def _mean(values: list) -> float | None:
+    v = [x for x in values if x is not None]
+    return sum(v) / len(v) if v else None
+
+
+def _cell(mean, values, interval) -> str:
+    if mean is None:
+        return "n/a"
+    text = f"{mean:.3f}"
+    if len(values) > 1:
+        text += " (" + ", ".join("n/a" if v is None else f"{v:.3f}" for v in values) + ")"
+    if interval:
+        text += f" [{interval[0]:.3f}, {interval[1]:.3f}]"
+    return text
+
+
+def _interval(metrics: dict, score: str, key: str, kind: str):
+    boot = metrics.get("bootstrap") or {}
+    if kind == "ood":
+        return ((boot.get("ood") or {}).get(score) or {}).get(key)
+    return (((boot.get("coverage") or {}).get(score) or {}).get(key)) if key != "miou" else boot.get("seg.miou")
+
+
+def collect(spec, row_runs: dict) -> dict:
+    """{task: {row: {"numbers": {key: mean}, "seeds": {key: [per seed]}, "interval": {...},
+    "wall_time_s": [...], "score": ...}}} over the runs that have been evaluated."""
+    out: dict = {}
+    for task_name, task in spec.tasks.items():
+        keys = OOD_KEYS if task.kind == "ood" else COVERAGE_KEYS
+        table = {}
+        for row in spec.rows:
+            evaluated = [(run, json.loads((run.path / "eval" / task_name / "metrics.json").read_text()))
+                         for run in row_runs[row.name] if (run.path / "eval" / task_name / "metrics.json").is_file()]
+            if not evaluated:
+                continue
+            per_seed = [row_numbers(m, row.score, task.kind) for _, m in evaluated]
+            first = evaluated[0][1]
+            table[row.name] = {
+                "score": row.score, "group": row.group, "seeds": [run.seed for run, _ in evaluated],
+                "numbers": {k: _mean([p[k] for p in per_seed]) for k in keys},
+                "per_seed": {k: [p[k] for p in per_seed] for k in keys},
+                "interval_seed0": {k: _interval(first, row.score, k, task.kind) for k in keys},
+                "wall_time_s": [(run.folder.status() or {}).get("wall_time_s") for run, _ in evaluated],
+                "curve": first["scorers"][row.score]["coverage"].get("curve") if task.kind == "coverage" else None,
+                "metrics": [str(run.path / "eval" / task_name / "metrics.json") for run, _ in evaluated],
+            }
+        out[task_name] = table
+    return out
+
+
+HEADERS = {"best_iou": "best IoU (test-chosen)", "val_iou": "IoU (val-chosen thr.)", "auroc": "AUROC", "ap": "AP",
+           "fpr95": "FPR95", "miou": "mIoU", "miou@0.9": "mIoU@90%", "miou@0.8": "mIoU@80%", "miou@0.6": "mIoU@60%",
+           "miou@0.4": "mIoU@40%", "aurc": "AURC", "val_miou@0.6": "mIoU @ val-chosen 60% thr."}
+
+
+def write_summary(spec, out: Path, row_runs: dict) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    data = collect(spec, row_runs)
+    lines = [f"# {spec.name}", "", "Cells: mean over seeds (each seed's value) [95% bootstrap interval over the "
+             "test images, first seed]. Lower is better for FPR95 and AURC.", ""]
+    for task_name, table in data.items():
+        task = spec.tasks[task_name]
+        keys = OOD_KEYS if task.kind == "ood" else COVERAGE_KEYS
+        lines += [f"## {task_name}: {task.kind} on {task.test} (thresholds calibrated on {task.calibrate})", "",
+                  "| row | score | seeds | " + " | ".join(HEADERS[k] for k in keys) + " | train wall time |",
+                  "|---" * (len(keys) + 4) + "|"]
+        for name, entry in table.items():
+            cells = [_cell(entry["numbers"][k], entry["per_seed"][k], entry["interval_seed0"][k]) for k in keys]
+            walls = [w for w in entry["wall_time_s"] if w is not None]
+            wall = f"{sum(walls) / len(walls) / 60:.1f} min" if walls else "n/a"
+            lines.append(f"| {name} | {entry['score']} | {len(entry['seeds'])} | " + " | ".join(cells) + f" | {wall} |")
+        lines.append("")
+        if task.kind == "coverage" and table:
+            fig, ax = plt.subplots(figsize=(6, 4.2))
+            for name, entry in table.items():
+                if entry["curve"]:
+                    style = "-" if entry["group"] == "main" else ":"
+                    ax.plot([p["coverage"] for p in entry["curve"]], [p["miou"] for p in entry["curve"]], style,
+                            marker="o", ms=2, label=f"{name} ({entry['score']})")
+            ax.set(xlabel="coverage (fraction of labelled pixels accepted)", ylabel="mIoU of accepted pixels",
+                   title=f"{spec.name}: {task.test}")
+            ax.invert_xaxis()
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=6.5)
+            fig.tight_layout()
+            fig.savefig(out / f"coverage_{task_name}.png", dpi=150)
+            plt.close(fig)
+            lines += [f"![coverage](coverage_{task_name}.png)", ""]
+    (out / "summary.md").write_text("\n".join(lines))
+    (out / "summary.json").write_text(json.dumps(data, indent=2))
+    return out / "summary.md"

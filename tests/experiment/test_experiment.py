@@ -1,0 +1,104 @@
+"""The experiment command on tiny fake data: trains each row once, evaluates every task,
+reuses finished work, refuses a changed config, and summarises what metrics.json holds."""
+
+import json
+from importlib import resources
+
+import pytest
+import yaml
+
+from selseg.cli.main import main
+from selseg.config import ConfigError
+from selseg.experiment.run import row_runs, run_experiment
+from selseg.experiment.spec import load_experiment
+from selseg.training.run_folder import RunFolderError
+from tests.fakedata import tiny_overrides, write_ood_folder, write_segnet_tree
+
+DEMO = str(resources.files("selseg") / "configs" / "demo.yaml")
+
+
+@pytest.fixture
+def experiment(tmp_path):
+    id_root = write_segnet_tree(tmp_path / "id", {"train": 8, "val": 2, "test": 3})
+    ood_root = write_ood_folder(tmp_path / "ood", count=12)
+    common = tiny_overrides(tmp_path, id_root, ood_root, (2, 2)) + ["data.resize=null", "data.num_workers=0"]
+    (tmp_path / "seg_only.yaml").write_text(yaml.safe_dump({
+        "_base_": DEMO, "data": {"ood": {"part": "none"}, "void_is_ood": False}, "augmentation": {"name": "none"},
+        "stages": {"stage1": {"trainable": ["encoder", "seg_decoder"], "losses": {"ce": 1.0}, "max_steps": 2}}}))
+    spec = {
+        "name": "tiny", "out": str(tmp_path / "exp"), "in_dist": {"root": str(id_root), "class_table": "synthetic_streets"},
+        "bootstrap": 20,
+        "test_sets": {
+            "val-shapes": {"split": "val", "shapes": {"root": str(ood_root), "part": "all"}, "seed": 1, "height": [0.3, 0.6]},
+            "test-shapes": {"split": "test", "shapes": {"root": str(ood_root), "part": "all"}, "seed": 0, "height": [0.3, 0.6]},
+            "val-clean": {"images": str(id_root / "val"), "labels": str(id_root / "valannot"), "ignore_id": 5},
+            "test-clean": {"images": str(id_root / "test"), "labels": str(id_root / "testannot"), "ignore_id": 5}},
+        "tasks": {"shapes": {"test": "test-shapes", "calibrate": "val-shapes", "kind": "ood"},
+                  "coverage": {"test": "test-clean", "calibrate": "val-clean", "kind": "coverage"}},
+        "rows": [
+            {"name": "seg-only", "config": str(tmp_path / "seg_only.yaml"), "score": "max_softmax",
+             "set": [o for o in common if not o.startswith(("stages.stage2", "data.ood.part"))]},
+            {"name": "two-stage", "config": DEMO, "set": common, "seeds": [0, 1]},
+            {"name": "two-stage+combined", "scores_of": "two-stage", "score": "combined"}]}
+    path = tmp_path / "exp.yaml"
+    path.write_text(yaml.safe_dump(spec))
+    return path
+
+
+def test_experiment_trains_evaluates_resumes_and_summarises(experiment, tmp_path):
+    assert main(["experiment", str(experiment)]) == 0
+    spec = load_experiment(experiment)
+    out = tmp_path / "exp"
+    runs = {row.name: row_runs(spec, row) for row in spec.rows}
+    assert [r.path for r in runs["two-stage"]] == [out / "two-stage" / "seed0", out / "two-stage" / "seed1"]
+    for name in ("seg-only", "two-stage"):
+        for run in runs[name]:
+            assert run.folder.is_finished()
+            for task in ("shapes", "coverage"):
+                metrics = json.loads((run.path / "eval" / task / "metrics.json").read_text())
+                assert (run.path / "eval" / task / "calibration.json").is_file()
+                assert metrics["manifest"]["seed"] == run.seed
+    summary = json.loads((out / "summary.json").read_text())
+    shapes = summary["shapes"]
+    assert set(shapes) == {"seg-only", "two-stage", "two-stage+combined"}
+    for row, score in (("two-stage", "ood_decoder"), ("two-stage+combined", "combined"), ("seg-only", "max_softmax")):
+        per_seed = []
+        for run in runs[row]:
+            m = json.loads((run.path / "eval" / "shapes" / "metrics.json").read_text())
+            per_seed.append(m["scorers"][score]["ood"]["auroc"])
+        assert shapes[row]["per_seed"]["auroc"] == pytest.approx(per_seed)
+        assert shapes[row]["numbers"]["auroc"] == pytest.approx(sum(per_seed) / len(per_seed))
+    m0 = json.loads((runs["two-stage"][0].path / "eval" / "coverage" / "metrics.json").read_text())
+    assert summary["coverage"]["two-stage"]["per_seed"]["miou@0.6"][0] == pytest.approx(
+        m0["scorers"]["ood_decoder"]["coverage"]["miou_at"]["0.6"])
+    assert summary["coverage"]["two-stage"]["per_seed"]["miou"][0] == pytest.approx(m0["seg"]["miou"])
+    text = (out / "summary.md").read_text()
+    assert "| two-stage+combined | combined | 2 |" in text and (out / "coverage_coverage.png").is_file()
+
+    # a second call trains nothing and keeps the evaluations
+    stamps = {p: p.stat().st_mtime_ns for p in out.rglob("*.ckpt")} | {p: p.stat().st_mtime_ns for p in out.rglob("metrics.json")}
+    run_experiment(spec)
+    assert stamps == {p: p.stat().st_mtime_ns for p in stamps}
+
+    # a changed row config is refused, naming the key
+    raw = yaml.safe_load(experiment.read_text())
+    raw["rows"][1]["set"] = raw["rows"][1]["set"] + ["loss.temperature=0.5"]
+    experiment.write_text(yaml.safe_dump(raw))
+    with pytest.raises(RunFolderError, match="loss.temperature"):
+        run_experiment(load_experiment(experiment))
+
+
+def test_bad_experiment_files_name_the_problem(experiment):
+    raw = yaml.safe_load(experiment.read_text())
+    for change, message in (
+            (lambda r: r["rows"].append({"name": "x", "scores_of": "nope"}), "scores_of 'nope'"),
+            (lambda r: r["rows"].append({"name": "seg-only", "config": DEMO}), "unique names"),
+            (lambda r: r["tasks"]["shapes"].update(test="missing"), "test set 'missing'"),
+            (lambda r: r["rows"][0].update(score="softmaxx"), "score 'softmaxx'"),
+            (lambda r: r["rows"][0]["set"].append("loss.temprature=1"), "temprature")):
+        bad = yaml.safe_load(experiment.read_text())
+        change(bad)
+        experiment.write_text(yaml.safe_dump(bad))
+        with pytest.raises(ConfigError, match=message):
+            load_experiment(experiment)
+        experiment.write_text(yaml.safe_dump(raw))
