@@ -12,6 +12,9 @@ out: runs/experiments/camvid-table1
 in_dist: {root: ../shared/data/camvid, class_table: camvid}
 resize: [180, 240]  # evaluation size (the CPU schedule's training size)
 bootstrap: 1000
+# SegmentMeIfYouCan size filters: the ObstacleTrack's 50 / 10 pixels (its AnomalyTrack uses
+# 500 / 100 at about 2 MPixel; our frames are 180 x 240 = 0.04 MPixel)
+component_sizes: [50, 10]
 test_sets:
   val-coco:
     split: val

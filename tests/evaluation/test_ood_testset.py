@@ -161,8 +161,17 @@ def test_evaluate_command_writes_documented_keys(tmp_path, capsys):
     assert main(["evaluate", "--checkpoint", str(ckpt), "--images", str(tmp_path / "set" / "images"), "--labels",
                  str(tmp_path / "set" / "labels"), "--out", str(tmp_path / "e3"), "--examples", "2"]) == 0
     assert (tmp_path / "e3" / "examples_worst.png").is_file() and (tmp_path / "e3" / "examples_best.png").is_file()
-    cal = json.loads((tmp_path / "e1" / "metrics.json").read_text())["calibrated"]
+    e1 = json.loads((tmp_path / "e1" / "metrics.json").read_text())
+    cal = e1["calibrated"]
     assert cal["ood_at_tpr"]["tpr"] >= 0.95
+    # calibrated on the test folder itself: the validation-best IoU threshold gives the best IoU
+    assert cal["ood_at_val_best_iou"]["iou"] == pytest.approx(e1["ood"]["best_iou"])
+    comp = e1["ood"]["components"]
+    assert comp["threshold_from"] == "validation best F1 threshold"
+    assert comp["threshold"] == json.loads((tmp_path / "cal.json").read_text())["scorers"]["ood_decoder"]["iou_threshold"]
+    assert {"siou_gt", "ppv", "mean_f1", "gt_components", "pred_components"} <= set(comp)
+    assert m["ood"]["components"]["threshold_from"].startswith("test best F1")  # uncalibrated: SMIYC's protocol
+    assert m["ood"]["components"]["threshold"] == m["ood"]["best_threshold"]
     assert cal["coverage"]["0.6"]["coverage"] >= 0.6
     assert main(["evaluate", "--checkpoint", str(ckpt), "--images", str(tmp_path / "set" / "images"), "--labels",
                  str(tmp_path / "set" / "labels"), "--out", str(tmp_path / "e2"), "--class-table", "camvid"]) == 2

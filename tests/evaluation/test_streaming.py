@@ -187,3 +187,57 @@ def test_failure_metrics_match_sklearn_and_brute_force():
     augrc = np.mean([np.mean(np.cumsum(wrong[np.argsort(o)]) / n) for o in order_keys])
     assert m["augrc"] == pytest.approx(augrc, rel=2e-3)
     assert m["aurc"] == pytest.approx(coverage_aurc(hist))
+
+
+def test_coarse_miou_at_on_bin_edges_and_pro_rata():
+    from selseg.evaluation.confusion import ConfusionMatrix
+    from selseg.evaluation.streaming import PerImageSummaries, coarse_miou_at
+
+    rng = np.random.default_rng(2)
+    n = 400
+    s = torch.from_numpy((rng.integers(0, 4, n) + 0.5) / 4)  # 4 bins, bin-centred scores
+    t = torch.from_numpy(rng.integers(0, 3, n))
+    p = torch.where(torch.from_numpy(rng.random(n)) < s, torch.from_numpy(rng.integers(0, 3, n)), t)
+    per = PerImageSummaries(3, ("s",), coverage_bins=4)
+    per.update_image({"s": s}, None, None, p, t)
+    cells = per.coverage["s"][0].double()[None]
+    order = torch.argsort(s, stable=True)
+    for bins_accepted in (1, 2, 3):
+        keep = s < bins_accepted / 4
+        cm = ConfusionMatrix(3)
+        cm.update(p[keep], t[keep])
+        assert coarse_miou_at(cells, float(keep.float().mean()))[0] == pytest.approx(cm.miou())
+    # half way through the second bin: the first bin plus half of the second's counts
+    first, second = s < 0.25, (s >= 0.25) & (s < 0.5)
+    cov = (first.sum() + 0.5 * second.sum()).item() / n
+    acc = {k: np.zeros(3) for k in ("tp", "pred", "gt")}
+    for mask, w in ((first, 1.0), (second, 0.5)):
+        for c in range(3):
+            acc["tp"][c] += w * ((p == c) & (t == c) & mask).sum().item()
+            acc["pred"][c] += w * ((p == c) & mask).sum().item()
+            acc["gt"][c] += w * ((t == c) & mask).sum().item()
+    iou = acc["tp"] / (acc["gt"] + acc["pred"] - acc["tp"])
+    assert coarse_miou_at(cells, cov)[0] == pytest.approx(iou.mean())
+    assert order.numel() == n
+
+
+def test_bootstrap_intervals_of_coverage_metrics_hold_the_point_estimate():
+    from selseg.evaluation.streaming import CoverageHistogram, PerImageSummaries, coverage_aurc
+
+    rng = np.random.default_rng(8)
+    per = PerImageSummaries(3, ("s",), bins=64, coverage_bins=256)
+    full = CoverageHistogram(3)
+    for _ in range(60):
+        t = torch.from_numpy(rng.integers(0, 3, 800))
+        wrong = torch.from_numpy(rng.random(800) < 0.3)
+        p = torch.where(wrong, (t + 1) % 3, t)
+        s = torch.from_numpy(np.clip(rng.normal(0.4, 0.15, 800) + 0.3 * wrong.numpy(), 0, 1))
+        per.update_image({"s": s}, None, None, p, t)
+        full.update(s, p, t)
+    out = per.bootstrap(300, seed=1)["coverage"]["s"]
+    point = {c: full.curve((c,))[0]["miou"] for c in (0.9, 0.6)}
+    for c in (0.9, 0.6):
+        lo, hi = out[f"miou@{c}"]
+        assert lo < point[c] < hi and hi - lo < 0.05
+    lo, hi = out["aurc"]
+    assert lo < coverage_aurc(full) < hi

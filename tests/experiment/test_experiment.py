@@ -27,7 +27,7 @@ def experiment(tmp_path):
         "stages": {"stage1": {"trainable": ["encoder", "seg_decoder"], "losses": {"ce": 1.0}, "max_steps": 2}}}))
     spec = {
         "name": "tiny", "out": str(tmp_path / "exp"), "in_dist": {"root": str(id_root), "class_table": "synthetic_streets"},
-        "bootstrap": 20,
+        "bootstrap": 20, "component_sizes": [4, 2],
         "test_sets": {
             "val-shapes": {"split": "val", "shapes": {"root": str(ood_root), "part": "all"}, "seed": 1, "height": [0.3, 0.6]},
             "test-shapes": {"split": "test", "shapes": {"root": str(ood_root), "part": "all"}, "seed": 0, "height": [0.3, 0.6]},
@@ -67,6 +67,9 @@ def test_experiment_trains_evaluates_resumes_and_summarises(experiment, tmp_path
             m = json.loads((run.path / "eval" / "shapes" / "metrics.json").read_text())
             per_seed.append(m["scorers"][score]["ood"]["auroc"])
         assert shapes[row]["per_seed"]["auroc"] == pytest.approx(per_seed)
+        assert shapes[row]["per_seed"]["mean_f1"][0] == pytest.approx(
+            json.loads((runs[row][0].path / "eval" / "shapes" / "metrics.json").read_text())
+            ["scorers"][score]["ood"]["components"]["mean_f1"], nan_ok=True)
         assert shapes[row]["numbers"]["auroc"] == pytest.approx(sum(per_seed) / len(per_seed))
     m0 = json.loads((runs["two-stage"][0].path / "eval" / "coverage" / "metrics.json").read_text())
     assert summary["coverage"]["two-stage"]["per_seed"]["miou@0.6"][0] == pytest.approx(

@@ -40,7 +40,7 @@ def finite(value):
 def run_evaluate(checkpoint: str, images: str, labels: str, out: str, ood_id: int = 254, ignore_id: int = 255,
                  ood_only: bool = False, resize: tuple[int, int] | None = None, score: str = "ood_decoder",
                  class_table: str | None = None, batch_size: int = 4, calibration: str | None = None,
-                 bootstrap: int = 0, examples: int = 0) -> dict:
+                 bootstrap: int = 0, examples: int = 0, component_sizes: tuple[int, int] = (500, 100)) -> dict:
     start = time.time()
     if score not in SCORERS:
         raise ConfigError(f"--score {score!r} is not a scorer; known: {sorted(SCORERS)}")
@@ -50,18 +50,36 @@ def run_evaluate(checkpoint: str, images: str, labels: str, out: str, ood_id: in
         raise ConfigError(f"{checkpoint}: trained on class table {table['name']!r}, not {class_table!r}")
     names = tuple(table["class_names"])
     data = LabelledOoDFolder(images, labels, len(names), ood_id, ignore_id, ood_only, resize)
-    ev = evaluate(model, data, names, batch_size, per_image=bootstrap > 0)
-    seg = ev.segmentation()
-    ood = ev.ood()  # once: each call computes every scorer's curves over 2^20 bins
-    per_scorer = {name: {"ood": ood[name], "coverage": seg["coverage"][name], "failure": seg["failure"][name]}
-                  for name in SCORERS}
+    cal = None
     if calibration is not None:
-        from selseg.cli.calibrate import calibrated_metrics
-
         cal = json.loads(Path(calibration).read_text())
         if cal.get("class_table") != table["name"]:
             raise ConfigError(f"{calibration}: calibrated for class table {cal.get('class_table')!r}, "
                               f"the checkpoint has {table['name']!r}")
+    # component metrics at the validation-chosen best-F1 (= best-IoU) threshold when calibrated
+    val_thresholds = {n: e["iou_threshold"] for n, e in (cal or {}).get("scorers", {}).items() if "iou_threshold" in e}
+    ev = evaluate(model, data, names, batch_size, per_image=bootstrap > 0, component_thresholds=val_thresholds,
+                  component_sizes=component_sizes)
+    seg = ev.segmentation()
+    ood = ev.ood()  # once: each call computes every scorer's curves over 2^20 bins
+    component_source = "validation best F1 threshold" if val_thresholds else None
+    has_ood = any(int(h.counts[1].sum()) for h in ev.ood_hist.values())
+    if not val_thresholds and has_ood:
+        # SegmentMeIfYouCan's own protocol: the test set's best pixel F1 threshold, a second pass
+        best = {n: m["best_threshold"] for n, m in ood.items() if m.get("best_threshold") == m.get("best_threshold")}
+        second = evaluate(model, data, names, batch_size, scorers=tuple(best), component_thresholds=best,
+                          component_sizes=component_sizes)
+        for name, acc in second.components.items():
+            ood[name]["components"] = acc.result()
+        component_source = "test best F1 threshold (SegmentMeIfYouCan's protocol)"
+    for name in ood:
+        if "components" in ood[name]:
+            ood[name]["components"]["threshold_from"] = component_source
+    per_scorer = {name: {"ood": ood[name], "coverage": seg["coverage"][name], "failure": seg["failure"][name]}
+                  for name in SCORERS}
+    if cal is not None:
+        from selseg.cli.calibrate import calibrated_metrics
+
         for name, res in calibrated_metrics(ev, cal).items():
             per_scorer[name]["calibrated"] = res
     metrics = {

@@ -90,6 +90,10 @@ def _add_evaluate(sub) -> None:
                    help="95%% intervals from N resamples of the images (AUROC, AP, FPR95, best IoU, mIoU)")
     p.add_argument("--examples", type=int, default=0, metavar="N",
                    help="also draw the N worst and N best images by mIoU (examples_worst.png, examples_best.png)")
+    p.add_argument("--component-sizes", type=int, nargs=2, default=[500, 100], metavar=("PRED", "GT"),
+                   help="SegmentMeIfYouCan size filters in pixels: predicted components below PRED are dropped, "
+                        "ground-truth components below GT become void (benchmark: 500 100 AnomalyTrack, "
+                        "50 10 ObstacleTrack, at its resolution)")
     p.add_argument("--out", required=True, help="folder for metrics.json")
     p.set_defaults(func=_cmd_evaluate)
 
@@ -185,7 +189,7 @@ def _cmd_evaluate(args) -> int:
 
     m = run_evaluate(args.checkpoint, args.images, args.labels, args.out, args.ood_id, args.ignore_id, args.ood_only,
                      tuple(args.resize) if args.resize else None, args.score, args.class_table, args.batch_size,
-                     args.calibration, args.bootstrap, args.examples)
+                     args.calibration, args.bootstrap, args.examples, tuple(args.component_sizes))
     print(f"selseg: {args.score}: OoD best IoU {m['ood']['best_iou']:.3f}, AUROC {m['ood']['auroc']:.3f}, "
           f"AP {m['ood']['ap']:.3f}, FPR95 {m['ood']['fpr95']:.3f}; seg mIoU {m['seg']['miou']:.3f}; "
           f"wrote {Path(args.out) / 'metrics.json'}")

@@ -7,6 +7,7 @@ import torch
 from torch.utils.data import DataLoader, Dataset
 
 from selseg.conventions import IGNORE_INDEX, OOD
+from selseg.evaluation.components import ComponentMetrics
 from selseg.evaluation.confusion import ConfusionMatrix
 from selseg.evaluation.scores import SCORERS
 from selseg.evaluation.selective import COVERAGES, miou_at
@@ -26,7 +27,8 @@ class Evaluator:
     """
 
     def __init__(self, class_names: tuple[str, ...], scorers: tuple[str, ...] = tuple(SCORERS),
-                 per_image: bool = False) -> None:
+                 per_image: bool = False, component_thresholds: dict[str, float] | None = None,
+                 component_sizes: tuple[int, int] = (500, 100)) -> None:
         unknown = sorted(set(scorers) - set(SCORERS))
         if unknown:
             raise KeyError(f"unknown scorers {unknown}; known: {sorted(SCORERS)}")
@@ -37,6 +39,9 @@ class Evaluator:
         self.images = 0
         # per-image summaries for the bootstrap: memory grows with the images, so opt-in
         self.per_image = PerImageSummaries(len(class_names), tuple(scorers)) if per_image else None
+        # SegmentMeIfYouCan component metrics need their threshold before the pass
+        self.components = {name: ComponentMetrics(t, *component_sizes)
+                           for name, t in (component_thresholds or {}).items() if name in scorers}
 
     def update(self, outputs: dict[str, torch.Tensor], batch: dict) -> None:
         prediction = outputs["seg_logits"].argmax(1).cpu()
@@ -55,6 +60,10 @@ class Evaluator:
             if ood is not None:
                 valid = ood != IGNORE_INDEX
                 self.ood_hist[name].update(score[valid], ood[valid] == OOD)
+        if ood is not None:
+            for name, acc in self.components.items():
+                for i in range(seg.shape[0]):
+                    acc.update(scores[name][i].numpy(), (ood[i] == OOD).numpy(), (ood[i] == IGNORE_INDEX).numpy())
         if self.per_image is not None:
             for i in range(seg.shape[0]):
                 self.per_image.update_image({n: s[i] for n, s in scores.items()},
@@ -75,18 +84,24 @@ class Evaluator:
         return result
 
     def ood(self) -> dict:
-        """Per scorer: best IoU and its threshold, AUROC, AP, FPR95 (void pixels excluded)."""
-        return {name: hist.metrics() for name, hist in self.ood_hist.items()}
+        """Per scorer: best IoU and its threshold, AUROC, AP, FPR95 (void pixels excluded), and
+        the component metrics where a threshold was given."""
+        out = {name: hist.metrics() for name, hist in self.ood_hist.items()}
+        for name, acc in self.components.items():
+            out[name]["components"] = acc.result()
+        return out
 
 
 @torch.no_grad()
 def evaluate(model: torch.nn.Module, dataset: Dataset, class_names: tuple[str, ...], batch_size: int = 4,
-             device: str = "cpu", scorers: tuple[str, ...] = tuple(SCORERS), per_image: bool = False) -> Evaluator:
+             device: str = "cpu", scorers: tuple[str, ...] = tuple(SCORERS), per_image: bool = False,
+             component_thresholds: dict[str, float] | None = None,
+             component_sizes: tuple[int, int] = (500, 100)) -> Evaluator:
     """Runs ``model`` (eval mode) over ``dataset`` (items with uint8 ``image``, ``seg`` and
     optionally ``ood_target``) and returns the filled :class:`Evaluator`."""
     model = model.to(device).eval()
     normalize = Normalize().to(device)
-    evaluator = Evaluator(class_names, scorers, per_image)
+    evaluator = Evaluator(class_names, scorers, per_image, component_thresholds, component_sizes)
     for batch in DataLoader(dataset, batch_size=batch_size, shuffle=False):
         evaluator.update(model(normalize(batch["image"].to(device))), batch)
     return evaluator

@@ -14,6 +14,7 @@ import math
 
 import torch
 
+from selseg.conventions import IGNORE_INDEX
 from selseg.evaluation.confusion import ConfusionMatrix
 from selseg.evaluation.ood_metrics import OoDCurve, auroc, average_precision, curve_metrics
 
@@ -154,21 +155,32 @@ def selective_at(hist: CoverageHistogram, threshold: float) -> dict[str, float]:
 class PerImageSummaries:
     """Per-image coarse OoD histograms and confusion matrices, for a bootstrap over images.
 
-    Unlike the other accumulators its memory grows with the number of images (2 x ``bins``
-    int32 per scorer plus K x K int64 per image: about 9 KiB an image at 1024 bins, K = 19),
-    so it is only kept when a bootstrap is asked for.
+    Unlike the other accumulators its memory grows with the number of images (per image and
+    scorer 2 x ``bins`` + 3 K x ``coverage_bins`` int32, plus K x K int64: about 65 KiB per
+    scorer and image at the defaults, K = 19), so it is only kept when a bootstrap is asked for.
     """
 
-    def __init__(self, num_classes: int, scorers: tuple[str, ...], bins: int = 1024) -> None:
-        self.k, self.scorers, self.bins = num_classes, scorers, bins
+    def __init__(self, num_classes: int, scorers: tuple[str, ...], bins: int = 1024, coverage_bins: int = 256) -> None:
+        self.k, self.scorers, self.bins, self.coverage_bins = num_classes, scorers, bins, coverage_bins
         self.ood: dict[str, list[torch.Tensor]] = {s: [] for s in scorers}
         self.confusion: list[torch.Tensor] = []
+        # per scorer and image: [coverage_bins, 3, K] int32 counts of (correct, predicted,
+        # labelled) pixels of each class per score bin, for the coverage metrics' intervals
+        self.coverage: dict[str, list[torch.Tensor]] = {s: [] for s in scorers}
 
     def update_image(self, scores: dict[str, torch.Tensor], is_ood: torch.Tensor | None, valid_ood: torch.Tensor | None,
                      prediction: torch.Tensor, target: torch.Tensor) -> None:
         cm = ConfusionMatrix(self.k)
         cm.update(prediction, target)
         self.confusion.append(cm.matrix)
+        labelled = target != IGNORE_INDEX
+        t, p = target[labelled].reshape(-1).long(), prediction[labelled].reshape(-1).long()
+        size = self.coverage_bins * self.k
+        for name in self.scorers:
+            b = _bin(scores[name][labelled], self.coverage_bins) * self.k
+            correct = torch.bincount((b + t)[p == t], minlength=size)
+            counts = torch.stack([correct, torch.bincount(b + p, minlength=size), torch.bincount(b + t, minlength=size)])
+            self.coverage[name].append(counts.view(3, self.coverage_bins, self.k).transpose(0, 1).int())
         for name in self.scorers:
             h = torch.zeros(2, self.bins, dtype=torch.int32)
             if is_ood is not None and valid_ood.any():
@@ -177,7 +189,9 @@ class PerImageSummaries:
             self.ood[name].append(h)
 
     def bootstrap(self, resamples: int = 1000, seed: int = 0, level: float = 0.95) -> dict:
-        """Percentile intervals of AUROC, AP, FPR95, best IoU (per scorer) and mIoU."""
+        """Percentile intervals of AUROC, AP, FPR95, best IoU (per scorer, ``ood``), mIoU, and
+        per scorer mIoU at 90/80/60/40% coverage and AURC (``coverage``, from
+        ``coverage_bins`` score bins per image, so coarser than the point estimates)."""
         n = len(self.confusion)
         if n == 0:
             return {}
@@ -205,7 +219,37 @@ class PerImageSummaries:
                 for key in rows:
                     rows[key].append(m[key])
             out["ood"][name] = {key: interval(v) for key, v in rows.items()}
+        out["coverage"] = {}
+        for name in self.scorers:
+            cells = torch.stack(self.coverage[name]).double()  # [n, B, 3, K]
+            resampled = (weights @ cells.view(n, -1)).view(resamples, *cells.shape[1:])
+            values = {f"miou@{c}": coarse_miou_at(resampled, c) for c in (0.9, 0.8, 0.6, 0.4)}
+            counts = resampled[:, :, 2].sum(-1)
+            errors = counts - resampled[:, :, 0].sum(-1)
+            values["aurc"] = [aurc_from_bins(counts[r], errors[r]) for r in range(resamples)]
+            out["coverage"][name] = {key: interval(v) for key, v in values.items()}
         return out
+
+
+def coarse_miou_at(cells: torch.Tensor, coverage: float) -> list[float]:
+    """mIoU of the accepted pixels at ``coverage`` from [R, B, 3, K] per-bin (correct,
+    predicted, labelled) counts in acceptance order, one value per leading index; the bin
+    where the coverage is reached is taken in part, pro rata (scores spread evenly within a
+    bin)."""
+    cumulative = torch.cumsum(cells, dim=1)
+    totals = cumulative[:, :, 2].sum(-1)  # [R, B] labelled pixels accepted after each bin
+    need = coverage * totals[:, -1:]
+    b = torch.searchsorted(totals.contiguous(), need).clamp(max=cells.shape[1] - 1)[:, 0]  # [R]
+    rows = torch.arange(cells.shape[0])
+    before = torch.where((b > 0)[:, None, None], cumulative[rows, (b - 1).clamp(min=0)], 0.0)
+    in_bin = cells[rows, b]
+    got = before[:, 2].sum(-1)
+    frac = ((need[:, 0] - got) / in_bin[:, 2].sum(-1).clamp(min=1e-12)).clamp(0, 1)
+    accepted = before + frac[:, None, None] * in_bin  # [R, 3, K]
+    tp, pred, gt = accepted[:, 0], accepted[:, 1], accepted[:, 2]
+    union = gt + pred - tp
+    iou = torch.where(union > 0, tp / union.clamp(min=1e-12), float("nan"))
+    return torch.nanmean(iou, dim=1).tolist()
 
 
 def augrc_from_bins(counts: torch.Tensor, errors: torch.Tensor) -> float:

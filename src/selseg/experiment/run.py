@@ -128,7 +128,8 @@ def evaluate_run(spec: ExperimentSpec, run: RowRun, test_sets: dict, reevaluate:
             images, labels = test_sets[task.test]
             run_evaluate(str(checkpoint), str(images), str(labels), str(folder), test_ts.ood_id, test_ts.ignore_id,
                          resize=resize, score=run.row.score, class_table=table, calibration=str(calibration),
-                         bootstrap=spec.bootstrap, examples=examples if task.kind == "ood" else 0)
+                         bootstrap=spec.bootstrap, examples=examples if task.kind == "ood" else 0,
+                         component_sizes=tuple(spec.component_sizes))
         out[task_name] = metrics
     return out
 

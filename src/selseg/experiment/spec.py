@@ -76,6 +76,8 @@ class ExperimentSpec:
     in_dist: dict[str, Any] = field(default_factory=dict)  # root, class_table (for building test sets)
     resize: Optional[tuple[int, int]] = None  # evaluation size (H, W)
     bootstrap: int = 0  # resamples for the 95% intervals
+    # SegmentMeIfYouCan size filters (predicted, ground truth) in pixels at the evaluation size
+    component_sizes: tuple[int, int] = (500, 100)
     test_sets: dict[str, TestSetSpec] = field(default_factory=dict)
     tasks: dict[str, TaskSpec] = field(default_factory=dict)
     schedules: dict[str, ScheduleSpec] = field(default_factory=dict)

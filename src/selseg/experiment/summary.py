@@ -7,7 +7,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-OOD_KEYS = ("best_iou", "val_iou", "auroc", "ap", "fpr95")
+OOD_KEYS = ("best_iou", "val_iou", "auroc", "ap", "fpr95", "siou_gt", "ppv", "mean_f1")
 COVERAGE_KEYS = ("miou", "miou@0.9", "miou@0.8", "miou@0.6", "miou@0.4", "aurc", "val_miou@0.6")
 
 
@@ -17,8 +17,10 @@ def row_numbers(metrics: dict, score: str, kind: str) -> dict[str, float | None]
     cal = block.get("calibrated") or {}
     if kind == "ood":
         ood = block["ood"]
+        comp = ood.get("components") or {}
         return {"best_iou": ood.get("best_iou"), "val_iou": (cal.get("ood_at_val_best_iou") or {}).get("iou"),
-                "auroc": ood.get("auroc"), "ap": ood.get("ap"), "fpr95": ood.get("fpr95")}
+                "auroc": ood.get("auroc"), "ap": ood.get("ap"), "fpr95": ood.get("fpr95"),
+                "siou_gt": comp.get("siou_gt"), "ppv": comp.get("ppv"), "mean_f1": comp.get("mean_f1")}
     cov = block["coverage"]
     at = cov.get("miou_at") or {}
     return {"miou": metrics["seg"]["miou"], **{f"miou@{c}": at.get(c) for c in ("0.9", "0.8", "0.6", "0.4")},
@@ -76,7 +78,7 @@ def collect(spec, row_runs: dict) -> dict:
 
 
 HEADERS = {"best_iou": "best IoU (test-chosen)", "val_iou": "IoU (val-chosen thr.)", "auroc": "AUROC", "ap": "AP",
-           "fpr95": "FPR95", "miou": "mIoU", "miou@0.9": "mIoU@90%", "miou@0.8": "mIoU@80%", "miou@0.6": "mIoU@60%",
+           "fpr95": "FPR95", "siou_gt": "sIoU gt", "ppv": "PPV", "mean_f1": "mean F1", "miou": "mIoU", "miou@0.9": "mIoU@90%", "miou@0.8": "mIoU@80%", "miou@0.6": "mIoU@60%",
            "miou@0.4": "mIoU@40%", "aurc": "AURC", "val_miou@0.6": "mIoU @ val-chosen 60% thr."}
 
 
