@@ -205,16 +205,19 @@ class PerImageSummaries:
             return [float(torch.quantile(v, lo_q)), float(torch.quantile(v, hi_q))] if v.numel() else [float("nan")] * 2
 
         conf = torch.stack(self.confusion).double()  # [n, K, K]
-        mious = [ConfusionMatrix.from_matrix(torch.einsum("n,nij->ij", w, conf).round().long()).miou() for w in weights]
+        # one matrix product per accumulator: resampled[r] = sum_i weights[r, i] x summary_i
+        conf_r = (weights @ conf.view(n, -1)).view(resamples, self.k, self.k).round().long()
+        mious = [ConfusionMatrix.from_matrix(c).miou() for c in conf_r]
         out: dict = {"level": level, "resamples": resamples, "images": n, "seg.miou": interval(mious), "ood": {}}
         for name in self.scorers:
             hists = torch.stack(self.ood[name]).double()  # [n, 2, bins]
             if not hists[:, 1].sum():
                 continue
             rows = {"auroc": [], "ap": [], "fpr95": [], "best_iou": []}
-            for w in weights:
+            resampled = (weights @ hists.view(n, -1)).view(resamples, 2, self.bins).round().long()
+            for counts in resampled:
                 h = OoDHistogram(self.bins)
-                h.counts = torch.einsum("n,nkb->kb", w, hists).round().long()
+                h.counts = counts
                 m = h.metrics()
                 for key in rows:
                     rows[key].append(m[key])
