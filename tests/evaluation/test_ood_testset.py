@@ -176,3 +176,30 @@ def test_evaluate_command_writes_documented_keys(tmp_path, capsys):
     assert main(["evaluate", "--checkpoint", str(ckpt), "--images", str(tmp_path / "set" / "images"), "--labels",
                  str(tmp_path / "set" / "labels"), "--out", str(tmp_path / "e2"), "--class-table", "camvid"]) == 2
     assert "trained on class table 'synthetic_streets', not 'camvid'" in capsys.readouterr().err
+
+
+def test_in_distribution_pastes_keep_their_labels(tmp_path):
+    frames = write_segnet_tree(tmp_path / "id", {"test": 4}, size=(60, 80))
+    ood = write_ood_folder(tmp_path / "ood")
+    assert main(["make-ood-testset", "--in-dist", str(frames), "--class-table", "synthetic_streets", "--shapes-from",
+                 str(ood), "--shapes-part", "all", "--objects", "3", "3", "--in-dist-pastes", "0.5", "--seed", "2",
+                 "--out", str(tmp_path / "m")]) == 0
+    manifest = json.loads((tmp_path / "m" / "manifest.json").read_text())
+    kinds = [p["in_distribution"] for placed in manifest["frames"].values() for p in placed]
+    assert any(kinds) and not all(kinds)
+    for name, placed in manifest["frames"].items():
+        label = np.asarray(Image.open(tmp_path / "m" / "labels" / f"{name}.png"))
+        image = np.asarray(Image.open(tmp_path / "m" / "images" / f"{name}.png"))
+        orig = np.asarray(Image.open(frames / "test" / f"{name}.png"))
+        raw = np.asarray(Image.open(frames / "testannot" / f"{name}.png"))
+        last = placed[-1]  # the last paste is on top: its box shows it unoccluded
+        box = (slice(last["top"], last["top"] + last["height"]), slice(last["left"], last["left"] + last["width"]))
+        changed = np.any(image[box] != orig[box], axis=-1)
+        if last["in_distribution"]:
+            assert "in-distribution shape cut-out of frame" in last["object"] and name not in last["object"]
+            assert not np.any(label[box][changed] == 254)  # pasted, but in-distribution: class ids / void only
+            assert set(np.unique(label[box][changed])) <= {0, 1, 2, 3, 4, 255}
+        else:
+            assert np.all(label[box][changed] == 254)
+        untouched = label == np.where(raw == 5, 255, raw)
+        assert untouched.mean() > 0.3

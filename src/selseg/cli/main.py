@@ -218,6 +218,9 @@ def _add_make_testset(sub) -> None:
     p.add_argument("--ood-id", type=int, default=254)
     p.add_argument("--ignore-id", type=int, default=255)
     p.add_argument("--limit", type=int, help="only the first N frames")
+    p.add_argument("--in-dist-pastes", type=float, default=0.0, metavar="FRACTION",
+                   help="this share of the pastes are shape cut-outs of other frames of the split, keeping their "
+                        "labels: pasted regions that are not OoD, a control for detectors of seams")
     p.set_defaults(func=_cmd_make_testset)
 
 
@@ -246,7 +249,7 @@ def _cmd_make_testset(args) -> int:
         objects = CocoObjects(args.coco_annotations, args.coco_images,
                               tuple(args.exclude) if args.exclude is not None else None)
     out = make_ood_testset(frames, objects, args.out, args.seed, tuple(args.objects), tuple(args.height),
-                           args.ood_id, args.ignore_id, args.limit)
+                           args.ood_id, args.ignore_id, args.limit, args.in_dist_pastes)
     print(f"selseg: wrote {out}/images, {out}/labels (OoD id {args.ood_id}, ignore id {args.ignore_id}) "
           f"and {out}/manifest.json")
     return 0

@@ -151,6 +151,43 @@ class ShapeCutouts:
         return _crop_to_mask(crop, random_shape_mask(rng, h, w))
 
 
+class FrameShapeCutouts:
+    """In-distribution regions with their labels: object ``i`` is a random-shape cut-out of
+    frame ``i`` of ``frames`` (items with uint8 ``image`` [3, H, W] and ``seg``), drawn from a
+    generator seeded by ``(seed, i)``. Pasted into other frames they are a seam control: a
+    pasted region that is *not* OoD.
+
+    Items are ``(rgb, mask, seg)`` with ``seg`` the train ids of the cut-out (IGNORE_INDEX on void).
+    """
+
+    def __init__(self, frames, seed: int = 0, size: float = 0.4, aspect: tuple[float, float] = (0.6, 1.6)) -> None:
+        self.frames, self.seed, self.size, self.aspect = frames, seed, size, aspect
+
+    def __len__(self) -> int:
+        return len(self.frames)
+
+    def describe(self, index: int) -> str:
+        return f"in-distribution shape cut-out of frame {self.frames[index]['name']}"
+
+    def __getitem__(self, index: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        rng = np.random.default_rng((self.seed, index, 1))
+        item = self.frames[index]
+        rgb, seg = item["image"].permute(1, 2, 0).numpy(), item["seg"].numpy()
+        h = max(4, round(self.size * rgb.shape[0]))
+        w = max(4, min(rgb.shape[1], round(h * rng.uniform(*self.aspect))))
+        top, left = int(rng.integers(0, rgb.shape[0] - h + 1)), int(rng.integers(0, rgb.shape[1] - w + 1))
+        mask = random_shape_mask(rng, h, w)
+        ys, xs = np.nonzero(mask)
+        box = (slice(top + ys.min(), top + ys.max() + 1), slice(left + xs.min(), left + xs.max() + 1))
+        return (np.ascontiguousarray(rgb[box]), mask[ys.min():ys.max() + 1, xs.min():xs.max() + 1],
+                np.ascontiguousarray(seg[box]))
+
+
+def resize_labels(labels: np.ndarray, height: int, width: int) -> np.ndarray:
+    """Label map resized with nearest neighbours."""
+    return np.asarray(Image.fromarray(labels.astype(np.uint8)).resize((width, height), Image.NEAREST))
+
+
 def resize_object(rgb: np.ndarray, mask: np.ndarray, height: int) -> tuple[np.ndarray, np.ndarray]:
     """Object and mask scaled to ``height`` pixels (aspect kept)."""
     width = max(1, round(rgb.shape[1] * height / rgb.shape[0]))

@@ -11,50 +11,68 @@ import numpy as np
 from PIL import Image
 
 from selseg.conventions import IGNORE_INDEX
-from selseg.data.object_sources import resize_object
+from selseg.data.object_sources import resize_labels, resize_object
 
 
 def paste_objects(image: np.ndarray, seg: np.ndarray, objects, rng: np.random.Generator,
                   count: tuple[int, int], height: tuple[float, float], ood_id: int,
-                  ignore_id: int) -> tuple[np.ndarray, np.ndarray, list[dict]]:
+                  ignore_id: int, in_dist_objects=None, in_dist_fraction: float = 0.0,
+                  frame_index: int | None = None) -> tuple[np.ndarray, np.ndarray, list[dict]]:
     """Pastes ``count`` (range) objects of height ``height`` (fraction of the frame) at
     uniform positions. Returns the image, the label map (train ids, ``ood_id`` on pasted
-    pixels, ``ignore_id`` on void) and what was pasted where."""
+    OoD pixels, ``ignore_id`` on void) and what was pasted where.
+
+    With ``in_dist_objects`` (items ``(rgb, mask, seg)``), each paste is one of them with
+    chance ``in_dist_fraction``, labelled with its own train ids: a pasted region that is not
+    OoD (never cut from the frame ``frame_index`` itself)."""
     image, label = image.copy(), np.where(seg == IGNORE_INDEX, ignore_id, seg).astype(np.uint8)
     h, w = seg.shape
     placed = []
     for _ in range(int(rng.integers(count[0], count[1] + 1))):
-        index = int(rng.integers(len(objects)))
-        rgb, mask = objects[index]
+        in_dist = in_dist_objects is not None and rng.random() < in_dist_fraction
+        source = in_dist_objects if in_dist else objects
+        index = int(rng.integers(len(source)))
+        if in_dist and frame_index is not None and len(source) > 1 and index == frame_index:
+            index = (index + 1) % len(source)
+        rgb, mask, *own = source[index]
         oh = max(4, min(h, round(rng.uniform(*height) * h)))
-        rgb, mask = resize_object(rgb, mask, oh)
-        if rgb.shape[1] > w:  # too wide for the frame: scale to its width
-            rgb, mask = resize_object(rgb, mask, max(4, int(oh * w / rgb.shape[1])))
-        top, left = int(rng.integers(0, h - rgb.shape[0] + 1)), int(rng.integers(0, w - rgb.shape[1] + 1))
-        region = (slice(top, top + rgb.shape[0]), slice(left, left + rgb.shape[1]))
-        image[region][mask] = rgb[mask]
-        label[region][mask] = ood_id
-        placed.append({"object": objects.describe(index), "top": top, "left": left,
-                       "height": int(rgb.shape[0]), "width": int(rgb.shape[1]), "pixels": int(mask.sum())})
+        obj_rgb, obj_mask = resize_object(rgb, mask, oh)
+        if obj_rgb.shape[1] > w:  # too wide for the frame: scale to its width
+            obj_rgb, obj_mask = resize_object(obj_rgb, obj_mask, max(4, int(oh * w / obj_rgb.shape[1])))
+        top, left = int(rng.integers(0, h - obj_rgb.shape[0] + 1)), int(rng.integers(0, w - obj_rgb.shape[1] + 1))
+        region = (slice(top, top + obj_rgb.shape[0]), slice(left, left + obj_rgb.shape[1]))
+        image[region][obj_mask] = obj_rgb[obj_mask]
+        if in_dist:
+            ids = resize_labels(own[0], *obj_mask.shape)
+            label[region][obj_mask] = np.where(ids == IGNORE_INDEX, ignore_id, ids)[obj_mask]
+        else:
+            label[region][obj_mask] = ood_id
+        placed.append({"object": source.describe(index), "in_distribution": in_dist, "top": top, "left": left,
+                       "height": int(obj_rgb.shape[0]), "width": int(obj_rgb.shape[1]), "pixels": int(obj_mask.sum())})
     return image, label, placed
 
 
 def make_ood_testset(frames, objects, out: str | Path, seed: int = 0, count: tuple[int, int] = (1, 2),
                      height: tuple[float, float] = (0.15, 0.4), ood_id: int = 254, ignore_id: int = 255,
-                     limit: int | None = None) -> Path:
+                     limit: int | None = None, in_dist_fraction: float = 0.0) -> Path:
     """Writes ``out/images/NAME.png``, ``out/labels/NAME.png`` and ``out/manifest.json`` for
-    every frame of ``frames`` (items with uint8 ``image`` [3, H, W], ``seg``, ``name``)."""
+    every frame of ``frames`` (items with uint8 ``image`` [3, H, W], ``seg``, ``name``).
+    ``in_dist_fraction`` of the pastes are shape cut-outs of other frames of ``frames``,
+    keeping their labels (the seam control, :class:`~selseg.data.object_sources.FrameShapeCutouts`)."""
+    from selseg.data.object_sources import FrameShapeCutouts
+
     out = Path(out)
     (out / "images").mkdir(parents=True, exist_ok=True)
     (out / "labels").mkdir(parents=True, exist_ok=True)
+    in_dist_objects = FrameShapeCutouts(frames, seed) if in_dist_fraction > 0 else None
     manifest = {"seed": seed, "ood_id": ood_id, "ignore_id": ignore_id, "count": list(count),
-                "height": list(height), "frames": {}}
+                "height": list(height), "in_dist_fraction": in_dist_fraction, "frames": {}}
     n = len(frames) if limit is None else min(limit, len(frames))
     for i in range(n):
         item = frames[i]
         rng = np.random.default_rng((seed, i))
         image, label, placed = paste_objects(item["image"].permute(1, 2, 0).numpy(), item["seg"].numpy(), objects,
-                                             rng, count, height, ood_id, ignore_id)
+                                             rng, count, height, ood_id, ignore_id, in_dist_objects, in_dist_fraction, i)
         Image.fromarray(image).save(out / "images" / f"{item['name']}.png")
         Image.fromarray(label).save(out / "labels" / f"{item['name']}.png")
         manifest["frames"][item["name"]] = placed

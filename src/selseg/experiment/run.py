@@ -103,7 +103,8 @@ def build_test_set(spec: ExperimentSpec, name: str, ts: TestSetSpec, out: Path) 
         else:
             objects = ShapeCutouts(UnlabelledImageFolder(ts.shapes.root, ts.shapes.part, ts.shapes.holdout_fraction),
                                    seed=ts.seed)
-        make_ood_testset(frames, objects, folder, ts.seed, tuple(ts.objects), tuple(ts.height), ts.ood_id, ts.ignore_id)
+        make_ood_testset(frames, objects, folder, ts.seed, tuple(ts.objects), tuple(ts.height), ts.ood_id, ts.ignore_id,
+                         in_dist_fraction=ts.in_dist_pastes)
     return folder / "images", folder / "labels"
 
 

@@ -41,6 +41,7 @@ class TestSetSpec:
     seed: int = 0
     objects: tuple[int, int] = (1, 2)
     height: tuple[float, float] = (0.15, 0.4)
+    in_dist_pastes: float = 0.0  # share of pastes cut from other in-distribution frames (seam control)
     ood_id: int = 254
     ignore_id: int = 255
 
