@@ -1,6 +1,6 @@
 """Inference latency per frame: segmentation only vs segmentation + OoD decoder.
 
-    .venv/bin/python benchmarks/inference.py [--repeats 5]
+    .venv/bin/python benchmarks/inference.py [--repeats 5] [--parts]
 
 Eval mode, torch.no_grad, batch 1, float32. "seg only" runs encoder + ASPP decoder; "seg +
 OoD" the full inference forward (the projection head never runs at inference). The two are
@@ -8,6 +8,11 @@ timed alternately (so slow phases of a noisy machine hit both), after one warm-u
 the table gives the minimum and the median over the repeats. With onnxruntime installed, the
 same network (seg + OoD decoder, normalisation included) exported by `selseg export`'s code
 is timed on onnxruntime's CPU provider beside them.
+
+``--parts`` decides the OoD decoder's share without the noise of two whole-network timings:
+FLOPs of each part counted by ``torch.utils.flop_counter`` (deterministic), and each part
+timed alone on fixed inputs (the OoD decoder on precomputed encoder features), minimum over
+the repeats.
 """
 
 from __future__ import annotations
@@ -50,11 +55,40 @@ def onnx_session(model):
     return onnxruntime.InferenceSession(path, providers=["CPUExecutionProvider"])
 
 
+def parts(model, repeats: int) -> None:
+    from torch.utils.flop_counter import FlopCounterMode
+
+    print("| resolution | GFLOP encoder / ASPP decoder / OoD decoder | OoD decoder share of FLOPs (of seg only) "
+          "| min s encoder / ASPP decoder / OoD decoder | OoD decoder share of time (of seg only) |")
+    print("|---|---|---|---|---|")
+    with torch.no_grad():
+        for h, w in ((360, 480), (1024, 2048)):
+            x = torch.randn(1, 3, h, w)
+            features = model.encoder(x)
+            calls = {"encoder": lambda: model.encoder(x), "seg_decoder": lambda: model.seg_decoder(features, (h, w)),
+                     "ood_decoder": lambda: model.ood_decoder(features, (h, w))}
+            flops = {}
+            for name, fn in calls.items():
+                counter = FlopCounterMode(display=False)
+                with counter:
+                    fn()
+                flops[name] = counter.get_total_flops() / 1e9
+            times = {name: min(t) for name, t in zip(calls, alternate(list(calls.values()), repeats))}
+            seg_flops, seg_time = flops["encoder"] + flops["seg_decoder"], times["encoder"] + times["seg_decoder"]
+            print(f"| {h}x{w} | {flops['encoder']:.1f} / {flops['seg_decoder']:.1f} / {flops['ood_decoder']:.2f} | "
+                  f"{flops['ood_decoder'] / seg_flops:.2%} | {times['encoder']:.3f} / {times['seg_decoder']:.3f} / "
+                  f"{times['ood_decoder']:.4f} | {times['ood_decoder'] / seg_time:.2%} |", flush=True)
+
+
 def main() -> None:
     p = argparse.ArgumentParser()
     p.add_argument("--repeats", type=int, default=10)
+    p.add_argument("--parts", action="store_true", help="FLOPs and alone-timings of encoder, ASPP and OoD decoders")
     args = p.parse_args()
     model = build_model(19).eval()
+    if args.parts:
+        parts(model, args.repeats)
+        return
     session = onnx_session(model)
     print(f"torch threads: {torch.get_num_threads()}")
     print("| resolution | seg only: min / median s | seg + OoD decoder: min / median s | OoD decoder overhead (min / median) "
