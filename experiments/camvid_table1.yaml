@@ -46,14 +46,14 @@ schedules:
           trainer.precision=bf16-mixed, model.channels_last=true, loss.max_vectors=null]
     step_factor: 20
 rows:
-  # the paper's Table I
+  # the paper's Table I (rows run in this order: the paper's system and the baseline first)
   - {name: baseline, config: configs/camvid/baseline.yaml, score: max_softmax}
-  - {name: kl-cutmix, config: configs/camvid/kl_cutmix.yaml, score: max_softmax}
-  - {name: kl-domainmix, config: configs/camvid/kl_domainmix.yaml, score: max_softmax}
-  - {name: bce-cutmix, config: configs/camvid/bce_cutmix.yaml, score: ood_decoder}
-  - {name: bce-domainmix, config: configs/camvid/bce_domainmix.yaml, score: ood_decoder}
-  - {name: oodcon-cutmix, config: configs/camvid/oodcon_cutmix.yaml, score: ood_decoder}
   - {name: oodcon-domainmix, config: configs/camvid/oodcon_domainmix.yaml, score: ood_decoder}
+  - {name: oodcon-cutmix, config: configs/camvid/oodcon_cutmix.yaml, score: ood_decoder}
+  - {name: bce-domainmix, config: configs/camvid/bce_domainmix.yaml, score: ood_decoder}
+  - {name: bce-cutmix, config: configs/camvid/bce_cutmix.yaml, score: ood_decoder}
+  - {name: kl-domainmix, config: configs/camvid/kl_domainmix.yaml, score: max_softmax}
+  - {name: kl-cutmix, config: configs/camvid/kl_cutmix.yaml, score: max_softmax}
   # beyond the paper: the OoD decoder combined with the segmenter's confidence (no new training)
   - {name: oodcon-domainmix+combined, scores_of: oodcon-domainmix, score: combined}
   - {name: oodcon-cutmix+combined, scores_of: oodcon-cutmix, score: combined}
