@@ -1,6 +1,6 @@
 """Inference latency per frame: segmentation only vs segmentation + OoD decoder.
 
-    .venv/bin/python benchmarks/inference.py [--repeats 5] [--parts]
+    .venv/bin/python benchmarks/inference.py [--repeats 5] [--parts] [--fuse]
 
 Eval mode, torch.no_grad, batch 1, float32. "seg only" runs encoder + ASPP decoder; "seg +
 OoD" the full inference forward (the projection head never runs at inference). The two are
@@ -12,7 +12,8 @@ is timed on onnxruntime's CPU provider beside them.
 ``--parts`` decides the OoD decoder's share without the noise of two whole-network timings:
 FLOPs of each part counted by ``torch.utils.flop_counter`` (deterministic), and each part
 timed alone on fixed inputs (the OoD decoder on precomputed encoder features), minimum over
-the repeats.
+the repeats. ``--fuse`` folds every BatchNorm into its convolution first
+(``selseg.model.fusion``), as a deployment would.
 """
 
 from __future__ import annotations
@@ -84,8 +85,14 @@ def main() -> None:
     p = argparse.ArgumentParser()
     p.add_argument("--repeats", type=int, default=10)
     p.add_argument("--parts", action="store_true", help="FLOPs and alone-timings of encoder, ASPP and OoD decoders")
+    p.add_argument("--fuse", action="store_true", help="fold BatchNorm into the convolutions first")
     args = p.parse_args()
     model = build_model(19).eval()
+    if args.fuse:
+        from selseg.model.fusion import fuse_for_inference
+
+        model, pairs = fuse_for_inference(model)
+        print(f"fused {pairs} Conv2d -> BatchNorm2d pairs")
     if args.parts:
         parts(model, args.repeats)
         return

@@ -78,6 +78,15 @@ def test_experiment_trains_evaluates_resumes_and_summarises(experiment, tmp_path
     text = (out / "summary.md").read_text()
     assert "| two-stage+combined | combined | 2 |" in text and (out / "coverage_coverage.png").is_file()
 
+    # publishing copies the summary and every run's metrics under stable names
+    from selseg.experiment.run import publish
+
+    files = publish(spec, out, tmp_path / "docs")
+    assert (tmp_path / "docs" / "summary.md").read_text() == text
+    assert json.loads((tmp_path / "docs" / "two-stage" / "seed1" / "shapes.json").read_text()) == json.loads(
+        (runs["two-stage"][1].path / "eval" / "shapes" / "metrics.json").read_text())
+    assert len([f for f in files if f.suffix == ".json"]) == 1 + 3 * 2  # summary + 3 runs x 2 tasks
+
     # a second call trains nothing and keeps the evaluations
     stamps = {p: p.stat().st_mtime_ns for p in out.rglob("*.ckpt")} | {p: p.stat().st_mtime_ns for p in out.rglob("metrics.json")}
     run_experiment(spec)

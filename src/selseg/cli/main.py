@@ -287,6 +287,7 @@ def _add_experiment(sub) -> None:
     p.add_argument("--reevaluate", action="store_true", help="redo calibrations and evaluations (after a metric change)")
     p.add_argument("--examples", type=int, default=0, metavar="N",
                    help="worst/best N images of each row's first seed on its OoD tasks")
+    p.add_argument("--publish", metavar="DIR", help="then copy the summary and every metrics.json into DIR (e.g. docs/results)")
     p.set_defaults(func=_cmd_experiment)
 
 
@@ -294,9 +295,15 @@ def _cmd_experiment(args) -> int:
     from selseg.experiment.run import run_experiment
     from selseg.experiment.spec import load_experiment
 
-    summary = run_experiment(load_experiment(args.file), args.schedule, args.rows, train=not args.no_train,
+    spec = load_experiment(args.file)
+    summary = run_experiment(spec, args.schedule, args.rows, train=not args.no_train,
                              reevaluate=args.reevaluate, examples=args.examples)
     print(f"selseg: summary {summary}")
+    if args.publish:
+        from selseg.experiment.run import publish
+
+        files = publish(spec, summary.parent, Path(args.publish), args.schedule)
+        print(f"selseg: {len(files)} files -> {args.publish}")
     return 0
 
 

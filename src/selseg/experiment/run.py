@@ -6,6 +6,7 @@ run whose config changed is refused, naming the keys); an interrupted run is res
 from __future__ import annotations
 
 import json
+import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -163,3 +164,28 @@ def run_experiment(spec: ExperimentSpec, schedule: str | None = None, rows: list
     summary = write_summary(spec, out, {r.name: row_runs(spec, r, schedule) for r in spec.rows})
     (out / "experiment.json").write_text(json.dumps({"schedule": schedule, "rows": [r.name for r in spec.rows]}, indent=2))
     return summary
+
+
+def publish(spec: ExperimentSpec, out: Path, target: Path, schedule: str | None = None) -> list[Path]:
+    """Copies the summary (``summary.md``, ``summary.json``, the coverage plots) and every
+    evaluated run's ``eval/TASK/metrics.json`` (as ``ROW/seedS/TASK.json``, with its example
+    figures) into ``target``, e.g. a docs folder to commit."""
+    target.mkdir(parents=True, exist_ok=True)
+    written = []
+    for name in ("summary.md", "summary.json", *sorted(p.name for p in out.glob("coverage_*.png"))):
+        if (out / name).is_file():
+            written.append(Path(shutil.copy2(out / name, target / name)))
+    for row in spec.rows:
+        if not row.config:
+            continue
+        for run in row_runs(spec, row, schedule):
+            for task in spec.tasks:
+                folder = run.path / "eval" / task
+                if not (folder / "metrics.json").is_file():
+                    continue
+                dest = target / row.name / f"seed{run.seed}"
+                dest.mkdir(parents=True, exist_ok=True)
+                written.append(Path(shutil.copy2(folder / "metrics.json", dest / f"{task}.json")))
+                for figure in sorted(folder.glob("examples_*.png")):
+                    written.append(Path(shutil.copy2(figure, dest / f"{task}_{figure.name}")))
+    return written
