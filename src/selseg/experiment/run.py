@@ -168,8 +168,9 @@ def run_experiment(spec: ExperimentSpec, schedule: str | None = None, rows: list
 
 def publish(spec: ExperimentSpec, out: Path, target: Path, schedule: str | None = None) -> list[Path]:
     """Copies the summary (``summary.md``, ``summary.json``, the coverage plots) and every
-    evaluated run's ``eval/TASK/metrics.json`` (as ``ROW/seedS/TASK.json``, with its example
-    figures) into ``target``, e.g. a docs folder to commit."""
+    evaluated run's ``eval/TASK/metrics.json`` (as ``ROW/seedS/TASK.json``, compact JSON: the
+    same content in about half the bytes) into ``target``, e.g. a docs folder to commit. The
+    example figures stay in the run folders (about 4 MB a row)."""
     target.mkdir(parents=True, exist_ok=True)
     written = []
     for name in ("summary.md", "summary.json", *sorted(p.name for p in out.glob("coverage_*.png"))):
@@ -185,7 +186,7 @@ def publish(spec: ExperimentSpec, out: Path, target: Path, schedule: str | None 
                     continue
                 dest = target / row.name / f"seed{run.seed}"
                 dest.mkdir(parents=True, exist_ok=True)
-                written.append(Path(shutil.copy2(folder / "metrics.json", dest / f"{task}.json")))
-                for figure in sorted(folder.glob("examples_*.png")):
-                    written.append(Path(shutil.copy2(figure, dest / f"{task}_{figure.name}")))
+                metrics = json.loads((folder / "metrics.json").read_text())
+                (dest / f"{task}.json").write_text(json.dumps(metrics, separators=(",", ":")))
+                written.append(dest / f"{task}.json")
     return written
