@@ -1,7 +1,8 @@
 # The paper's Table I / Fig. 5 on CamVid (issue 5): every method of configs/camvid/, trained
 # on CamVid train with ../shared/data/ood-images (its training part) as the OoD dataset, then
 #   task a (OoD detection): CamVid test with pasted COCO objects (non-driving categories of
-#     coco-tiny val2017) and, second, with shape cut-outs of the *held-out* OoD images; third,
+#     coco-tiny val2017) and, second, with shape cut-outs of the *held-out* OoD images (the
+#     validation sets cut from one half of them, the test sets from the other); third,
 #     "mixed": half the pasted shapes are cut from other CamVid frames (in-distribution);
 #   task b (selective segmentation): clean CamVid test, mIoU against coverage.
 # Operating points come from validation sets built the same way from CamVid val (COCO
@@ -25,12 +26,12 @@ test_sets:
     split: test
     coco: {annotations: ../shared/data/coco-tiny/annotations/instances_val2017.json, images: ../shared/data/coco-tiny/val2017}
     seed: 0
-  val-shapes: {split: val, shapes: {root: ../shared/data/ood-images, part: holdout}, seed: 1}
-  test-shapes: {split: test, shapes: {root: ../shared/data/ood-images, part: holdout}, seed: 0}
+  val-shapes: {split: val, shapes: {root: ../shared/data/ood-images, part: holdout, half: 0}, seed: 1}
+  test-shapes: {split: test, shapes: {root: ../shared/data/ood-images, part: holdout, half: 1}, seed: 0}
   # seam control: as many pasted shapes cut from other CamVid frames (labelled with their
   # classes, in-distribution) as from held-out OoD images; a detector of paste seams flags both
-  val-mixed: {split: val, shapes: {root: ../shared/data/ood-images, part: holdout}, seed: 11, objects: [2, 3], in_dist_pastes: 0.5}
-  test-mixed: {split: test, shapes: {root: ../shared/data/ood-images, part: holdout}, seed: 10, objects: [2, 3], in_dist_pastes: 0.5}
+  val-mixed: {split: val, shapes: {root: ../shared/data/ood-images, part: holdout, half: 0}, seed: 11, objects: [2, 3], in_dist_pastes: 0.5}
+  test-mixed: {split: test, shapes: {root: ../shared/data/ood-images, part: holdout, half: 1}, seed: 10, objects: [2, 3], in_dist_pastes: 0.5}
   val-clean: {images: ../shared/data/camvid/val, labels: ../shared/data/camvid/valannot, ignore_id: 11}
   test-clean: {images: ../shared/data/camvid/test, labels: ../shared/data/camvid/testannot, ignore_id: 11}
 tasks:

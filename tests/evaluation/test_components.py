@@ -109,4 +109,4 @@ def test_pooling_over_frames_and_taus():
     s, p = np.array(all_siou), np.array(all_ppv)
     f1 = [2 * (s >= t).sum() / (2 * (s >= t).sum() + (s < t).sum() + (p < t).sum()) for t in TAUS]
     assert r["mean_f1"] == pytest.approx(np.mean(f1)) and r["siou_gt"] == pytest.approx(s.mean())
-    assert r["ppv"] == pytest.approx(p.mean()) and len(TAUS) == 11 and TAUS[0] == 0.25 and TAUS[-1] == 0.75
+    assert r["ppv"] == pytest.approx(p.mean()) and len(TAUS) == 11 and TAUS[0] == 0.25 and TAUS[-1] == 0.75 and TAUS[7] == 0.25 + 7 * 0.05

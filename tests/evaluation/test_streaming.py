@@ -195,7 +195,7 @@ def test_coarse_miou_at_on_bin_edges_and_pro_rata():
 
     rng = np.random.default_rng(2)
     n = 400
-    s = torch.from_numpy((rng.integers(0, 4, n) + 0.5) / 4)  # 4 bins, bin-centred scores
+    s = torch.from_numpy(((rng.integers(0, 4, n) + 0.5) / 4) ** 2)  # 4 bins of sqrt(score), centred
     t = torch.from_numpy(rng.integers(0, 3, n))
     p = torch.where(torch.from_numpy(rng.random(n)) < s, torch.from_numpy(rng.integers(0, 3, n)), t)
     per = PerImageSummaries(3, ("s",), coverage_bins=4)
@@ -203,12 +203,12 @@ def test_coarse_miou_at_on_bin_edges_and_pro_rata():
     cells = per.coverage["s"][0].double()[None]
     order = torch.argsort(s, stable=True)
     for bins_accepted in (1, 2, 3):
-        keep = s < bins_accepted / 4
+        keep = s < (bins_accepted / 4) ** 2
         cm = ConfusionMatrix(3)
         cm.update(p[keep], t[keep])
         assert coarse_miou_at(cells, float(keep.float().mean()))[0] == pytest.approx(cm.miou())
     # half way through the second bin: the first bin plus half of the second's counts
-    first, second = s < 0.25, (s >= 0.25) & (s < 0.5)
+    first, second = s < 0.25 ** 2, (s >= 0.25 ** 2) & (s < 0.5 ** 2)
     cov = (first.sum() + 0.5 * second.sum()).item() / n
     acc = {k: np.zeros(3) for k in ("tp", "pred", "gt")}
     for mask, w in ((first, 1.0), (second, 0.5)):
@@ -241,3 +241,23 @@ def test_bootstrap_intervals_of_coverage_metrics_hold_the_point_estimate():
         assert lo < point[c] < hi and hi - lo < 0.05
     lo, hi = out["aurc"]
     assert lo < coverage_aurc(full) < hi
+    centre = per.bootstrap(300, seed=1)["coverage_coarse_point"]["s"]
+    assert centre["miou@0.6"] == pytest.approx(point[0.6], abs=0.01) and centre["aurc"] == pytest.approx(coverage_aurc(full), abs=0.01)
+
+
+def test_coverage_intervals_resolve_scores_piled_near_zero():
+    """60% of the pixels with 1 - max softmax below 0.004 (one linear 1/256 bin): the
+    intervals at 40% and 60% coverage must still differ."""
+    from selseg.evaluation.streaming import PerImageSummaries
+
+    rng = np.random.default_rng(3)
+    per = PerImageSummaries(3, ("s",), bins=64)
+    for _ in range(30):
+        t = torch.from_numpy(rng.integers(0, 3, 1000))
+        confident = torch.from_numpy(rng.random(1000) < 0.6)
+        s = torch.where(confident, torch.from_numpy(rng.random(1000) * 0.004), torch.from_numpy(rng.random(1000)))
+        # the errors concentrate on the least confident of the confident pixels
+        wrong = (s > 0.002) & (torch.from_numpy(rng.random(1000)) < 0.5)
+        per.update_image({"s": s}, None, None, torch.where(wrong, (t + 1) % 3, t), t)
+    out = per.bootstrap(100, seed=0)
+    assert out["coverage"]["s"]["miou@0.4"][0] > out["coverage"]["s"]["miou@0.6"][1]

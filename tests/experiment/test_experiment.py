@@ -21,7 +21,8 @@ DEMO = str(resources.files("selseg") / "configs" / "demo.yaml")
 def experiment(tmp_path):
     id_root = write_segnet_tree(tmp_path / "id", {"train": 8, "val": 2, "test": 3})
     ood_root = write_ood_folder(tmp_path / "ood", count=12)
-    common = tiny_overrides(tmp_path, id_root, ood_root, (2, 2)) + ["data.resize=null", "data.num_workers=0"]
+    common = tiny_overrides(tmp_path, id_root, ood_root, (2, 2)) + [
+        "data.resize=null", "data.num_workers=0", "data.ood.part=train", "data.ood.holdout_fraction=0.5"]
     (tmp_path / "seg_only.yaml").write_text(yaml.safe_dump({
         "_base_": DEMO, "data": {"ood": {"part": "none"}, "void_is_ood": False}, "augmentation": {"name": "none"},
         "stages": {"stage1": {"trainable": ["encoder", "seg_decoder"], "losses": {"ce": 1.0}, "max_steps": 2}}}))
@@ -29,15 +30,17 @@ def experiment(tmp_path):
         "name": "tiny", "out": str(tmp_path / "exp"), "in_dist": {"root": str(id_root), "class_table": "synthetic_streets"},
         "bootstrap": 20, "component_sizes": [4, 2],
         "test_sets": {
-            "val-shapes": {"split": "val", "shapes": {"root": str(ood_root), "part": "all"}, "seed": 1, "height": [0.3, 0.6]},
-            "test-shapes": {"split": "test", "shapes": {"root": str(ood_root), "part": "all"}, "seed": 0, "height": [0.3, 0.6]},
+            "val-shapes": {"split": "val", "shapes": {"root": str(ood_root), "part": "holdout", "holdout_fraction": 0.5},
+                           "seed": 1, "height": [0.3, 0.6]},
+            "test-shapes": {"split": "test", "shapes": {"root": str(ood_root), "part": "holdout", "holdout_fraction": 0.5},
+                            "seed": 0, "height": [0.3, 0.6]},
             "val-clean": {"images": str(id_root / "val"), "labels": str(id_root / "valannot"), "ignore_id": 5},
             "test-clean": {"images": str(id_root / "test"), "labels": str(id_root / "testannot"), "ignore_id": 5}},
         "tasks": {"shapes": {"test": "test-shapes", "calibrate": "val-shapes", "kind": "ood"},
                   "coverage": {"test": "test-clean", "calibrate": "val-clean", "kind": "coverage"}},
         "rows": [
             {"name": "seg-only", "config": str(tmp_path / "seg_only.yaml"), "score": "max_softmax",
-             "set": [o for o in common if not o.startswith(("stages.stage2", "data.ood.part"))]},
+             "set": [o for o in common if not o.startswith(("stages.stage2", "data.ood.part", "data.ood.holdout"))]},
             {"name": "two-stage", "config": DEMO, "set": common, "seeds": [0, 1]},
             {"name": "two-stage+combined", "scores_of": "two-stage", "score": "combined"}]}
     path = tmp_path / "exp.yaml"
@@ -92,6 +95,22 @@ def test_experiment_trains_evaluates_resumes_and_summarises(experiment, tmp_path
     run_experiment(spec)
     assert stamps == {p: p.stat().st_mtime_ns for p in stamps}
 
+    # a test set whose recipe changed is refused, not silently reused
+    raw = yaml.safe_load(experiment.read_text())
+    raw["test_sets"]["test-shapes"]["seed"] = 5
+    experiment.write_text(yaml.safe_dump(raw))
+    with pytest.raises(ConfigError, match="test set 'test-shapes'.*delete the folder"):
+        run_experiment(load_experiment(experiment))
+    raw["test_sets"]["test-shapes"]["seed"] = 0
+    # an evaluation made under other settings is redone: here the bootstrap size
+    raw["bootstrap"] = 10
+    experiment.write_text(yaml.safe_dump(raw))
+    run_experiment(load_experiment(experiment), rows=["two-stage+combined"], train=False)
+    redone = json.loads((runs["two-stage"][0].path / "eval" / "shapes" / "metrics.json").read_text())
+    assert redone["bootstrap"]["resamples"] == 10
+    kept = json.loads((runs["seg-only"][0].path / "eval" / "shapes" / "metrics.json").read_text())
+    assert kept["bootstrap"]["resamples"] == 20  # rows not selected are left alone
+
     # a changed row config is refused, naming the key
     raw = yaml.safe_load(experiment.read_text())
     raw["rows"][1]["set"] = raw["rows"][1]["set"] + ["loss.temperature=0.5"]
@@ -107,7 +126,9 @@ def test_bad_experiment_files_name_the_problem(experiment):
             (lambda r: r["rows"].append({"name": "seg-only", "config": DEMO}), "unique names"),
             (lambda r: r["tasks"]["shapes"].update(test="missing"), "test set 'missing'"),
             (lambda r: r["rows"][0].update(score="softmaxx"), "score 'softmaxx'"),
-            (lambda r: r["rows"][0]["set"].append("loss.temprature=1"), "temprature")):
+            (lambda r: r["rows"][0]["set"].append("loss.temprature=1"), "temprature"),
+            (lambda r: r["test_sets"]["test-shapes"]["shapes"].update(part="train"), "may train on"),
+            (lambda r: r["rows"][2].update(seeds=[3]), "takes no set or seeds")):
         bad = yaml.safe_load(experiment.read_text())
         change(bad)
         experiment.write_text(yaml.safe_dump(bad))

@@ -56,25 +56,28 @@ def run_evaluate(checkpoint: str, images: str, labels: str, out: str, ood_id: in
         if cal.get("class_table") != table["name"]:
             raise ConfigError(f"{calibration}: calibrated for class table {cal.get('class_table')!r}, "
                               f"the checkpoint has {table['name']!r}")
+        if cal.get("resize") != (list(resize) if resize else None):
+            raise ConfigError(f"{calibration}: calibrated at resize {cal.get('resize')}, evaluating at "
+                              f"{list(resize) if resize else None}: thresholds do not transfer across resolutions")
     # component metrics at the validation-chosen best-F1 (= best-IoU) threshold when calibrated
     val_thresholds = {n: e["iou_threshold"] for n, e in (cal or {}).get("scorers", {}).items() if "iou_threshold" in e}
     ev = evaluate(model, data, names, batch_size, per_image=bootstrap > 0, component_thresholds=val_thresholds,
                   component_sizes=component_sizes)
     seg = ev.segmentation()
     ood = ev.ood()  # once: each call computes every scorer's curves over 2^20 bins
-    component_source = "validation best F1 threshold" if val_thresholds else None
+    for name in val_thresholds:
+        ood[name]["components"]["threshold_from"] = "validation best F1 threshold"
     has_ood = any(int(h.counts[1].sum()) for h in ev.ood_hist.values())
-    if not val_thresholds and has_ood:
-        # SegmentMeIfYouCan's own protocol: the test set's best pixel F1 threshold, a second pass
-        best = {n: m["best_threshold"] for n, m in ood.items() if m.get("best_threshold") == m.get("best_threshold")}
+    # the other scorers: SegmentMeIfYouCan's own protocol, the test set's best pixel F1
+    # threshold, which needs a second pass
+    best = {n: m["best_threshold"] for n, m in ood.items()
+            if n not in val_thresholds and m.get("best_threshold") == m.get("best_threshold")}
+    if best and has_ood:
         second = evaluate(model, data, names, batch_size, scorers=tuple(best), component_thresholds=best,
                           component_sizes=component_sizes)
         for name, acc in second.components.items():
-            ood[name]["components"] = acc.result()
-        component_source = "test best F1 threshold (SegmentMeIfYouCan's protocol)"
-    for name in ood:
-        if "components" in ood[name]:
-            ood[name]["components"]["threshold_from"] = component_source
+            ood[name]["components"] = {**acc.result(),
+                                       "threshold_from": "test best F1 threshold (SegmentMeIfYouCan's protocol)"}
     per_scorer = {name: {"ood": ood[name], "coverage": seg["coverage"][name], "failure": seg["failure"][name]}
                   for name in SCORERS}
     if cal is not None:

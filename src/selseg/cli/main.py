@@ -210,6 +210,8 @@ def _add_make_testset(sub) -> None:
     p.add_argument("--shapes-part", default="holdout", choices=("all", "train", "holdout"),
                    help="which part of --shapes-from (the fixed CRC32 split of data.ood; default holdout)")
     p.add_argument("--shapes-holdout-fraction", type=float, default=0.2)
+    p.add_argument("--shapes-half", type=int, choices=(0, 1), help="only one half of that part (a second fixed rule): "
+                                                                  "e.g. 0 for a validation set, 1 for the test set")
     p.add_argument("--out", required=True)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--objects", type=int, nargs=2, default=[1, 2], metavar=("MIN", "MAX"), help="objects per frame")
@@ -241,8 +243,8 @@ def _cmd_make_testset(args) -> int:
     frames = SegNetLayoutDataset(args.in_dist, args.split, table)
     frames.scan()
     if args.shapes_from:
-        objects = ShapeCutouts(UnlabelledImageFolder(args.shapes_from, args.shapes_part, args.shapes_holdout_fraction),
-                               seed=args.seed)
+        objects = ShapeCutouts(UnlabelledImageFolder(args.shapes_from, args.shapes_part, args.shapes_holdout_fraction,
+                                                     half=args.shapes_half), seed=args.seed)
     elif args.cutouts:
         objects = RgbaCutouts(args.cutouts)
     else:

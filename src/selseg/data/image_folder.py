@@ -21,6 +21,12 @@ def holdout_part(relative_path: str, holdout_fraction: float) -> bool:
     return zlib.crc32(relative_path.encode()) % 10000 < round(holdout_fraction * 10000)
 
 
+def half_of(relative_path: str) -> int:
+    """A second fixed rule, independent of :func:`holdout_part`: 0 or 1 by the CRC32 of
+    ``"half:" + path``. Splits a held-out part into a validation and a test half."""
+    return zlib.crc32(("half:" + relative_path).encode()) % 2
+
+
 class UnlabelledImageFolder(Dataset):
     """Every jpg/png/webp under ``root`` (recursive), labels ignored.
 
@@ -29,11 +35,13 @@ class UnlabelledImageFolder(Dataset):
         part: ``all``, ``train`` or ``holdout`` (see :func:`holdout_part`).
         holdout_fraction: share of files in the held-out part.
         transform: callable on a uint8 [3, H, W] tensor.
+        half: only the files of this half (0 or 1) of the part, e.g. validation / test.
 
     Items are uint8 [3, H, W] RGB tensors after ``transform``.
     """
 
-    def __init__(self, root: str | Path, part: str = "all", holdout_fraction: float = 0.2, transform=None) -> None:
+    def __init__(self, root: str | Path, part: str = "all", holdout_fraction: float = 0.2, transform=None,
+                 half: int | None = None) -> None:
         if part not in ("all", "train", "holdout"):
             raise ValueError(f"part must be 'all', 'train' or 'holdout', got {part!r}")
         self.root = Path(root)
@@ -42,9 +50,11 @@ class UnlabelledImageFolder(Dataset):
             want_holdout = part == "holdout"
             files = [f for f in files
                      if holdout_part(f.relative_to(self.root).as_posix(), holdout_fraction) == want_holdout]
+        if half is not None:  # one half of the part, by :func:`half_of`
+            files = [f for f in files if half_of(f.relative_to(self.root).as_posix()) == half]
         if not files:
             raise DatasetError(f"{self.root}: no {'/'.join(e[1:] for e in OOD_EXTENSIONS)} images "
-                               f"found (part {part!r})")
+                               f"found (part {part!r}{'' if half is None else f', half {half}'})")
         self.files = files
         self.transform = transform
 

@@ -25,7 +25,8 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
-TAUS = tuple(np.round(np.linspace(0.25, 0.75, 11), 2).tolist())
+# the benchmark's own values (0.6000000000000001 included: exact ties count as it counts them)
+TAUS = tuple(np.linspace(0.25, 0.75, 11).tolist())
 EIGHT_CONNECTED = np.ones((3, 3), dtype=np.int64)
 
 
@@ -91,5 +92,5 @@ class ComponentMetrics:
                 "siou_gt": self.siou_sum / self.gt_count if self.gt_count else nan,
                 "ppv": self.ppv_sum / self.pred_count if self.pred_count else nan,
                 "mean_f1": float(np.mean(f1)) if self.gt_count + self.pred_count else nan,
-                "f1": {str(t): float(v) for t, v in zip(TAUS, f1)},
+                "f1": {f"{t:.2f}": float(v) for t, v in zip(TAUS, f1)},
                 "gt_components": self.gt_count, "pred_components": self.pred_count}

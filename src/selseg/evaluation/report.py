@@ -86,7 +86,7 @@ def write_report(cfg, model: torch.nn.Module, run_dir: Path, table, wall_time_s:
         "examples.png": plot_examples(example_rows(model, pasted, table, spaced_indices(len(pasted), cfg.evaluation.num_examples)),
                                       run_dir / "examples.png"),
     }
-    stages = ", ".join(f"{s} ({st.max_steps} steps: {' + '.join(st.losses)})" for s, st in cfg.stages.items())
+    stages = ", ".join(f"{s} ({st.max_steps} steps: {' + '.join(t for t, w in st.losses.items() if w)})" for s, st in cfg.stages.items())
     lines = [f"# selseg run `{cfg.name}`", "",
              f"Trained {stages} "
              f"in {wall_time_s / 60:.1f} min; peak memory {status.get('peak_rss_mib', 'n/a')} MiB. "

@@ -165,7 +165,7 @@ class PerImageSummaries:
         self.ood: dict[str, list[torch.Tensor]] = {s: [] for s in scorers}
         self.confusion: list[torch.Tensor] = []
         # per scorer and image: [coverage_bins, 3, K] int32 counts of (correct, predicted,
-        # labelled) pixels of each class per score bin, for the coverage metrics' intervals
+        # labelled) pixels of each class per bin of sqrt(score), for the coverage intervals
         self.coverage: dict[str, list[torch.Tensor]] = {s: [] for s in scorers}
 
     def update_image(self, scores: dict[str, torch.Tensor], is_ood: torch.Tensor | None, valid_ood: torch.Tensor | None,
@@ -177,7 +177,8 @@ class PerImageSummaries:
         t, p = target[labelled].reshape(-1).long(), prediction[labelled].reshape(-1).long()
         size = self.coverage_bins * self.k
         for name in self.scorers:
-            b = _bin(scores[name][labelled], self.coverage_bins) * self.k
+            # sqrt-spaced bins: fine near 0, where confident pixels pile up (1 - max softmax)
+            b = _bin(scores[name][labelled].double().clamp(0, 1).sqrt(), self.coverage_bins) * self.k
             correct = torch.bincount((b + t)[p == t], minlength=size)
             counts = torch.stack([correct, torch.bincount(b + p, minlength=size), torch.bincount(b + t, minlength=size)])
             self.coverage[name].append(counts.view(3, self.coverage_bins, self.k).transpose(0, 1).int())
@@ -231,6 +232,12 @@ class PerImageSummaries:
             errors = counts - resampled[:, :, 0].sum(-1)
             values["aurc"] = [aurc_from_bins(counts[r], errors[r]) for r in range(resamples)]
             out["coverage"][name] = {key: interval(v) for key, v in values.items()}
+            # the same coarse estimator on all the images: the intervals' own centre
+            whole = cells.sum(0, keepdim=True)
+            total, err = whole[0, :, 2].sum(-1), whole[0, :, 2].sum(-1) - whole[0, :, 0].sum(-1)
+            out.setdefault("coverage_coarse_point", {})[name] = {
+                **{f"miou@{c}": coarse_miou_at(whole, c)[0] for c in (0.9, 0.8, 0.6, 0.4)},
+                "aurc": aurc_from_bins(total, err)}
         return out
 
 

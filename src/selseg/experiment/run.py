@@ -5,6 +5,7 @@ run whose config changed is refused, naming the keys); an interrupted run is res
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import shutil
 import time
@@ -93,7 +94,14 @@ def build_test_set(spec: ExperimentSpec, name: str, ts: TestSetSpec, out: Path) 
     from selseg.evaluation.ood_testset import make_ood_testset
 
     folder = out / "test_sets" / name
-    if not (folder / "manifest.json").is_file():
+    wanted = json.loads(json.dumps(dataclasses.asdict(ts)))  # tuples as lists, as read back
+    if (folder / "manifest.json").is_file():
+        recorded = folder / "spec.json"
+        built = json.loads(recorded.read_text()) if recorded.is_file() else None
+        if built != wanted:
+            raise ConfigError(f"test set {name!r} in {folder} was built from {built}, the experiment now says "
+                              f"{wanted}: delete the folder (and the evaluations on it) to rebuild it")
+    else:
         if "root" not in spec.in_dist:
             raise ConfigError(f"test set {name!r} is built from in_dist.root, which the experiment does not set")
         frames = SegNetLayoutDataset(spec.in_dist["root"], ts.split, get_class_table(spec.in_dist.get("class_table", "camvid")))
@@ -102,11 +110,24 @@ def build_test_set(spec: ExperimentSpec, name: str, ts: TestSetSpec, out: Path) 
             objects = CocoObjects(ts.coco.annotations, ts.coco.images,
                                   tuple(ts.coco.exclude) if ts.coco.exclude is not None else None)
         else:
-            objects = ShapeCutouts(UnlabelledImageFolder(ts.shapes.root, ts.shapes.part, ts.shapes.holdout_fraction),
-                                   seed=ts.seed)
+            objects = ShapeCutouts(UnlabelledImageFolder(ts.shapes.root, ts.shapes.part, ts.shapes.holdout_fraction,
+                                                         half=ts.shapes.half), seed=ts.seed)
         make_ood_testset(frames, objects, folder, ts.seed, tuple(ts.objects), tuple(ts.height), ts.ood_id, ts.ignore_id,
                          in_dist_fraction=ts.in_dist_pastes)
+        (folder / "spec.json").write_text(json.dumps(wanted, indent=2))
     return folder / "images", folder / "labels"
+
+
+def stale_keys(metrics_or_calibration: dict, expected: dict) -> list[str]:
+    """The keys of ``expected`` (dotted paths into the file's dict) whose recorded values differ."""
+    out = []
+    for key, value in expected.items():
+        node = metrics_or_calibration
+        for part in key.split("."):
+            node = node.get(part) if isinstance(node, dict) else None
+        if node != value:
+            out.append(f"{key}: {node!r} -> {value!r}")
+    return out
 
 
 def evaluate_run(spec: ExperimentSpec, run: RowRun, test_sets: dict, reevaluate: bool = False,
@@ -122,12 +143,31 @@ def evaluate_run(spec: ExperimentSpec, run: RowRun, test_sets: dict, reevaluate:
         folder.mkdir(parents=True, exist_ok=True)
         calibration, metrics = folder / "calibration.json", folder / "metrics.json"
         val_ts, test_ts = spec.test_sets[task.calibrate], spec.test_sets[task.test]
-        if reevaluate or not calibration.is_file():
-            images, labels = test_sets[task.calibrate]
-            run_calibrate(str(checkpoint), str(images), str(labels), val_ts.ood_id, val_ts.ignore_id, resize=resize,
-                          out=str(calibration))
-        if reevaluate or not metrics.is_file():
-            images, labels = test_sets[task.test]
+        resize_list = list(resize) if resize else None
+        val_images, val_labels = test_sets[task.calibrate]
+        images, labels = test_sets[task.test]
+        redo = reevaluate or not calibration.is_file()
+        if not redo:  # an evaluation made under other settings is redone, not reused
+            stale = stale_keys(json.loads(calibration.read_text()), {"resize": resize_list,
+                                                                     "validation_images": str(val_images)})
+            redo = bool(stale)
+            if stale:
+                print(f"selseg experiment: {calibration} is stale ({'; '.join(stale)}): recalibrating")
+        if redo:
+            run_calibrate(str(checkpoint), str(val_images), str(val_labels), val_ts.ood_id, val_ts.ignore_id,
+                          resize=resize, out=str(calibration))
+        if not redo and metrics.is_file():
+            expected = {"score": run.row.score, "manifest.resize": resize_list, "manifest.images": str(images),
+                        "manifest.calibration": str(calibration),
+                        "bootstrap.resamples": spec.bootstrap if spec.bootstrap else None}
+            recorded = json.loads(metrics.read_text())
+            if task.kind == "ood" and (recorded.get("ood") or {}).get("components"):
+                expected["ood.components.min_pred_size"], expected["ood.components.min_gt_size"] = spec.component_sizes
+            stale = stale_keys(recorded, expected)
+            if stale:
+                print(f"selseg experiment: {metrics} is stale ({'; '.join(stale)}): re-evaluating")
+                redo = True
+        if redo or not metrics.is_file():
             run_evaluate(str(checkpoint), str(images), str(labels), str(folder), test_ts.ood_id, test_ts.ignore_id,
                          resize=resize, score=run.row.score, class_table=table, calibration=str(calibration),
                          bootstrap=spec.bootstrap, examples=examples if task.kind == "ood" else 0,
@@ -150,14 +190,18 @@ def run_experiment(spec: ExperimentSpec, schedule: str | None = None, rows: list
     if unknown:
         raise ConfigError(f"no rows named {unknown}; the experiment has {[r.name for r in spec.rows]}")
     test_sets = {name: build_test_set(spec, name, ts, out) for name, ts in spec.test_sets.items()}
+    # a scores_of row is run by running the row it scores
+    wanted = {next((r.scores_of for r in spec.rows if r.name == n and r.scores_of), n) for n in rows or ()}
     for row in spec.rows:
-        if (rows and row.name not in rows) or not row.config:  # scores_of rows reuse their row's evaluation
+        if (rows and row.name not in wanted) or not row.config:  # scores_of rows reuse their row's evaluation
             continue
         runs = row_runs(spec, row, schedule)
         for run in runs:
             start = time.time()
             if train:
                 train_run(run, log)
+            elif run.folder.is_finished():
+                run.folder.check_config(load_config(row.config, run.overrides))
             if run.folder.is_finished():
                 evaluate_run(spec, run, test_sets, reevaluate, examples if run is runs[0] else 0)
                 log(f"selseg experiment: {row.name} seed {run.seed} evaluated ({time.time() - start:.0f} s)")

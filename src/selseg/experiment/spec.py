@@ -26,6 +26,7 @@ class ShapeSource:
     root: str = "???"
     part: str = "holdout"
     holdout_fraction: float = 0.2
+    half: Optional[int] = None  # 0 / 1: one half of the part (validation and test sets cut from disjoint images)
 
 
 @dataclass
@@ -110,10 +111,21 @@ def load_experiment(path: str | Path) -> ExperimentSpec:
             raise ConfigError(f"{path}: row {row.name!r} needs exactly one of config / scores_of")
         if row.scores_of and row.scores_of not in trained:
             raise ConfigError(f"{path}: row {row.name!r}: scores_of {row.scores_of!r} is not a trained row")
+        if row.scores_of and (row.set or row.seeds != [0]):
+            raise ConfigError(f"{path}: row {row.name!r} reuses {row.scores_of!r}'s runs: it takes no set or seeds")
         if row.score not in SCORERS:
             raise ConfigError(f"{path}: row {row.name!r}: score {row.score!r} is not one of {sorted(SCORERS)}")
         if row.config:
-            load_config(row.config, list(row.set))  # fails now, naming the key, not after hours
+            cfg = load_config(row.config, list(row.set))  # fails now, naming the key, not after hours
+            for ts_name, ts in spec.test_sets.items():
+                if ts.shapes is None or Path(ts.shapes.root).resolve() != Path(cfg.data.ood.root).resolve():
+                    continue
+                if (cfg.data.ood.part != "none" and (ts.shapes.part == cfg.data.ood.part or "all" in (ts.shapes.part, cfg.data.ood.part)
+                                                     or ts.shapes.holdout_fraction != cfg.data.ood.holdout_fraction)):
+                    raise ConfigError(f"{path}: test set {ts_name!r} cuts from the {ts.shapes.part!r} part "
+                                      f"(holdout_fraction {ts.shapes.holdout_fraction}) of {ts.shapes.root}, which row "
+                                      f"{row.name!r} may train on (part {cfg.data.ood.part!r}, holdout_fraction "
+                                      f"{cfg.data.ood.holdout_fraction})")
     for name, task in spec.tasks.items():
         for ref in (task.test, task.calibrate):
             if ref not in spec.test_sets:
