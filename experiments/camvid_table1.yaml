@@ -14,8 +14,9 @@ out: runs/experiments/camvid-table1
 in_dist: {root: ../shared/data/camvid, class_table: camvid}
 resize: [180, 240]  # evaluation size (the CPU schedule's training size)
 bootstrap: 1000
-# SegmentMeIfYouCan size filters: the ObstacleTrack's 50 / 10 pixels (its AnomalyTrack uses
-# 500 / 100 at about 2 MPixel; our frames are 180 x 240 = 0.04 MPixel)
+# SegmentMeIfYouCan size filters: the ObstacleTrack's 50 / 10 pixels, unscaled (its AnomalyTrack
+# uses 500 / 100 at about 2 MPixel; scaled to our 180 x 240 = 0.04 MPixel frames that would be
+# about 10 / 2, so ours drop more small blobs than the benchmark would)
 component_sizes: [50, 10]
 test_sets:
   val-coco:
@@ -46,6 +47,8 @@ schedules:
     set: ["data.resize=[360,480]", "data.crop_size=[352,352]", data.num_workers=8, trainer.accelerator=gpu,
           trainer.precision=bf16-mixed, model.channels_last=true, loss.max_vectors=null]
     step_factor: 20
+    resize: [360, 480]
+    component_sizes: [200, 40]  # ObstacleTrack's 50 / 10 scaled by the 4x pixel count
 rows:
   # the paper's Table I (rows run in this order: the paper's system and the baseline first)
   - {name: baseline, config: configs/camvid/baseline.yaml, score: max_softmax}

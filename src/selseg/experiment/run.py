@@ -131,11 +131,15 @@ def stale_keys(metrics_or_calibration: dict, expected: dict) -> list[str]:
 
 
 def evaluate_run(spec: ExperimentSpec, run: RowRun, test_sets: dict, reevaluate: bool = False,
-                 examples: int = 0) -> dict[str, Path]:
+                 examples: int = 0, schedule: str | None = None) -> dict[str, Path]:
     """Calibrates on each task's validation set and evaluates on its test set; returns
-    {task: metrics.json}."""
+    {task: metrics.json}. A schedule's ``resize`` / ``component_sizes`` replace the experiment's."""
     checkpoint = final_checkpoint(run)
-    resize = tuple(spec.resize) if spec.resize else None
+    sched = spec.schedules.get(schedule) if schedule else None
+    size = sched.resize if sched is not None and sched.resize is not None else spec.resize
+    component_sizes = tuple(sched.component_sizes if sched is not None and sched.component_sizes is not None
+                            else spec.component_sizes)
+    resize = tuple(size) if size else None
     table = load_config(run.folder.config_path).data.in_dist.class_table
     out = {}
     for task_name, task in spec.tasks.items():
@@ -162,7 +166,7 @@ def evaluate_run(spec: ExperimentSpec, run: RowRun, test_sets: dict, reevaluate:
                         "bootstrap.resamples": spec.bootstrap if spec.bootstrap else None}
             recorded = json.loads(metrics.read_text())
             if task.kind == "ood" and (recorded.get("ood") or {}).get("components"):
-                expected["ood.components.min_pred_size"], expected["ood.components.min_gt_size"] = spec.component_sizes
+                expected["ood.components.min_pred_size"], expected["ood.components.min_gt_size"] = component_sizes
             stale = stale_keys(recorded, expected)
             if stale:
                 print(f"selseg experiment: {metrics} is stale ({'; '.join(stale)}): re-evaluating")
@@ -171,7 +175,7 @@ def evaluate_run(spec: ExperimentSpec, run: RowRun, test_sets: dict, reevaluate:
             run_evaluate(str(checkpoint), str(images), str(labels), str(folder), test_ts.ood_id, test_ts.ignore_id,
                          resize=resize, score=run.row.score, class_table=table, calibration=str(calibration),
                          bootstrap=spec.bootstrap, examples=examples if task.kind == "ood" else 0,
-                         component_sizes=tuple(spec.component_sizes))
+                         component_sizes=component_sizes)
         out[task_name] = metrics
     return out
 
@@ -203,7 +207,7 @@ def run_experiment(spec: ExperimentSpec, schedule: str | None = None, rows: list
             elif run.folder.is_finished():
                 run.folder.check_config(load_config(row.config, run.overrides))
             if run.folder.is_finished():
-                evaluate_run(spec, run, test_sets, reevaluate, examples if run is runs[0] else 0)
+                evaluate_run(spec, run, test_sets, reevaluate, examples if run is runs[0] else 0, schedule)
                 log(f"selseg experiment: {row.name} seed {run.seed} evaluated ({time.time() - start:.0f} s)")
     summary = write_summary(spec, out, {r.name: row_runs(spec, r, schedule) for r in spec.rows})
     (out / "experiment.json").write_text(json.dumps({"schedule": schedule, "rows": [r.name for r in spec.rows]}, indent=2))

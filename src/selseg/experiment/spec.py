@@ -69,6 +69,8 @@ class RowSpec:
 class ScheduleSpec:
     set: list[str] = field(default_factory=list)  # overrides for every row
     step_factor: float = 1.0  # every stage's steps (and its validation / checkpoint intervals) times this
+    resize: Optional[tuple[int, int]] = None  # evaluation size under this schedule (default: the experiment's)
+    component_sizes: Optional[tuple[int, int]] = None  # SMIYC size filters under this schedule
 
 
 @dataclass
