@@ -139,7 +139,7 @@ def test_bad_experiment_files_name_the_problem(experiment):
 
 def test_schedules_scale_steps_and_keep_their_own_folder(experiment, tmp_path):
     raw = yaml.safe_load(experiment.read_text())
-    raw["schedules"] = {"cpu": {}, "big": {"set": ["data.batch_size=6"], "step_factor": 3, "resize": [64, 64]}}
+    raw["schedules"] = {"cpu": {}, "big": {"set": ["loss.temperature=0.3"], "step_factor": 3, "resize": [64, 64]}}
     experiment.write_text(yaml.safe_dump(raw, sort_keys=False))  # the first schedule listed is the default
     spec = load_experiment(experiment)
     from selseg.config import load_config
@@ -149,7 +149,7 @@ def test_schedules_scale_steps_and_keep_their_own_folder(experiment, tmp_path):
     run = row_runs(spec, spec.rows[1], "big")[0]
     cfg = load_config(spec.rows[1].config, run.overrides)
     assert run.path == tmp_path / "exp-big" / "two-stage" / "seed0" and cfg.run_dir == str(run.path)
-    assert (cfg.stages.stage1.max_steps, cfg.stages.stage2.max_steps, cfg.data.batch_size) == (6, 6, 6)
+    assert (cfg.stages.stage1.max_steps, cfg.stages.stage2.max_steps, cfg.loss.temperature) == (6, 6, 0.3)
     assert cfg.stages.stage1.checkpoint_every_n_steps == 6
     with pytest.raises(ConfigError, match="schedule 'gpu'"):
         run_experiment(spec, schedule="gpu")

@@ -67,7 +67,7 @@ class RowSpec:
 
 @dataclass
 class ScheduleSpec:
-    set: list[str] = field(default_factory=list)  # overrides for every row
+    set: list[str] = field(default_factory=list)  # overrides for every row (a row's own set wins)
     step_factor: float = 1.0  # every stage's steps (and its validation / checkpoint intervals) times this
     resize: Optional[tuple[int, int]] = None  # evaluation size under this schedule (default: the experiment's)
     component_sizes: Optional[tuple[int, int]] = None  # SMIYC size filters under this schedule
