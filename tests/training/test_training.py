@@ -106,6 +106,29 @@ def test_resume_continues_an_interrupted_stage(tmp_path, trees):
     assert json.loads((run / "status.json").read_text())["state"] == "finished"
 
 
+class CrashAt(L.Callback):
+    """Stands in for a killed process: the run never gets to mark itself interrupted."""
+
+    def __init__(self, step):
+        self.step = step
+
+    def on_train_batch_end(self, trainer, *args):
+        if trainer.global_step >= self.step:
+            raise RuntimeError("killed")
+
+
+def test_a_killed_run_keeps_its_wall_time_up_to_its_last_checkpoint(tmp_path, trees):
+    cfg = tiny_cfg(tmp_path, trees, steps=(6, 2))
+    with pytest.raises(RuntimeError, match="killed"):
+        train(cfg, callbacks=[CrashAt(3)])
+    status = json.loads((tmp_path / "run" / "status.json").read_text())
+    assert status["state"] == "running" and status["step"] == 2 and status["wall_time_s"] > 0
+    result = train(cfg, resume=True)
+    final = json.loads(result.run.status_path.read_text())
+    assert final["state"] == "finished" and final["wall_time_s"] > status["wall_time_s"]
+    assert result.wall_time_s == final["wall_time_s"]
+
+
 def test_resume_refuses_a_different_config(tmp_path, trees):
     train(tiny_cfg(tmp_path, trees, steps=(2, 2)))
     with pytest.raises(Exception, match=r"differs .* at \['seed'\]"):

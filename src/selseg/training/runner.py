@@ -63,6 +63,19 @@ def load_model_weights(model: torch.nn.Module, checkpoint: Path) -> None:
     model.load_state_dict({k[len("model."):]: v for k, v in state.items() if k.startswith("model.")})
 
 
+class WallTimeHeartbeat(L.Callback):
+    """Records the run's wall time in ``status.json`` whenever a checkpoint is saved, so a run
+    that is killed (not interrupted cleanly) and resumed still counts its earlier attempts,
+    up to the checkpoint it resumes from."""
+
+    def __init__(self, run: RunFolder, stage: str, elapsed) -> None:
+        self.run, self.stage, self.elapsed = run, stage, elapsed
+
+    def on_save_checkpoint(self, trainer, pl_module, checkpoint) -> None:
+        if trainer.is_global_zero:
+            self.run.write_status(wall_time_s=self.elapsed(), stage=self.stage, step=trainer.global_step)
+
+
 def _trainer(cfg, stage_name: str, stage, run: RunFolder, callbacks: list) -> L.Trainer:
     t = cfg.trainer
     checkpoints = ModelCheckpoint(dirpath=run.stage_dir(stage_name), filename="step{step}", auto_insert_metric_name=False,
@@ -124,7 +137,7 @@ def train(cfg, resume: bool = False, callbacks: list | None = None) -> TrainResu
             void_is_ood=cfg.data.void_is_ood, num_classes=table.num_classes,
             metadata={**metadata, "stage": stage_name}, channels_last=cfg.model.channels_last,
             compile=cfg.trainer.compile)
-        trainer = _trainer(cfg, stage_name, stage, run, list(callbacks or []))
+        trainer = _trainer(cfg, stage_name, stage, run, [WallTimeHeartbeat(run, stage_name, elapsed), *(callbacks or [])])
         last = run.last_checkpoint(stage_name)
         with warnings.catch_warnings():
             # frozen parts are in eval mode on purpose (their BatchNorm statistics stay fixed)
