@@ -29,7 +29,7 @@ def test_train_end_to_end(tmp_path, overrides, capsys):
         assert (run / name).is_file(), name
     assert list((run / "logs" / "stage1").glob("events.out.tfevents.*"))
     metrics = json.loads((run / "metrics.json").read_text())
-    assert set(metrics["ood"]) == {"ood_decoder", "max_softmax", "entropy", "max_logit", "energy"}
+    assert set(metrics["ood"]) == {"ood_decoder", "max_softmax", "entropy", "max_logit", "energy", "combined"}
     for m in metrics["ood"].values():
         assert 0 <= m["auroc"] <= 1 and 0 <= m["ap"] <= 1 and 0 <= m["best_iou"] <= 1
     assert 0 <= metrics["seg"]["miou"] <= 1 and len(metrics["seg"]["per_class_iou"]) == 5
