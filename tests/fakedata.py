@@ -36,3 +36,15 @@ def tiny_overrides(tmp: Path, id_root: Path, ood_root: Path, steps: tuple[int, .
     return [f"data.in_dist.root={id_root}", f"data.ood.root={ood_root}", f"data.ood.part={ood_part}",
             f"run_dir={tmp / 'run'}", "data.crop_size=[32,32]", "data.batch_size=4", "data.val_batch_size=2",
             *per_stage, "trainer.enable_progress_bar=false", "trainer.log_every_n_steps=1", "evaluation.num_examples=2"]
+
+
+def tiny_shipped_config(path, tmp: Path, id_root: Path, ood_root: Path, steps: int = 2):
+    """A shipped config (any number of stages) made to train ``steps`` steps per stage on the
+    fake trees; a config without OoD data (``data.ood.part: none``) keeps it that way."""
+    from selseg.config import load_config
+
+    shipped = load_config(path, [f"data.in_dist.root={id_root}", f"data.ood.root={ood_root}"])
+    ood_part = "none" if shipped.data.ood.part == "none" else "all"
+    return load_config(path, tiny_overrides(tmp, id_root, ood_root, (steps,) * len(shipped.stages),
+                                            tuple(shipped.stages), ood_part)
+                       + ["data.in_dist.class_table=synthetic_streets", "data.resize=null", "data.num_workers=0"])

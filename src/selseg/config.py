@@ -146,18 +146,24 @@ class ExperimentConfig:
     evaluation: EvaluationConfig = field(default_factory=EvaluationConfig)
 
 
-def _read_yaml(path: Path, seen: tuple[Path, ...] = ()) -> DictConfig:
-    path = path.resolve()
-    if path in seen:
-        raise ConfigError(f"{path}: _base_ cycle through {[str(p) for p in seen]}")
+def read_yaml_mapping(path: Path, what: str = "config file") -> DictConfig:
+    """A YAML file that must exist and hold a mapping; every failure a ConfigError naming it."""
     if not path.is_file():
-        raise ConfigError(f"{path}: config file not found")
+        raise ConfigError(f"{path}: {what} not found")
     try:
         node = OmegaConf.load(path)
     except Exception as err:
         raise ConfigError(f"{path}: not valid YAML ({err})") from None
     if not isinstance(node, DictConfig):
-        raise ConfigError(f"{path}: a config file must be a mapping")
+        raise ConfigError(f"{path}: a {what} must be a mapping")
+    return node
+
+
+def _read_yaml(path: Path, seen: tuple[Path, ...] = ()) -> DictConfig:
+    path = path.resolve()
+    if path in seen:
+        raise ConfigError(f"{path}: _base_ cycle through {[str(p) for p in seen]}")
+    node = read_yaml_mapping(path)
     base = node.pop("_base_", None)
     if base is None:
         return node

@@ -14,17 +14,9 @@ from selseg.losses import Criterion
 from selseg.training.freezing import apply_trainable, set_stage_modes
 from selseg.training.module import initial_ood_target
 from selseg.training.runner import train
-from tests.fakedata import tiny_overrides, write_ood_folder, write_segnet_tree
+from tests.fakedata import tiny_shipped_config, write_ood_folder, write_segnet_tree
 
 CAMVID = Path(__file__).parents[2] / "configs" / "camvid"
-
-
-def shipped(name, tmp_path, id_root, ood_root):
-    cfg = load_config(CAMVID / f"{name}.yaml", [f"data.in_dist.root={id_root}", f"data.ood.root={ood_root}"])
-    part = "none" if cfg.data.ood.part == "none" else "all"
-    return load_config(CAMVID / f"{name}.yaml", tiny_overrides(tmp_path, id_root, ood_root, (2,) * len(cfg.stages),
-                                                                tuple(cfg.stages), part)
-                       + ["data.in_dist.class_table=synthetic_streets", "data.resize=null", "data.num_workers=0"])
 
 
 class SeenBatches(L.Callback):
@@ -37,7 +29,7 @@ class SeenBatches(L.Callback):
 
 def test_baseline_never_sees_ood_pixels(tmp_path):
     id_root, ood_root = write_segnet_tree(tmp_path / "id"), write_ood_folder(tmp_path / "ood")
-    cfg = shipped("baseline", tmp_path, id_root, ood_root)
+    cfg = tiny_shipped_config(CAMVID / "baseline.yaml", tmp_path, id_root, ood_root)
     seen = SeenBatches()
     result = train(cfg, callbacks=[seen])
     assert result.datamodule.ood_set is None and seen.batches

@@ -17,6 +17,7 @@ DRIVING_CATEGORIES = ("person", "bicycle", "car", "motorcycle", "bus", "train", 
 
 
 def _crop_to_mask(rgb: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``rgb`` (or any array with the mask's leading H, W) and ``mask`` cut to the mask's bounding box."""
     ys, xs = np.nonzero(mask)
     return rgb[ys.min():ys.max() + 1, xs.min():xs.max() + 1], mask[ys.min():ys.max() + 1, xs.min():xs.max() + 1]
 
@@ -121,6 +122,15 @@ def random_shape_mask(rng: np.random.Generator, height: int, width: int, vertice
     return mask
 
 
+def random_shape_window(rng: np.random.Generator, frame: tuple[int, int], height: int,
+                        aspect: tuple[float, float]) -> tuple[tuple[slice, slice], np.ndarray]:
+    """A random ``height``-row window of a ``frame`` (H, W) with width / height in ``aspect``,
+    and a :func:`random_shape_mask` for it."""
+    w = max(4, min(frame[1], round(height * rng.uniform(*aspect))))
+    top, left = int(rng.integers(0, frame[0] - height + 1)), int(rng.integers(0, frame[1] - w + 1))
+    return (slice(top, top + height), slice(left, left + w)), random_shape_mask(rng, height, w)
+
+
 class ShapeCutouts:
     """Natural images (e.g. the held-out part of the OoD pool) cut with random shape masks:
     object ``i`` is image ``i`` (resized to at most ``size`` pixels high) under the polygon
@@ -144,11 +154,8 @@ class ShapeCutouts:
     def __getitem__(self, index: int) -> tuple[np.ndarray, np.ndarray]:
         rng = np.random.default_rng((self.seed, index))
         rgb = self.images[index].permute(1, 2, 0).numpy()
-        h = min(self.size, rgb.shape[0])
-        w = max(4, min(rgb.shape[1], round(h * rng.uniform(*self.aspect))))
-        top, left = int(rng.integers(0, rgb.shape[0] - h + 1)), int(rng.integers(0, rgb.shape[1] - w + 1))
-        crop = np.ascontiguousarray(rgb[top:top + h, left:left + w])
-        return _crop_to_mask(crop, random_shape_mask(rng, h, w))
+        window, mask = random_shape_window(rng, rgb.shape[:2], min(self.size, rgb.shape[0]), self.aspect)
+        return _crop_to_mask(np.ascontiguousarray(rgb[window]), mask)
 
 
 class FrameShapeCutouts:
@@ -173,14 +180,10 @@ class FrameShapeCutouts:
         rng = np.random.default_rng((self.seed, index, 1))
         item = self.frames[index]
         rgb, seg = item["image"].permute(1, 2, 0).numpy(), item["seg"].numpy()
-        h = max(4, round(self.size * rgb.shape[0]))
-        w = max(4, min(rgb.shape[1], round(h * rng.uniform(*self.aspect))))
-        top, left = int(rng.integers(0, rgb.shape[0] - h + 1)), int(rng.integers(0, rgb.shape[1] - w + 1))
-        mask = random_shape_mask(rng, h, w)
-        ys, xs = np.nonzero(mask)
-        box = (slice(top + ys.min(), top + ys.max() + 1), slice(left + xs.min(), left + xs.max() + 1))
-        return (np.ascontiguousarray(rgb[box]), mask[ys.min():ys.max() + 1, xs.min():xs.max() + 1],
-                np.ascontiguousarray(seg[box]))
+        window, mask = random_shape_window(rng, rgb.shape[:2], max(4, round(self.size * rgb.shape[0])), self.aspect)
+        rgb_crop, mask_crop = _crop_to_mask(rgb[window], mask)
+        seg_crop, _ = _crop_to_mask(seg[window], mask)
+        return np.ascontiguousarray(rgb_crop), mask_crop, np.ascontiguousarray(seg_crop)
 
 
 def resize_labels(labels: np.ndarray, height: int, width: int) -> np.ndarray:

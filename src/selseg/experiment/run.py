@@ -78,8 +78,8 @@ def train_run(run: RowRun, log=print) -> None:
     train_and_report(config, run.overrides, resume=resume, evaluate=False)
 
 
-def final_checkpoint(run: RowRun) -> Path:
-    cfg = load_config(run.folder.config_path)
+def final_checkpoint(run: RowRun, cfg) -> Path:
+    """The checkpoint of the run's last stage (``cfg``: the run's resolved config)."""
     return run.folder.stage_checkpoint(list(cfg.stages)[-1])
 
 
@@ -134,13 +134,14 @@ def evaluate_run(spec: ExperimentSpec, run: RowRun, test_sets: dict, reevaluate:
                  examples: int = 0, schedule: str | None = None) -> dict[str, Path]:
     """Calibrates on each task's validation set and evaluates on its test set; returns
     {task: metrics.json}. A schedule's ``resize`` / ``component_sizes`` replace the experiment's."""
-    checkpoint = final_checkpoint(run)
+    run_cfg = load_config(run.folder.config_path)
+    checkpoint = final_checkpoint(run, run_cfg)
     sched = spec.schedules.get(schedule) if schedule else None
     size = sched.resize if sched is not None and sched.resize is not None else spec.resize
     component_sizes = tuple(sched.component_sizes if sched is not None and sched.component_sizes is not None
                             else spec.component_sizes)
     resize = tuple(size) if size else None
-    table = load_config(run.folder.config_path).data.in_dist.class_table
+    table = run_cfg.data.in_dist.class_table
     out = {}
     for task_name, task in spec.tasks.items():
         folder = run.path / "eval" / task_name

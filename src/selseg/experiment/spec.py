@@ -10,7 +10,7 @@ from typing import Any, Optional
 from omegaconf import OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
-from selseg.config import ConfigError, load_config
+from selseg.config import ConfigError, load_config, read_yaml_mapping
 from selseg.evaluation.scores import SCORERS
 
 
@@ -92,12 +92,7 @@ def load_experiment(path: str | Path) -> ExperimentSpec:
     """The experiment file, merged onto the schema and checked (rows' configs load, names are
     unique, references resolve, scores exist)."""
     path = Path(path)
-    if not path.is_file():
-        raise ConfigError(f"{path}: experiment file not found")
-    try:
-        raw = OmegaConf.load(path)
-    except Exception as err:
-        raise ConfigError(f"{path}: not valid YAML ({err})") from None
+    raw = read_yaml_mapping(path, "experiment file")
     try:
         node = OmegaConf.merge(OmegaConf.structured(ExperimentSpec), raw)
     except OmegaConfBaseException as err:
