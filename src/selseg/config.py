@@ -25,12 +25,15 @@ class ConfigError(ValueError):
 
 @dataclass
 class InDistDataConfig:
-    format: str = "segnet"  # the SegNet/CamVid layout: {split}/ and {split}annot/
+    # segnet ({split}/ + {split}annot/, CamVid) | cityscapes | bdd100k | wilddash: data/formats.py
+    format: str = "segnet"
     root: str = "???"
-    class_table: str = "camvid"
+    class_table: Optional[str] = None  # null: the format's own (camvid, cityscapes, cityscapes_train_ids)
     train_split: str = "train"
     val_split: str = "val"
     test_split: str = "test"
+    weight: float = 1.0  # share of the training samples drawn from this dataset when mixed (data.extra_in_dist)
+    resize: Optional[tuple[int, int]] = None  # (H, W) for this dataset's frames; null: data.resize
 
 
 @dataclass
@@ -48,6 +51,10 @@ class OoDDataConfig:
 class DataConfig:
     in_dist: InDistDataConfig = field(default_factory=InDistDataConfig)
     ood: OoDDataConfig = field(default_factory=OoDDataConfig)
+    # more in-distribution training sets mixed with in_dist (e.g. BDD100K beside Cityscapes): the
+    # same classes in the same order, samples drawn in proportion to their `weight`s; validation
+    # and test stay on in_dist
+    extra_in_dist: list[InDistDataConfig] = field(default_factory=list)
     resize: Optional[tuple[int, int]] = (180, 240)  # (H, W) every frame is resized to first
     crop_size: tuple[int, int] = (128, 128)  # (H, W) random training crop
     hflip: bool = True
@@ -194,11 +201,24 @@ def load_config(path: str | Path | None = None, overrides: list[str] = ()) -> Di
     return cfg
 
 
+def with_schema_defaults(saved: dict, source: str = "config") -> dict:
+    """A resolved config written by an earlier selseg, completed with the defaults of keys
+    added to the schema since (so a schema change alone does not make a run's config differ)."""
+    return OmegaConf.to_container(_apply(OmegaConf.structured(ExperimentConfig), OmegaConf.create(saved), source),
+                                  resolve=True)
+
+
 def validate(cfg: DictConfig, source: str) -> None:
     """Checks the relations the schema cannot express."""
     for part in ("in_dist", "ood"):
         if OmegaConf.is_missing(cfg.data[part], "root"):
             raise ConfigError(f"{source}: data.{part}.root must be set")
+    for i, extra in enumerate(cfg.data.extra_in_dist):
+        if OmegaConf.is_missing(extra, "root"):
+            raise ConfigError(f"{source}: data.extra_in_dist[{i}].root must be set")
+    for i, d in enumerate([cfg.data.in_dist, *cfg.data.extra_in_dist]):
+        if not d.weight > 0:
+            raise ConfigError(f"{source}: data.{'in_dist' if i == 0 else f'extra_in_dist[{i - 1}]'}.weight must be > 0")
     if not cfg.stages:
         raise ConfigError(f"{source}: 'stages' must name at least one training stage")
     for name, stage in cfg.stages.items():

@@ -176,6 +176,16 @@ def test_evaluate_command_writes_documented_keys(tmp_path, capsys):
     assert main(["evaluate", "--checkpoint", str(ckpt), "--images", str(tmp_path / "set" / "images"), "--labels",
                  str(tmp_path / "set" / "labels"), "--out", str(tmp_path / "e2"), "--class-table", "camvid"]) == 2
     assert "trained on class table 'synthetic_streets', not 'camvid'" in capsys.readouterr().err
+    # a test set records its frames' class table; a checkpoint of other classes is refused
+    from tests.official_layouts import write_cityscapes
+
+    cs, _ = write_cityscapes(tmp_path / "cityscapes", {"val": {"lindau": 2}})
+    assert main(["make-ood-testset", "--in-dist", str(cs), "--format", "cityscapes", "--split", "val", "--cutouts",
+                 str(tmp_path / "cut"), "--out", str(tmp_path / "cs_set")]) == 0
+    assert json.loads((tmp_path / "cs_set" / "manifest.json").read_text())["class_table"]["name"] == "cityscapes"
+    assert main(["evaluate", "--checkpoint", str(ckpt), "--images", str(tmp_path / "cs_set" / "images"), "--labels",
+                 str(tmp_path / "cs_set" / "labels"), "--out", str(tmp_path / "e4")]) == 2
+    assert "the test set is labelled with 'cityscapes'" in capsys.readouterr().err
 
 
 def test_in_distribution_pastes_keep_their_labels(tmp_path):

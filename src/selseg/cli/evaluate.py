@@ -37,6 +37,21 @@ def finite(value):
     return value
 
 
+def check_class_table(checkpoint: str, trained: dict, wanted: str | None, images: str) -> None:
+    """Refuses a checkpoint whose classes differ from the class table ``wanted`` (a name) or
+    from the one a test set built by ``make-ood-testset`` records in its manifest.json."""
+    from selseg.data.class_table import ClassTable, get_class_table, same_classes
+
+    have = ClassTable.from_dict(trained)
+    if wanted is not None and not same_classes(have, get_class_table(wanted)):
+        raise ConfigError(f"{checkpoint}: trained on class table {have.name!r}, not {wanted!r} (other classes)")
+    manifest = Path(images).parent / "manifest.json"
+    recorded = json.loads(manifest.read_text()).get("class_table") if manifest.is_file() else None
+    if recorded and not same_classes(have, ClassTable.from_dict(recorded)):
+        raise ConfigError(f"{checkpoint}: trained on class table {have.name!r}, but {manifest} says the test set is "
+                          f"labelled with {recorded['name']!r}: its class ids mean other classes")
+
+
 def run_evaluate(checkpoint: str, images: str, labels: str, out: str, ood_id: int = 254, ignore_id: int = 255,
                  ood_only: bool = False, resize: tuple[int, int] | None = None, score: str = "ood_decoder",
                  class_table: str | None = None, batch_size: int = 4, calibration: str | None = None,
@@ -46,8 +61,7 @@ def run_evaluate(checkpoint: str, images: str, labels: str, out: str, ood_id: in
         raise ConfigError(f"--score {score!r} is not a scorer; known: {sorted(SCORERS)}")
     model, meta = model_from_checkpoint(checkpoint)
     table = meta["class_table"]
-    if class_table is not None and table["name"] != class_table:
-        raise ConfigError(f"{checkpoint}: trained on class table {table['name']!r}, not {class_table!r}")
+    check_class_table(checkpoint, table, class_table, images)
     names = tuple(table["class_names"])
     data = LabelledOoDFolder(images, labels, len(names), ood_id, ignore_id, ood_only, resize)
     cal = None

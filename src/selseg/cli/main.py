@@ -198,8 +198,9 @@ def _cmd_evaluate(args) -> int:
 
 def _add_make_testset(sub) -> None:
     p = sub.add_parser("make-ood-testset", help="paste OoD objects (COCO masks or RGBA cut-outs) into test frames")
-    p.add_argument("--in-dist", required=True, help="in-distribution dataset root (SegNet/CamVid layout)")
-    p.add_argument("--class-table", default="camvid")
+    p.add_argument("--in-dist", required=True, help="in-distribution dataset root")
+    p.add_argument("--format", default="segnet", help="its layout: segnet (CamVid), cityscapes, bdd100k, wilddash")
+    p.add_argument("--class-table", help="its class table (default: the format's own)")
     p.add_argument("--split", default="test")
     p.add_argument("--coco-annotations", help="COCO instances_*.json (with --coco-images)")
     p.add_argument("--coco-images", help="the folder of the COCO images")
@@ -227,20 +228,19 @@ def _add_make_testset(sub) -> None:
 
 
 def _cmd_make_testset(args) -> int:
-    from selseg.data.class_table import get_class_table
+    from selseg.data.formats import format_class_table, labelled_dataset
     from selseg.data.image_folder import UnlabelledImageFolder
     from selseg.data.object_sources import CocoObjects, RgbaCutouts, ShapeCutouts
-    from selseg.data.segnet_layout import SegNetLayoutDataset
     from selseg.evaluation.ood_testset import make_ood_testset
 
     if sum(map(bool, (args.cutouts, args.coco_annotations, args.shapes_from))) != 1:
         raise ConfigError("give one of --coco-annotations JSON --coco-images DIR, --cutouts DIR, --shapes-from DIR")
     if args.coco_annotations and not args.coco_images:
         raise ConfigError("--coco-annotations needs --coco-images")
-    table = get_class_table(args.class_table)
+    table = format_class_table(args.format, args.class_table)
     if max(table.num_classes - 1, 0) >= min(args.ood_id, args.ignore_id):
         raise ConfigError(f"--ood-id/--ignore-id must be above the class ids 0-{table.num_classes - 1}")
-    frames = SegNetLayoutDataset(args.in_dist, args.split, table)
+    frames = labelled_dataset(args.format, args.in_dist, args.split, table.name)
     frames.scan()
     if args.shapes_from:
         objects = ShapeCutouts(UnlabelledImageFolder(args.shapes_from, args.shapes_part, args.shapes_holdout_fraction,
@@ -309,6 +309,35 @@ def _cmd_experiment(args) -> int:
     return 0
 
 
+def _add_data(sub) -> None:
+    p = sub.add_parser("data", help="dataset tools")
+    data_sub = p.add_subparsers(dest="data_command", required=True)
+    c = data_sub.add_parser("check", help="validate a dataset in its official layout and summarise it (pairs, "
+                                          "frame sizes, label-id histogram)")
+    c.add_argument("path", help="dataset root (coco: the instances_*.json file)")
+    c.add_argument("--format", required=True, help="segnet (CamVid), cityscapes, bdd100k, wilddash, images "
+                                                   "(ImageNet or any image folder), coco")
+    c.add_argument("--splits", nargs="+", help="splits to check (default: every split the format has)")
+    c.add_argument("--class-table", help="the label maps' class table (default: the format's own)")
+    c.add_argument("--verify", default="header", choices=("header", "full"),
+                   help="images: open headers (default) or decode every file")
+    c.add_argument("--workers", type=int, default=2, help="reader processes (default 2)")
+    c.add_argument("--json", help="also write the summary to this JSON file")
+    c.set_defaults(func=_cmd_data_check)
+
+
+def _cmd_data_check(args) -> int:
+    import json
+
+    from selseg.data.check import check_dataset, format_report, has_errors
+
+    report = check_dataset(args.path, args.format, args.splits, args.class_table, args.verify, args.workers)
+    print(format_report(report))
+    if args.json:
+        Path(args.json).write_text(json.dumps(report, indent=2))
+    return 1 if has_errors(report) else 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="selseg", description="Robust selective segmentation (OoDCon, DomainMix).")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -323,6 +352,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_select_hardest(sub)
     _add_compare(sub)
     _add_experiment(sub)
+    _add_data(sub)
     return parser
 
 

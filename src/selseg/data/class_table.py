@@ -99,7 +99,32 @@ SYNTHETIC_STREETS = ClassTable(
     palette=((70, 130, 180), (70, 70, 70), (128, 64, 128), (107, 142, 35), (0, 0, 142)),
 )
 
-CLASS_TABLES: dict[str, ClassTable] = {t.name: t for t in (CAMVID, SYNTHETIC_STREETS)}
+
+
+def _cityscapes_tables() -> tuple[ClassTable, ClassTable]:
+    """The 19 Cityscapes evaluation classes from cityscapesscripts' own label table (not a
+    copy): ``cityscapes`` reads ``*_labelIds.png`` (raw = label id; the classes the table
+    marks ``ignoreInEval`` are void), ``cityscapes_train_ids`` reads masks that already hold
+    the train ids 0..18 with 255 as void (BDD100K, Cityscapes' ``*_labelTrainIds.png``)."""
+    from cityscapesscripts.helpers.labels import labels
+
+    trained = sorted((lab for lab in labels if not lab.ignoreInEval and 0 <= lab.trainId < 255), key=lambda lab: lab.trainId)
+    names = tuple(lab.name.replace(" ", "_") for lab in trained)
+    palette = tuple(tuple(lab.color) for lab in trained)
+    void = tuple(sorted(lab.id for lab in labels if lab.ignoreInEval and lab.id >= 0))
+    return (ClassTable("cityscapes", names, tuple(lab.id for lab in trained), void, palette),
+            ClassTable("cityscapes_train_ids", names, tuple(range(len(trained))), (IGNORE_INDEX,), palette))
+
+
+CITYSCAPES, CITYSCAPES_TRAIN_IDS = _cityscapes_tables()
+
+CLASS_TABLES: dict[str, ClassTable] = {t.name: t for t in (CAMVID, SYNTHETIC_STREETS, CITYSCAPES, CITYSCAPES_TRAIN_IDS)}
+
+
+def same_classes(a: ClassTable, b: ClassTable) -> bool:
+    """Whether two tables describe one label space (the same classes in the same train-id
+    order), whatever their raw encodings: a model trained on one can be scored on the other."""
+    return a.class_names == b.class_names
 
 
 def get_class_table(name: str) -> ClassTable:

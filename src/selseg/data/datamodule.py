@@ -1,33 +1,35 @@
-"""The Lightning DataModule: in-distribution training items paired with OoD images, and the
-in-distribution validation split."""
+"""The Lightning DataModule: in-distribution training items (one dataset, or several mixed
+with sampling weights) paired with OoD images, and the in-distribution validation split."""
 
 from __future__ import annotations
 
 import lightning as L
 import torch
-from torch.utils.data import DataLoader
+from torch.utils.data import ConcatDataset, DataLoader, WeightedRandomSampler
 
-from selseg.data.class_table import ClassTable, get_class_table
+from selseg.data.class_table import ClassTable, same_classes
 from selseg.data.errors import DatasetError
+from selseg.data.formats import format_class_table, labelled_dataset
 from selseg.data.image_folder import UnlabelledImageFolder
 from selseg.data.paired_with_ood import WithOoDImage
-from selseg.data.segnet_layout import SegNetLayoutDataset
 from selseg.data.transforms import OoDImageTransform, PairedTransform
-
-DATASET_FORMATS = {"segnet": SegNetLayoutDataset}
 
 
 def build_labelled(data_cfg, split: str, transform=None):
     """The in-distribution split ``split`` described by a DataConfig."""
-    fmt = data_cfg.in_dist.format
-    if fmt not in DATASET_FORMATS:
-        raise DatasetError(f"unknown dataset format {fmt!r}; known: {sorted(DATASET_FORMATS)}")
-    table = get_class_table(data_cfg.in_dist.class_table)
-    return DATASET_FORMATS[fmt](data_cfg.in_dist.root, split, table, transform)
+    d = data_cfg.in_dist
+    return labelled_dataset(d.format, d.root, split, d.class_table, transform)
 
 
 def eval_transform(data_cfg) -> PairedTransform:
-    return PairedTransform(resize=data_cfg.resize)
+    return PairedTransform(resize=data_cfg.in_dist.resize or data_cfg.resize)
+
+
+def mixing_weights(sizes: list[int], weights: list[float]) -> torch.Tensor:
+    """Per-item sampling weights of concatenated datasets so that dataset ``d`` supplies the
+    share ``weights[d] / sum(weights)`` of the samples, whatever its size."""
+    total = sum(weights)
+    return torch.cat([torch.full((n,), w / total / n, dtype=torch.float64) for n, w in zip(sizes, weights)])
 
 
 class SelSegDataModule(L.LightningDataModule):
@@ -41,31 +43,46 @@ class SelSegDataModule(L.LightningDataModule):
     def __init__(self, data_cfg) -> None:
         super().__init__()
         self.cfg = data_cfg
-        self.class_table: ClassTable = get_class_table(data_cfg.in_dist.class_table)
-        train_tf = PairedTransform(resize=data_cfg.resize, crop=data_cfg.crop_size, hflip=data_cfg.hflip)
-        self.train_set = build_labelled(data_cfg, data_cfg.in_dist.train_split, train_tf)
+        self.class_table: ClassTable = format_class_table(data_cfg.in_dist.format, data_cfg.in_dist.class_table)
+        sources = [data_cfg.in_dist, *data_cfg.extra_in_dist]
+        self.train_sets = [labelled_dataset(d.format, d.root, d.train_split, d.class_table, PairedTransform(
+            resize=d.resize or data_cfg.resize, crop=data_cfg.crop_size, hflip=data_cfg.hflip)) for d in sources]
+        for d, ds in zip(sources[1:], self.train_sets[1:]):
+            if not same_classes(ds.class_table, self.class_table):
+                raise DatasetError(f"{d.root}: its class table {ds.class_table.name!r} has other classes than "
+                                   f"{self.class_table.name!r} of data.in_dist; mixed datasets need one label space")
+        self.train_set = self.train_sets[0]
         self.val_set = build_labelled(data_cfg, data_cfg.in_dist.val_split, eval_transform(data_cfg))
         ood_cfg = data_cfg.ood
         # part "none": training never reads an OoD image (the segmentation-only baseline)
         self.ood_set = None if ood_cfg.part == "none" else UnlabelledImageFolder(
             ood_cfg.root, ood_cfg.part, ood_cfg.holdout_fraction,
             OoDImageTransform(tuple(data_cfg.crop_size), tuple(ood_cfg.scale), data_cfg.hflip))
-        if len(self.train_set) < data_cfg.batch_size:
-            raise DatasetError(f"{self.train_set.root}/{self.train_set.split}: {len(self.train_set)} images, "
+        n_train = sum(len(ds) for ds in self.train_sets)
+        if n_train < data_cfg.batch_size:
+            raise DatasetError(f"{self.train_set.root}/{self.train_set.split}: {n_train} images, "
                                f"fewer than one batch of {data_cfg.batch_size}")
-        self.class_pixel_counts: torch.Tensor = self.train_set.scan(data_cfg.verify_images)
-        self.val_set.scan(data_cfg.verify_images)
+        workers = data_cfg.num_workers
+        self.class_pixel_counts: torch.Tensor = sum(ds.scan(data_cfg.verify_images, workers) for ds in self.train_sets)
+        self.val_set.scan(data_cfg.verify_images, workers)
         if self.ood_set is not None:
             self.ood_set.verify(data_cfg.verify_images)
+        self.sample_weights = None if len(self.train_sets) == 1 else mixing_weights(
+            [len(ds) for ds in self.train_sets], [float(d.weight) for d in sources])
 
     def training_items(self):
-        """The training dataset: in-distribution items, each with a random OoD image unless
-        the OoD part is ``none``."""
-        return self.train_set if self.ood_set is None else WithOoDImage(self.train_set, self.ood_set)
+        """The training dataset: in-distribution items (concatenated when mixed), each with a
+        random OoD image unless the OoD part is ``none``."""
+        in_dist = self.train_set if len(self.train_sets) == 1 else ConcatDataset(self.train_sets)
+        return in_dist if self.ood_set is None else WithOoDImage(in_dist, self.ood_set)
 
     def train_dataloader(self) -> DataLoader:
-        return DataLoader(self.training_items(), batch_size=self.cfg.batch_size, shuffle=True,
-                          drop_last=True, num_workers=self.cfg.num_workers,
+        # mixed: an epoch draws as many samples as the datasets hold, in the configured shares
+        # (under DDP, Lightning shards this sampler across processes)
+        sampler = None if self.sample_weights is None else WeightedRandomSampler(
+            self.sample_weights, len(self.sample_weights), replacement=True)
+        return DataLoader(self.training_items(), batch_size=self.cfg.batch_size, shuffle=sampler is None,
+                          sampler=sampler, drop_last=True, num_workers=self.cfg.num_workers,
                           persistent_workers=self.cfg.num_workers > 0, pin_memory=torch.cuda.is_available())
 
     def val_dataloader(self) -> DataLoader:

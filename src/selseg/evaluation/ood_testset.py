@@ -65,7 +65,9 @@ def make_ood_testset(frames, objects, out: str | Path, seed: int = 0, count: tup
     (out / "images").mkdir(parents=True, exist_ok=True)
     (out / "labels").mkdir(parents=True, exist_ok=True)
     in_dist_objects = FrameShapeCutouts(frames, seed) if in_dist_fraction > 0 else None
-    manifest = {"seed": seed, "ood_id": ood_id, "ignore_id": ignore_id, "count": list(count),
+    table = getattr(frames, "class_table", None)
+    manifest = {"class_table": table.to_dict() if table is not None else None,
+                "seed": seed, "ood_id": ood_id, "ignore_id": ignore_id, "count": list(count),
                 "height": list(height), "in_dist_fraction": in_dist_fraction, "frames": {}}
     n = len(frames) if limit is None else min(limit, len(frames))
     for i in range(n):

@@ -16,6 +16,7 @@ from selseg.cli.calibrate import run_calibrate
 from selseg.cli.evaluate import run_evaluate
 from selseg.cli.jobs import train_and_report
 from selseg.config import ConfigError, load_config
+from selseg.data.formats import format_class_table
 from selseg.experiment.spec import ExperimentSpec, RowSpec, TestSetSpec
 from selseg.training.run_folder import RunFolder
 
@@ -87,10 +88,9 @@ def build_test_set(spec: ExperimentSpec, name: str, ts: TestSetSpec, out: Path) 
     """(images, labels) of a test set; a built one is written once under ``OUT/test_sets``."""
     if ts.images is not None:
         return Path(ts.images), Path(ts.labels)
-    from selseg.data.class_table import get_class_table
+    from selseg.data.formats import labelled_dataset
     from selseg.data.image_folder import UnlabelledImageFolder
     from selseg.data.object_sources import CocoObjects, ShapeCutouts
-    from selseg.data.segnet_layout import SegNetLayoutDataset
     from selseg.evaluation.ood_testset import make_ood_testset
 
     folder = out / "test_sets" / name
@@ -104,7 +104,8 @@ def build_test_set(spec: ExperimentSpec, name: str, ts: TestSetSpec, out: Path) 
     else:
         if "root" not in spec.in_dist:
             raise ConfigError(f"test set {name!r} is built from in_dist.root, which the experiment does not set")
-        frames = SegNetLayoutDataset(spec.in_dist["root"], ts.split, get_class_table(spec.in_dist.get("class_table", "camvid")))
+        frames = labelled_dataset(spec.in_dist.get("format", "segnet"), spec.in_dist["root"], ts.split,
+                                  spec.in_dist.get("class_table"))
         frames.scan()
         if ts.coco is not None:
             objects = CocoObjects(ts.coco.annotations, ts.coco.images,
@@ -141,7 +142,7 @@ def evaluate_run(spec: ExperimentSpec, run: RowRun, test_sets: dict, reevaluate:
     component_sizes = tuple(sched.component_sizes if sched is not None and sched.component_sizes is not None
                             else spec.component_sizes)
     resize = tuple(size) if size else None
-    table = run_cfg.data.in_dist.class_table
+    table = format_class_table(run_cfg.data.in_dist.format, run_cfg.data.in_dist.class_table).name
     out = {}
     for task_name, task in spec.tasks.items():
         folder = run.path / "eval" / task_name

@@ -19,6 +19,8 @@ from pathlib import Path
 
 from omegaconf import OmegaConf
 
+from selseg.config import with_schema_defaults
+
 
 class RunFolderError(RuntimeError):
     """The run folder holds another run, or no run to resume."""
@@ -70,7 +72,7 @@ class RunFolder:
     def check_config(self, cfg) -> None:
         """Refuses a config whose resolved values differ from the run's ``config.yaml``,
         naming the keys."""
-        saved = OmegaConf.to_container(OmegaConf.load(self.config_path))
+        saved = with_schema_defaults(OmegaConf.to_container(OmegaConf.load(self.config_path)), str(self.config_path))
         differing = _differing_keys(saved, OmegaConf.to_container(cfg, resolve=True))
         if differing:
             raise RunFolderError(f"{self.path}: the config differs from the run's {self.config_path} at {differing}")

@@ -1,0 +1,135 @@
+"""A labelled segmentation dataset as a list of (image, label map) file pairs: reading,
+mapping raw ids to train ids, and validating. Each official layout (``segnet_layout``,
+``cityscapes``, ``bdd100k``, ``wilddash``) only finds its pairs."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch.utils.data import DataLoader, Dataset
+
+from selseg.data.class_table import ClassTable
+from selseg.data.errors import DatasetError
+from selseg.data.image_io import image_size, read_label, read_rgb
+
+
+@dataclass(frozen=True)
+class LabelledPair:
+    image: Path
+    label: Path
+
+
+def pair_by_key(images: dict[str, Path], labels: dict[str, Path], image_dir: Path, label_dir: Path) -> list[LabelledPair]:
+    """Pairs of files that share a key (sorted by key); any file without its partner is an
+    error that lists the first few of each kind."""
+    if not images:
+        raise DatasetError(f"{image_dir}: no images found")
+    missing = sorted(set(images) - set(labels))
+    orphans = sorted(set(labels) - set(images))
+    if missing or orphans:
+        raise DatasetError(
+            f"{image_dir} has {len(images)} images and {label_dir} has {len(labels)} label maps; "
+            f"images without labels: {missing[:5]}{'...' if len(missing) > 5 else ''}; "
+            f"labels without images: {orphans[:5]}{'...' if len(orphans) > 5 else ''}")
+    return [LabelledPair(images[k], labels[k]) for k in sorted(images)]
+
+
+class LabelledDataset(Dataset):
+    """Items are dicts ``{"image": uint8 [3, H, W], "seg": uint8 [H, W] train ids with void ->
+    IGNORE_INDEX, "name": str}`` after ``transform`` (a callable on (image, seg) tensors).
+    Decoding, id mapping (one table lookup, no loop over pixels) and the transform run in the
+    DataLoader's worker processes.
+
+    Args:
+        pairs: the (image, label) files.
+        class_table: the raw encoding of the label maps.
+        transform: paired transform, or None.
+        root, split: where the pairs were found (for messages).
+    """
+
+    def __init__(self, pairs: list[LabelledPair], class_table: ClassTable, transform=None,
+                 root: str | Path = "", split: str = "") -> None:
+        self.pairs, self.class_table, self.transform = pairs, class_table, transform
+        self.root, self.split = Path(root), split
+        self._lookup = class_table.lookup()
+
+    def __len__(self) -> int:
+        return len(self.pairs)
+
+    def check_label(self, pair: LabelledPair, label: np.ndarray) -> None:
+        unknown = self.class_table.unknown_ids(label)
+        if unknown:
+            raise DatasetError(
+                f"{pair.label}: label ids {unknown} are not in class table {self.class_table.name!r} "
+                f"(classes {sorted(self.class_table.raw_ids)}, void {sorted(self.class_table.void_ids)})")
+
+    def raw_id_counts(self, index: int, verify: str = "header") -> np.ndarray:
+        """[256] pixel count of each raw id of pair ``index``, after checking it (readable,
+        image and label of one size, ids known to the class table)."""
+        pair = self.pairs[index]
+        label = read_label(pair.label)
+        size = image_size(pair.image, verify)
+        if size != label.shape:
+            raise DatasetError(f"{pair.image} is {size} (HxW) but its label {pair.label} is {label.shape}")
+        self.check_label(pair, label)
+        return np.bincount(label.ravel(), minlength=256)
+
+    def scan_raw(self, verify: str = "header", num_workers: int = 0) -> np.ndarray:
+        """[256] raw-id pixel counts over every pair, each pair validated (see
+        :meth:`raw_id_counts`); ``num_workers`` processes read the label maps."""
+        loader = DataLoader(_RawCounts(self, verify), batch_size=None, num_workers=num_workers)
+        counts = np.zeros(256, dtype=np.int64)
+        for c in loader:
+            counts += np.asarray(c)
+        return counts
+
+    def scan(self, verify: str = "header", num_workers: int = 0) -> torch.Tensor:
+        """Validates every pair and returns the [K] pixel count of each class, for the class
+        weights. Reads every label map once; images are checked by header, or decoded in
+        full with ``verify="full"``."""
+        raw = self.scan_raw(verify, num_workers)
+        train = np.bincount(self._lookup, weights=raw, minlength=256).astype(np.int64)
+        return torch.from_numpy(train[: self.class_table.num_classes])
+
+    def __getitem__(self, index: int) -> dict:
+        pair = self.pairs[index]
+        image, label = read_rgb(pair.image), read_label(pair.label)
+        if image.shape[:2] != label.shape:
+            raise DatasetError(f"{pair.image} is {image.shape[:2]} (HxW) but its label {pair.label} is {label.shape}")
+        self.check_label(pair, label)
+        image_t = torch.from_numpy(image).permute(2, 0, 1).contiguous()
+        seg_t = torch.from_numpy(self._lookup[label])
+        if self.transform is not None:
+            image_t, seg_t = self.transform(image_t, seg_t)
+        return {"image": image_t, "seg": seg_t, "name": pair.image.stem}
+
+
+class OfficialLayoutDataset(LabelledDataset):
+    """One split of a dataset in a documented on-disk layout. Subclasses set
+    ``default_class_table`` (the raw encoding of the layout's label maps), ``layout`` (the
+    text that errors show) and ``find_pairs(root, split)``."""
+
+    default_class_table: str
+    layout: str
+
+    @staticmethod
+    def find_pairs(root: Path, split: str) -> list[LabelledPair]:
+        raise NotImplementedError
+
+    def __init__(self, root: str | Path, split: str, class_table: ClassTable, transform=None) -> None:
+        root = Path(root)
+        super().__init__(self.find_pairs(root, split), class_table, transform, root, split)
+
+
+class _RawCounts(Dataset):
+    def __init__(self, data: LabelledDataset, verify: str) -> None:
+        self.data, self.verify = data, verify
+
+    def __len__(self) -> int:
+        return len(self.data)
+
+    def __getitem__(self, index: int) -> np.ndarray:
+        return self.data.raw_id_counts(index, self.verify)
