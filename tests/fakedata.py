@@ -40,11 +40,26 @@ def tiny_overrides(tmp: Path, id_root: Path, ood_root: Path, steps: tuple[int, .
 
 def tiny_shipped_config(path, tmp: Path, id_root: Path, ood_root: Path, steps: int = 2):
     """A shipped config (any number of stages) made to train ``steps`` steps per stage on the
-    fake trees; a config without OoD data (``data.ood.part: none``) keeps it that way."""
+    fake trees, on the CPU; a config without OoD data (``data.ood.part: none``) keeps it that
+    way. A config of another in-distribution format (and its mixed-in datasets) gets fixtures
+    of its own formats under ``tmp`` instead of ``id_root``."""
     from selseg.config import load_config
 
     shipped = load_config(path, [f"data.in_dist.root={id_root}", f"data.ood.root={ood_root}"])
     ood_part = "none" if shipped.data.ood.part == "none" else "all"
-    return load_config(path, tiny_overrides(tmp, id_root, ood_root, (steps,) * len(shipped.stages),
-                                            tuple(shipped.stages), ood_part)
-                       + ["data.in_dist.class_table=synthetic_streets", "data.resize=null", "data.num_workers=0"])
+    segnet = shipped.data.in_dist.format == "segnet"
+    root = id_root if segnet else _official_fixture(shipped.data.in_dist.format, tmp / "in_dist")
+    cfg = load_config(path, tiny_overrides(tmp, root, ood_root, (steps,) * len(shipped.stages),
+                                           tuple(shipped.stages), ood_part)
+                      + (["data.in_dist.class_table=synthetic_streets"] if segnet else [])
+                      + ["data.resize=null", "data.num_workers=0", "trainer.accelerator=cpu", "trainer.precision=32-true"])
+    for i, extra in enumerate(cfg.data.extra_in_dist):
+        extra.root, extra.resize = str(_official_fixture(extra.format, tmp / f"extra{i}")), None
+    return cfg
+
+
+def _official_fixture(fmt: str, root: Path) -> Path:
+    from tests.official_layouts import write_bdd100k, write_cityscapes, write_wilddash
+
+    writers = {"cityscapes": write_cityscapes, "bdd100k": write_bdd100k, "wilddash": write_wilddash}
+    return writers[fmt](root)[0]

@@ -1,3 +1,3 @@
 # bce_cutmix.yaml with DomainMix samples.
-_base_: [bce_cutmix.yaml, parts/domainmix.yaml]
+_base_: [bce_cutmix.yaml, ../parts/domainmix.yaml]
 name: camvid-bce-domainmix

@@ -1,3 +1,3 @@
 # kl_cutmix.yaml with DomainMix samples.
-_base_: [kl_cutmix.yaml, parts/domainmix.yaml]
+_base_: [kl_cutmix.yaml, ../parts/domainmix.yaml]
 name: camvid-kl-domainmix

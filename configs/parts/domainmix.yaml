@@ -1,4 +1,4 @@
-# DomainMix as every *_domainmix.yaml config uses it (a fragment: `_base_: [METHOD.yaml, parts/domainmix.yaml]`).
+# DomainMix as every *_domainmix.yaml config uses it (a fragment: `_base_: [METHOD.yaml, ../parts/domainmix.yaml]`).
 augmentation:
   name: domainmix
   probability: 1.0
