@@ -71,3 +71,7 @@ rows:
   - {name: abl-no-blend, config: configs/camvid/oodcon_domainmix.yaml, set: ["augmentation.blend_sigma=[0.0,0.0]"], group: ablation}
   - {name: abl-no-hue-value, config: configs/camvid/oodcon_domainmix.yaml, set: [augmentation.match_hue_value=false], group: ablation}
   - {name: abl-no-jitter, config: configs/camvid/oodcon_domainmix.yaml, set: ["augmentation.jitter=[0.0,0.0,0.0,0.0]"], group: ablation}
+  # not a part of DomainMix but a confound: our DomainMix pastes 1-3 crops of 2-20% of the frame
+  # (a quarter of them from the same dataset), CutMix 1-2 crops of 5-30%; this row gives
+  # DomainMix CutMix's crop count and sizes
+  - {name: abl-cutmix-geometry, config: configs/camvid/oodcon_domainmix.yaml, set: [augmentation.max_crops=2, "augmentation.crop_area=[0.05,0.3]"], group: ablation}

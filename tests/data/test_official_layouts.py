@@ -143,3 +143,16 @@ def test_coco_layout_excludes_driving_classes_and_crowds(tmp_path):
     objects = CocoObjects(annotations, images)
     assert len(objects) == 1 and objects.category(0) == "kite"
     assert len(CocoObjects(annotations, images, exclude=())) == 2  # person kept, the crowd still left out
+
+
+def test_a_dataset_exported_as_a_test_folder_without_pastes(tmp_path):
+    from selseg.cli.main import main
+
+    root, written = write_wilddash(tmp_path / "wilddash")
+    out = tmp_path / "wd_test"
+    assert main(["make-ood-testset", "--in-dist", str(root), "--format", "wilddash", "--split", "val",
+                 "--objects", "0", "0", "--out", str(out)]) == 0
+    for stem, raw in written.items():
+        assert np.array_equal(np.asarray(Image.open(out / "labels" / f"{stem}_100000.png")), cityscapes_train_ids(raw))
+    assert main(["make-ood-testset", "--in-dist", str(root), "--format", "wilddash", "--split", "val",
+                 "--out", str(tmp_path / "x")]) == 2

@@ -233,8 +233,10 @@ def _cmd_make_testset(args) -> int:
     from selseg.data.object_sources import CocoObjects, RgbaCutouts, ShapeCutouts
     from selseg.evaluation.ood_testset import make_ood_testset
 
-    if sum(map(bool, (args.cutouts, args.coco_annotations, args.shapes_from))) != 1:
-        raise ConfigError("give one of --coco-annotations JSON --coco-images DIR, --cutouts DIR, --shapes-from DIR")
+    sources = sum(map(bool, (args.cutouts, args.coco_annotations, args.shapes_from)))
+    if sources > 1 or (sources == 0 and args.objects[1] > 0):
+        raise ConfigError("give one of --coco-annotations JSON --coco-images DIR, --cutouts DIR, --shapes-from DIR "
+                          "(or --objects 0 0: the frames and labels alone, e.g. WildDash for the coverage task)")
     if args.coco_annotations and not args.coco_images:
         raise ConfigError("--coco-annotations needs --coco-images")
     table = format_class_table(args.format, args.class_table)
@@ -242,7 +244,9 @@ def _cmd_make_testset(args) -> int:
         raise ConfigError(f"--ood-id/--ignore-id must be above the class ids 0-{table.num_classes - 1}")
     frames = labelled_dataset(args.format, args.in_dist, args.split, table.name)
     frames.scan()
-    if args.shapes_from:
+    if sources == 0:
+        objects = None
+    elif args.shapes_from:
         objects = ShapeCutouts(UnlabelledImageFolder(args.shapes_from, args.shapes_part, args.shapes_holdout_fraction,
                                                      half=args.shapes_half), seed=args.seed)
     elif args.cutouts:
