@@ -2,11 +2,14 @@
 the official frame sizes (the writers of tests/official_layouts.py).
 
     .venv/bin/python benchmarks/loaders.py [--items 24] [--workers 0 2] [--out /tmp/selseg-loaders]
+        [--camvid ../shared/data/camvid] [--images ../shared/data/ood-images]
 
 Each reader goes through a DataLoader exactly as training uses it (decode, raw id -> train id
 lookup, resize to the config's frame size, random crop of up to 512x512, flip; batch 4), the OoD
 folder through its random-resized crop; one warm-up pass, then a timed pass. PNG decoding of
-the full-size frames dominates; run on an otherwise idle machine.
+the full-size frames dominates; the fixtures' synthetic scenes have flat colours and compress
+better than photographs, so real frames of the same size decode slower: ``--camvid`` and
+``--images`` add rows for real data on disk. Run on an otherwise idle machine.
 """
 
 from __future__ import annotations
@@ -49,6 +52,8 @@ def main() -> None:
     parser.add_argument("--items", type=int, default=24)
     parser.add_argument("--workers", type=int, nargs="+", default=[0, 2])
     parser.add_argument("--out", default="/tmp/selseg-loaders", help="where the fixtures are written (reused)")
+    parser.add_argument("--camvid", help="a real CamVid (SegNet layout) root: its train split as one more row")
+    parser.add_argument("--images", help="a real image folder: one more row")
     args = parser.parse_args()
     out = Path(args.out)
     print(f"| reader | frame | training size | " + " | ".join(f"items/s, {w} workers" for w in args.workers) + " |")
@@ -68,6 +73,14 @@ def main() -> None:
     ood = UnlabelledImageFolder(root / "train", transform=OoDImageTransform((512, 512)))
     rates = [items_per_second(ood, w) for w in args.workers]
     print(f"| images (ImageNet tree) | 375x500 | 512x512 crop | " + " | ".join(f"{r:.1f}" for r in rates) + " |")
+    if args.camvid:
+        ds = labelled_dataset("segnet", args.camvid, "train", "camvid", PairedTransform(resize=(360, 480), crop=(352, 352), hflip=True))
+        rates = [items_per_second(ds, w) for w in args.workers]
+        print(f"| segnet, real CamVid train | {_frame(ds)} | 360x480, 352x352 crop | " + " | ".join(f"{r:.1f}" for r in rates) + " |")
+    if args.images:
+        ood = UnlabelledImageFolder(args.images, transform=OoDImageTransform((512, 512)))
+        rates = [items_per_second(ood, w) for w in args.workers]
+        print(f"| images, real ({len(ood)} files) | various | 512x512 crop | " + " | ".join(f"{r:.1f}" for r in rates) + " |")
 
 
 def _frame(ds) -> str:
