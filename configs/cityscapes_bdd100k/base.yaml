@@ -9,7 +9,8 @@
 # BDD100K at 512x910 (its own 16:9 aspect), 512x512 crops, batch 8, bf16.
 seed: 0
 data:
-  in_dist: {format: cityscapes, root: data/cityscapes, weight: 1.0}
+  # Cityscapes publishes no test labels: the report after training evaluates on val
+  in_dist: {format: cityscapes, root: data/cityscapes, weight: 1.0, test_split: val}
   extra_in_dist:
     - {format: bdd100k, root: data/bdd100k, weight: 1.0, resize: [512, 910]}
   ood: {root: data/imagenet/train, part: train, holdout_fraction: 0.2, scale: [0.25, 1.0]}
