@@ -20,10 +20,10 @@ from tests.official_layouts import write_bdd100k, write_cityscapes, write_wildda
 MIXED = """
 data:
   in_dist: {{format: cityscapes, root: {cs}, weight: 3.0}}
-  extra_in_dist: [{{format: bdd100k, root: {bdd}, weight: 1.0, resize: [32, 64]}}]
+  extra_in_dist: [{{format: bdd100k, root: {bdd}, weight: 1.0, resize: [24, 48]}}]
   ood: {{root: {ood}, part: all}}
   resize: [32, 64]
-  crop_size: [32, 32]
+  crop_size: [16, 16]
   batch_size: 2
   num_workers: 0
 stages:
@@ -52,11 +52,18 @@ def test_mixed_datamodule_counts_both_datasets_and_samples_by_weight(mixed):
     cfg, cs_raw, bdd_raw = mixed
     dm = SelSegDataModule(cfg.data)
     assert dm.class_table.name == "cityscapes" and [len(d) for d in dm.train_sets] == [4, 3]
-    oracle = np.concatenate([cityscapes_train_ids(v).ravel() for k, v in cs_raw.items() if k.startswith("train/")]
-                            + [v.ravel() for k, v in bdd_raw.items() if k.startswith("train/")])
-    assert dm.class_pixel_counts.tolist() == [int((oracle == c).sum()) for c in range(19)]
+    cs = np.concatenate([cityscapes_train_ids(v).ravel() for k, v in cs_raw.items() if k.startswith("train/")])
+    bdd = np.concatenate([v.ravel() for k, v in bdd_raw.items() if k.startswith("train/")])
+    per_dataset = [np.array([(labels == c).sum() for c in range(19)], float) for labels in (cs, bdd)]
+    assert [c.tolist() for c in dm.dataset_pixel_counts] == [c.astype(int).tolist() for c in per_dataset]
+    # class weights see each dataset's frequencies in its share (3:1), not the raw pixel sums
+    expected = (0.75 * per_dataset[0] / per_dataset[0].sum() + 0.25 * per_dataset[1] / per_dataset[1].sum())
+    got = dm.class_pixel_counts.numpy()
+    assert np.allclose(got / got.sum(), expected) and got.sum() == pytest.approx(sum(c.sum() for c in per_dataset))
+    # each dataset resized to its own frame size before the common crop
+    assert [ds.transform.pipeline.transforms[0].size for ds in dm.train_sets] == [[32, 64], [24, 48]]
     items = dm.training_items()
-    assert len(items) == 7 and items[5]["seg"].shape == (32, 32) and "ood_image" in items[5]
+    assert len(items) == 7 and items[5]["seg"].shape == (16, 16) and "ood_image" in items[5]
     sampler = dm.train_dataloader().sampler
     assert isinstance(sampler, WeightedRandomSampler) and len(sampler) == 7
     assert dm.sample_weights[:4].sum().item() == pytest.approx(0.75)
@@ -74,7 +81,7 @@ def test_mixing_datasets_of_other_classes_is_refused(tmp_path, mixed):
 def test_a_run_config_from_before_a_schema_change_still_matches():
     cfg = load_config(None, ["data.in_dist.root=/x", "data.ood.root=/y", "stages.s1.losses={ce: 1.0}"])
     saved = OmegaConf.to_container(cfg, resolve=True)
-    del saved["data"]["extra_in_dist"], saved["data"]["in_dist"]["weight"]  # keys an older selseg did not write
+    del saved["data"]["extra_in_dist"], saved["data"]["in_dist"]["weight"], saved["data"]["in_dist"]["resize"]  # not written by older selsegs
     assert with_schema_defaults(saved) == OmegaConf.to_container(cfg, resolve=True)
 
 
@@ -95,9 +102,22 @@ def test_data_check_summarises_and_fails_on_a_bad_split(tmp_path, capsys):
     assert "test: ERROR" in capsys.readouterr().out
 
 
+def test_a_class_table_left_to_the_format_default_matches_the_written_name(tmp_path):
+    from selseg.training.run_folder import RunFolder, RunFolderError
+
+    base = ["data.in_dist.root=/x", "data.ood.root=/y", "stages.s1.losses={ce: 1.0}"]
+    folder = RunFolder(tmp_path / "run")
+    folder.start(load_config(None, base + ["data.in_dist.class_table=camvid"]), resume=False)
+    folder.check_config(load_config(None, base))  # null = segnet's own table, camvid
+    with pytest.raises(RunFolderError, match=r"differs .* at \['data.in_dist.class_table'\]"):
+        folder.check_config(load_config(None, base + ["data.in_dist.class_table=synthetic_streets"]))
+
+
 def test_data_check_on_a_wrong_format_names_the_expected_layout(tmp_path, capsys):
     root, _ = write_wilddash(tmp_path / "wd")
     assert main(["data", "check", str(root), "--format", "cityscapes", "--splits", "val", "--workers", "0"]) == 1
     assert "leftImg8bit/val: folder not found; a Cityscapes root holds" in capsys.readouterr().out
     assert main(["data", "check", str(root), "--format", "kitti"]) == 2
     assert "unknown dataset format 'kitti'" in capsys.readouterr().err
+    assert main(["data", "check", str(root), "--format", "wilddash", "--class-table", "cityscape"]) == 2
+    assert "unknown class table 'cityscape'" in capsys.readouterr().err

@@ -111,6 +111,16 @@ def test_an_id_outside_the_table_names_the_file(tmp_path, fmt, bad):
     Image.fromarray(label).save(path)
     with pytest.raises(DatasetError, match=rf"{path.name}: label ids \[{bad}\]"):
         labelled_dataset(fmt, root, "train").scan()
+    with pytest.raises(DatasetError, match=rf"^{root}\S*{path.name}: label ids \[{bad}\]"):  # not buried in a worker traceback
+        labelled_dataset(fmt, root, "train").scan(num_workers=2)
+
+
+def test_two_files_of_one_frame_are_named(tmp_path):
+    root, _ = write_bdd100k(tmp_path / "bdd100k", {"train": 1, "val": 1})
+    jpg = next((root / "images" / "10k" / "train").iterdir())
+    Image.open(jpg).save(jpg.with_suffix(".png"))
+    with pytest.raises(DatasetError, match=rf"{jpg.stem}.png: two files for one frame"):
+        labelled_dataset("bdd100k", root, "train")
 
 
 def test_wilddash_v1_errors(tmp_path):

@@ -26,7 +26,10 @@ def run_calibrate(checkpoint: str, images: str, labels: str, ood_id: int = 254, 
                   ood_only: bool = False, resize=None, tpr: float = 0.95,
                   coverages: tuple[float, ...] = (0.9, 0.8, 0.6, 0.4), batch_size: int = 4,
                   out: str | None = None) -> Path:
+    from selseg.cli.evaluate import check_class_table
+
     model, meta = model_from_checkpoint(checkpoint)
+    check_class_table(checkpoint, meta["class_table"], None, images)
     names = tuple(meta["class_table"]["class_names"])
     ev = evaluate(model, LabelledOoDFolder(images, labels, len(names), ood_id, ignore_id, ood_only, resize),
                   names, batch_size)

@@ -326,6 +326,7 @@ def _add_data(sub) -> None:
     c.add_argument("--verify", default="header", choices=("header", "full"),
                    help="images: open headers (default) or decode every file")
     c.add_argument("--workers", type=int, default=2, help="reader processes (default 2)")
+    c.add_argument("--images", help="coco: the image folder (default: ROOT/SPLIT beside ROOT/annotations/)")
     c.add_argument("--json", help="also write the summary to this JSON file")
     c.set_defaults(func=_cmd_data_check)
 
@@ -335,7 +336,7 @@ def _cmd_data_check(args) -> int:
 
     from selseg.data.check import check_dataset, format_report, has_errors
 
-    report = check_dataset(args.path, args.format, args.splits, args.class_table, args.verify, args.workers)
+    report = check_dataset(args.path, args.format, args.splits, args.class_table, args.verify, args.workers, args.images)
     print(format_report(report))
     if args.json:
         Path(args.json).write_text(json.dumps(report, indent=2))

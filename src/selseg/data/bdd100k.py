@@ -7,7 +7,7 @@ from pathlib import Path
 
 from selseg.data.errors import DatasetError
 from selseg.data.image_io import list_images
-from selseg.data.labelled import LabelledPair, OfficialLayoutDataset, pair_by_key
+from selseg.data.labelled import LabelledPair, OfficialLayoutDataset, by_stem, pair_by_key
 
 LAYOUT = """ROOT/images/10k/{train,val,test}/NAME.jpg
 ROOT/labels/sem_seg/masks/{train,val}/NAME.png      (train ids 0..18, 255 = void; test has none)"""
@@ -18,8 +18,8 @@ def bdd100k_pairs(root: Path, split: str) -> list[LabelledPair]:
     for folder in (image_dir, label_dir):
         if not folder.is_dir():
             raise DatasetError(f"{folder}: folder not found; a BDD100K root holds\n{LAYOUT}")
-    images = {p.stem: p for p in list_images(image_dir, extensions=(".jpg", ".jpeg", ".png"))}
-    labels = {p.stem: p for p in list_images(label_dir, extensions=(".png",))}
+    images = by_stem(list_images(image_dir, extensions=(".jpg", ".jpeg", ".png")))
+    labels = by_stem(list_images(label_dir, extensions=(".png",)))
     return pair_by_key(images, labels, image_dir, label_dir)
 
 
@@ -28,4 +28,5 @@ class BDD100KDataset(OfficialLayoutDataset):
 
     default_class_table = "cityscapes_train_ids"
     layout = LAYOUT
+    splits = ("train", "val")  # the labelled splits of the official release
     find_pairs = staticmethod(bdd100k_pairs)

@@ -10,14 +10,13 @@ from collections import Counter
 from pathlib import Path
 
 import numpy as np
-from torch.utils.data import DataLoader, Dataset
+from torch.utils.data import Dataset
 
 from selseg.data.errors import DatasetError
 from selseg.data.formats import LABELLED_FORMATS, format_class, format_class_table, labelled_dataset
 from selseg.data.image_io import image_size
+from selseg.data.labelled import worker_results
 
-DEFAULT_SPLITS = {"segnet": ("train", "val", "test"), "cityscapes": ("train", "val", "test"),
-                  "bdd100k": ("train", "val"), "wilddash": ("val",)}
 FORMATS = (*LABELLED_FORMATS, "images", "coco")
 
 
@@ -28,15 +27,17 @@ class _Sizes(Dataset):
     def __len__(self) -> int:
         return len(self.paths)
 
-    def __getitem__(self, index: int) -> tuple[int, int]:
-        return image_size(self.paths[index], self.verify)
+    def __getitem__(self, index: int) -> tuple[int, int] | DatasetError:
+        try:
+            return image_size(self.paths[index], self.verify)
+        except DatasetError as err:
+            return err
 
 
 def frame_sizes(paths: list[Path], verify: str = "header", num_workers: int = 0) -> dict[str, int]:
     """``"HxW"`` -> number of files, most common first, read from the headers
     (``verify="full"``: every file decoded)."""
-    loader = DataLoader(_Sizes(paths, verify), batch_size=None, num_workers=num_workers)
-    return dict(Counter(f"{int(h)}x{int(w)}" for h, w in loader).most_common())
+    return dict(Counter(f"{int(h)}x{int(w)}" for h, w in worker_results(_Sizes(paths, verify), num_workers)).most_common())
 
 
 def check_labelled_split(fmt: str, root: str | Path, split: str, class_table: str | None = None,
@@ -65,7 +66,8 @@ def check_images(root: str | Path, verify: str = "header", num_workers: int = 0)
             "sizes": frame_sizes(ds.files, verify, num_workers)}
 
 
-def check_coco(annotations: str | Path, images: str | Path | None = None, verify: str = "header") -> dict:
+def check_coco(annotations: str | Path, images: str | Path | None = None, verify: str = "header",
+               num_workers: int = 0) -> dict:
     """A COCO instances file and its image folder (default: ``ROOT/SPLIT`` beside
     ``ROOT/annotations/instances_SPLIT.json``): every referenced image must exist."""
     from selseg.data.object_sources import DRIVING_CATEGORIES, CocoObjects
@@ -79,26 +81,24 @@ def check_coco(annotations: str | Path, images: str | Path | None = None, verify
     missing = [f for f in files if not f.is_file()]
     if missing:
         raise DatasetError(f"{annotations} names {len(missing)} images missing from {images}, e.g. {missing[0]}")
-    for f in files:
-        image_size(f, verify)
+    frame_sizes(files, verify, num_workers)
     names = {c["name"] for c in coco.loadCats(coco.getCatIds())}
     return {"images": len(files), "annotations": len(coco.getAnnIds()), "categories": len(names),
             "excluded_driving_categories": sorted(names & set(DRIVING_CATEGORIES)), "pasteable_instances": len(objects)}
 
 
 def check_dataset(path: str | Path, fmt: str, splits: list[str] | None = None, class_table: str | None = None,
-                  verify: str = "header", num_workers: int = 0) -> dict:
+                  verify: str = "header", num_workers: int = 0, images: str | Path | None = None) -> dict:
     """The summary of ``path`` read as ``fmt``; a split that fails carries its error."""
     if fmt not in FORMATS:
         raise DatasetError(f"unknown dataset format {fmt!r}; known: {list(FORMATS)}")
     if fmt == "images":
         return {"format": fmt, "path": str(path), "summary": check_images(path, verify, num_workers)}
     if fmt == "coco":
-        return {"format": fmt, "path": str(path), "summary": check_coco(path, verify=verify)}
-    format_class(fmt)
+        return {"format": fmt, "path": str(path), "summary": check_coco(path, images, verify, num_workers)}
     table = format_class_table(fmt, class_table)
     out = {"format": fmt, "path": str(path), "class_table": table.name, "num_classes": table.num_classes, "splits": {}}
-    for split in splits or DEFAULT_SPLITS[fmt]:
+    for split in splits or format_class(fmt).splits:
         try:
             out["splits"][split] = check_labelled_split(fmt, path, split, class_table, verify, num_workers)
         except DatasetError as err:

@@ -46,4 +46,5 @@ class CityscapesDataset(OfficialLayoutDataset):
 
     default_class_table = "cityscapes"
     layout = LAYOUT
+    splits = ("train", "val", "test")  # the labelled splits of the official release
     find_pairs = staticmethod(cityscapes_pairs)

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from selseg.conventions import IGNORE_INDEX
+from selseg.data.errors import DatasetError
 
 
 @dataclass(frozen=True)
@@ -130,5 +131,5 @@ def same_classes(a: ClassTable, b: ClassTable) -> bool:
 def get_class_table(name: str) -> ClassTable:
     """The registered class table called ``name``."""
     if name not in CLASS_TABLES:
-        raise KeyError(f"unknown class table {name!r}; known: {sorted(CLASS_TABLES)}")
+        raise DatasetError(f"unknown class table {name!r}; known: {sorted(CLASS_TABLES)}")
     return CLASS_TABLES[name]

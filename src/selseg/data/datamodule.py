@@ -32,6 +32,18 @@ def mixing_weights(sizes: list[int], weights: list[float]) -> torch.Tensor:
     return torch.cat([torch.full((n,), w / total / n, dtype=torch.float64) for n, w in zip(sizes, weights)])
 
 
+def mixed_pixel_counts(counts: list[torch.Tensor], weights: list[float]) -> torch.Tensor:
+    """[K] class pixel counts of datasets drawn in the shares ``weights``: each dataset's class
+    frequencies weighted by its share, scaled to the total pixel count (one dataset: its counts
+    unchanged). The frequencies of training samples, whatever the datasets' sizes and frame
+    sizes."""
+    if len(counts) == 1:
+        return counts[0]
+    total = sum(float(c.sum()) for c in counts)
+    share = torch.tensor(weights, dtype=torch.float64) / sum(weights)
+    return total * sum(s * c.double() / c.sum() for s, c in zip(share, counts))
+
+
 class SelSegDataModule(L.LightningDataModule):
     """Builds and checks the datasets once, in the constructor, so a wrong path or a bad file
     fails before any training starts.
@@ -63,12 +75,15 @@ class SelSegDataModule(L.LightningDataModule):
             raise DatasetError(f"{self.train_set.root}/{self.train_set.split}: {n_train} images, "
                                f"fewer than one batch of {data_cfg.batch_size}")
         workers = data_cfg.num_workers
-        self.class_pixel_counts: torch.Tensor = sum(ds.scan(data_cfg.verify_images, workers) for ds in self.train_sets)
+        self.dataset_pixel_counts = [ds.scan(data_cfg.verify_images, workers) for ds in self.train_sets]
+        weights = [float(d.weight) for d in sources]
+        # [K] class pixels as training draws them (the class weights' frequencies)
+        self.class_pixel_counts: torch.Tensor = mixed_pixel_counts(self.dataset_pixel_counts, weights)
         self.val_set.scan(data_cfg.verify_images, workers)
         if self.ood_set is not None:
             self.ood_set.verify(data_cfg.verify_images)
         self.sample_weights = None if len(self.train_sets) == 1 else mixing_weights(
-            [len(ds) for ds in self.train_sets], [float(d.weight) for d in sources])
+            [len(ds) for ds in self.train_sets], weights)
 
     def training_items(self):
         """The training dataset: in-distribution items (concatenated when mixed), each with a

@@ -22,6 +22,18 @@ class LabelledPair:
     label: Path
 
 
+def by_stem(paths: list[Path], cut: int = 0) -> dict[str, Path]:
+    """``stem[:len - cut]`` -> file; two files of one stem (``X.jpg`` and ``X.png``) are an
+    error naming both, not a silent choice."""
+    out: dict[str, Path] = {}
+    for p in paths:
+        key = p.stem[: len(p.stem) - cut]
+        if key in out:
+            raise DatasetError(f"{out[key]} and {p}: two files for one frame {key!r}; keep one")
+        out[key] = p
+    return out
+
+
 def pair_by_key(images: dict[str, Path], labels: dict[str, Path], image_dir: Path, label_dir: Path) -> list[LabelledPair]:
     """Pairs of files that share a key (sorted by key); any file without its partner is an
     error that lists the first few of each kind."""
@@ -80,9 +92,8 @@ class LabelledDataset(Dataset):
     def scan_raw(self, verify: str = "header", num_workers: int = 0) -> np.ndarray:
         """[256] raw-id pixel counts over every pair, each pair validated (see
         :meth:`raw_id_counts`); ``num_workers`` processes read the label maps."""
-        loader = DataLoader(_RawCounts(self, verify), batch_size=None, num_workers=num_workers)
         counts = np.zeros(256, dtype=np.int64)
-        for c in loader:
+        for c in worker_results(_RawCounts(self, verify), num_workers):
             counts += np.asarray(c)
         return counts
 
@@ -110,10 +121,11 @@ class LabelledDataset(Dataset):
 class OfficialLayoutDataset(LabelledDataset):
     """One split of a dataset in a documented on-disk layout. Subclasses set
     ``default_class_table`` (the raw encoding of the layout's label maps), ``layout`` (the
-    text that errors show) and ``find_pairs(root, split)``."""
+    text that errors show), ``splits`` (the labelled ones) and ``find_pairs(root, split)``."""
 
     default_class_table: str
     layout: str
+    splits: tuple[str, ...]
 
     @staticmethod
     def find_pairs(root: Path, split: str) -> list[LabelledPair]:
@@ -125,11 +137,25 @@ class OfficialLayoutDataset(LabelledDataset):
 
 
 class _RawCounts(Dataset):
+    """Per-pair raw-id counts, each pair validated; a bad pair's error is the item."""
+
     def __init__(self, data: LabelledDataset, verify: str) -> None:
         self.data, self.verify = data, verify
 
     def __len__(self) -> int:
         return len(self.data)
 
-    def __getitem__(self, index: int) -> np.ndarray:
-        return self.data.raw_id_counts(index, self.verify)
+    def __getitem__(self, index: int) -> np.ndarray | DatasetError:
+        try:
+            return self.data.raw_id_counts(index, self.verify)
+        except DatasetError as err:  # returned, so that the message is not buried in a worker traceback
+            return err
+
+
+def worker_results(dataset: Dataset, num_workers: int):
+    """The items of ``dataset`` computed in ``num_workers`` processes; an item that is a
+    DatasetError is raised here, in the main process, with its own message."""
+    for item in DataLoader(dataset, batch_size=None, num_workers=num_workers):
+        if isinstance(item, DatasetError):
+            raise item
+        yield item

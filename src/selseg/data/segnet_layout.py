@@ -6,7 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from selseg.data.image_io import list_images
-from selseg.data.labelled import LabelledPair, OfficialLayoutDataset, pair_by_key
+from selseg.data.labelled import LabelledPair, OfficialLayoutDataset, by_stem, pair_by_key
 
 LAYOUT = """ROOT/{train,val,test}/NAME.png          frames (any image extension)
 ROOT/{train,val,test}annot/NAME.png     label maps, one raw id per pixel (8-bit L or P)"""
@@ -14,8 +14,7 @@ ROOT/{train,val,test}annot/NAME.png     label maps, one raw id per pixel (8-bit 
 
 def find_pairs(image_dir: Path, label_dir: Path) -> list[LabelledPair]:
     """Pairs of image and label files matched by stem; any unmatched file is an error."""
-    images = {p.stem: p for p in list_images(image_dir)}
-    labels = {p.stem: p for p in list_images(label_dir)}
+    images, labels = by_stem(list_images(image_dir)), by_stem(list_images(label_dir))
     return pair_by_key(images, labels, image_dir, label_dir)
 
 
@@ -29,4 +28,5 @@ class SegNetLayoutDataset(OfficialLayoutDataset):
 
     default_class_table = "camvid"
     layout = LAYOUT
+    splits = ("train", "val", "test")  # the labelled splits of the official release
     find_pairs = staticmethod(segnet_pairs)

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from selseg.data.errors import DatasetError
 from selseg.data.image_io import list_images
-from selseg.data.labelled import LabelledPair, OfficialLayoutDataset, pair_by_key
+from selseg.data.labelled import LabelledPair, OfficialLayoutDataset, by_stem, pair_by_key
 
 LAYOUT = """ROOT/wd_{split}_01/NAME_100000.png             frames (.png or .jpg)
 ROOT/wd_{split}_01/NAME_100000_labelIds.png    Cityscapes label ids (the other files are not read)"""
@@ -21,8 +21,8 @@ def wilddash_pairs(root: Path, split: str) -> list[LabelledPair]:
     if not folder.is_dir():
         raise DatasetError(f"{folder}: folder not found; a WildDash v1 root holds\n{LAYOUT}")
     files = list_images(folder, extensions=(".png", ".jpg", ".jpeg"))
-    images = {p.stem[: -len(FRAME_SUFFIX)]: p for p in files if p.stem.endswith(FRAME_SUFFIX)}
-    labels = {p.stem[: -len(LABEL_SUFFIX)]: p for p in files if p.stem.endswith(LABEL_SUFFIX) and p.suffix == ".png"}
+    images = by_stem([p for p in files if p.stem.endswith(FRAME_SUFFIX)], len(FRAME_SUFFIX))
+    labels = by_stem([p for p in files if p.stem.endswith(LABEL_SUFFIX) and p.suffix == ".png"], len(LABEL_SUFFIX))
     return pair_by_key(images, labels, folder, folder)
 
 
@@ -31,4 +31,5 @@ class WildDashDataset(OfficialLayoutDataset):
 
     default_class_table = "cityscapes"
     layout = LAYOUT
+    splits = ("val",)  # the labelled splits of the official release
     find_pairs = staticmethod(wilddash_pairs)

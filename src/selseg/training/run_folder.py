@@ -73,7 +73,7 @@ class RunFolder:
         """Refuses a config whose resolved values differ from the run's ``config.yaml``,
         naming the keys."""
         saved = with_schema_defaults(OmegaConf.to_container(OmegaConf.load(self.config_path)), str(self.config_path))
-        differing = _differing_keys(saved, OmegaConf.to_container(cfg, resolve=True))
+        differing = _differing_keys(_tables_by_name(saved), _tables_by_name(OmegaConf.to_container(cfg, resolve=True)))
         if differing:
             raise RunFolderError(f"{self.path}: the config differs from the run's {self.config_path} at {differing}")
 
@@ -92,6 +92,18 @@ class RunFolder:
         self.path.mkdir(parents=True, exist_ok=True)
         _atomic_write(self.config_path, resolved)
         self.write_status(state="running", pid=os.getpid())
+
+
+def _tables_by_name(cfg: dict) -> dict:
+    """``cfg`` with every in-distribution dataset's class table named (null = the format's
+    own), so that a default written out, or left out, compares equal."""
+    from selseg.data.formats import format_class_table
+
+    data = cfg.get("data", {})
+    for part in [data.get("in_dist", {}), *data.get("extra_in_dist", [])]:
+        if "format" in part:
+            part["class_table"] = format_class_table(part["format"], part.get("class_table")).name
+    return cfg
 
 
 def _differing_keys(a, b, prefix: str = "") -> list[str]:
