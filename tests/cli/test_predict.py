@@ -55,6 +55,9 @@ def test_select_hardest_picks_the_lowest_miou(trained, tmp_path):
     for p in sorted((frames / "trainannot").iterdir()):
         raw = np.asarray(Image.open(p))
         Image.fromarray(np.where(raw == 5, 255, raw).astype(np.uint8)).save(tmp_path / "labels" / p.name)
+    from selseg.data.class_table import SYNTHETIC_STREETS
+
+    (frames / "manifest.json").write_text(json.dumps({"class_table": SYNTHETIC_STREETS.to_dict()}))
     args = ["select-hardest", "--checkpoint", str(ckpt), "--images", str(frames / "train"), "--labels",
             str(tmp_path / "labels"), "--count", "3", "--out", str(tmp_path / "hard.json"), "--copy-to", str(tmp_path / "hard")]
     assert main(args) == 0
@@ -64,6 +67,7 @@ def test_select_hardest_picks_the_lowest_miou(trained, tmp_path):
     worst = sorted(r["miou"] for r in every)[:3]
     assert [r["miou"] for r in chosen] == pytest.approx(worst)
     assert sorted(p.stem for p in (tmp_path / "hard" / "images").iterdir()) == sorted(r["name"] for r in chosen)
+    assert json.loads((tmp_path / "hard" / "manifest.json").read_text())["class_table"]["name"] == "synthetic_streets"
 
 
 def test_compare_reads_both_metrics_layouts(tmp_path):

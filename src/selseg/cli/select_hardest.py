@@ -49,4 +49,10 @@ def run_select_hardest(checkpoint: str, images: str, labels: str, count: int, ou
             pair = pairs[r["name"]]
             shutil.copy2(pair.image, Path(copy_to) / "images" / pair.image.name)
             shutil.copy2(pair.label, Path(copy_to) / "labels" / pair.label.name)
+        # the subset keeps the class table its source records (the test-set check of evaluate)
+        source = Path(images).parent / "manifest.json"
+        table = json.loads(source.read_text()).get("class_table") if source.is_file() else None
+        (Path(copy_to) / "manifest.json").write_text(json.dumps(
+            {"class_table": table, "selected_from": str(images), "by": by, "frames": [r["name"] for r in hardest]},
+            indent=2))
     return hardest
