@@ -50,14 +50,15 @@ schedules:
     resize: [360, 480]
     component_sizes: [200, 40]  # ObstacleTrack's 50 / 10 scaled by the 4x pixel count
 rows:
-  # the paper's Table I (rows run in this order: the paper's system and the baseline first)
+  # the paper's Table I (rows run in this order: the paper's system and the baseline first);
+  # two seeds for the three best rows of task a and for the ablations' reference, oodcon-domainmix
   - {name: baseline, config: configs/camvid/baseline.yaml, score: max_softmax}
-  - {name: oodcon-domainmix, config: configs/camvid/oodcon_domainmix.yaml, score: ood_decoder}
-  - {name: oodcon-cutmix, config: configs/camvid/oodcon_cutmix.yaml, score: ood_decoder}
+  - {name: oodcon-domainmix, config: configs/camvid/oodcon_domainmix.yaml, score: ood_decoder, seeds: [0, 1]}
+  - {name: oodcon-cutmix, config: configs/camvid/oodcon_cutmix.yaml, score: ood_decoder, seeds: [0, 1]}
   - {name: bce-domainmix, config: configs/camvid/bce_domainmix.yaml, score: ood_decoder}
-  - {name: bce-cutmix, config: configs/camvid/bce_cutmix.yaml, score: ood_decoder}
+  - {name: bce-cutmix, config: configs/camvid/bce_cutmix.yaml, score: ood_decoder, seeds: [0, 1]}
   - {name: kl-domainmix, config: configs/camvid/kl_domainmix.yaml, score: max_softmax}
-  - {name: kl-cutmix, config: configs/camvid/kl_cutmix.yaml, score: max_softmax}
+  - {name: kl-cutmix, config: configs/camvid/kl_cutmix.yaml, score: max_softmax, seeds: [0, 1]}
   # beyond the paper: the OoD decoder combined with the segmenter's confidence (no new training)
   - {name: oodcon-domainmix+combined, scores_of: oodcon-domainmix, score: combined}
   - {name: oodcon-cutmix+combined, scores_of: oodcon-cutmix, score: combined}
