@@ -1,0 +1,60 @@
+"""The compact Table-I analogue of docs/results.md, from a published summary.json.
+
+    .venv/bin/python experiments/table1_markdown.py docs/results/summary.json [--group main|ablation]
+
+One line per row: COCO best IoU [interval] / IoU at the validation threshold / AUROC / AP /
+FPR95, shapes and mixed best IoU / AP, test mIoU, mIoU at 60% coverage [interval], AURC,
+seeds, training wall time. Cells with two seeds give the mean, then each seed's value.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+
+def cell(entry: dict, key: str, interval: bool = False) -> str:
+    mean, seeds = entry["numbers"][key], entry["per_seed"][key]
+    if mean is None:
+        return "n/a"
+    text = f"{mean:.3f}"
+    if len(seeds) > 1:
+        text += " (" + ", ".join(f"{v:.3f}" for v in seeds) + ")"
+    bounds = entry["interval_seed0"].get(key) if interval else None
+    if bounds:
+        text += f" [{bounds[0]:.2f}, {bounds[1]:.2f}]"
+    return text
+
+
+def wall(entry: dict) -> str:
+    times = [t for t in entry["wall_time_s"] if t is not None]
+    return " / ".join(f"{t / 60:.1f}" for t in times) + " min" if times else "n/a"
+
+
+def table(summary: dict, group: str) -> str:
+    coco, shapes, mixed, cov = (summary[t] for t in ("coco", "shapes", "mixed", "coverage"))
+    lines = ["| row | score | seeds | COCO: best IoU | COCO: IoU at val thr. | COCO: AUROC | COCO: AP | COCO: FPR95 "
+             "| shapes: best IoU / AP | mixed: best IoU / AP | test mIoU | mIoU@60% | AURC | train wall time |",
+             "|" + "---|" * 14]
+    for name, c in coco.items():
+        if c["group"] != group or name not in cov:
+            continue
+        s, m, v = shapes.get(name), mixed.get(name), cov[name]
+        pair = (lambda e: f"{cell(e, 'best_iou')} / {cell(e, 'ap')}" if e else "n/a")
+        lines.append(f"| {name} | {c['score']} | {len(c['seeds'])} | {cell(c, 'best_iou', True)} | {cell(c, 'val_iou')} "
+                     f"| {cell(c, 'auroc')} | {cell(c, 'ap')} | {cell(c, 'fpr95')} | {pair(s)} | {pair(m)} "
+                     f"| {cell(v, 'miou')} | {cell(v, 'miou@0.6', True)} | {cell(v, 'aurc')} | {wall(c)} |")
+    return "\n".join(lines)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("summary")
+    parser.add_argument("--group", default="main", choices=("main", "ablation"))
+    args = parser.parse_args()
+    with open(args.summary) as f:
+        print(table(json.load(f), args.group))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,34 @@
+"""experiments/table1_markdown.py: the docs' compact table from a summary.json."""
+
+import importlib.util
+from pathlib import Path
+
+SCRIPT = Path(__file__).parents[2] / "experiments" / "table1_markdown.py"
+
+
+def load():
+    spec = importlib.util.spec_from_file_location("table1_markdown", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def entry(group, numbers, per_seed, interval, wall):
+    return {"score": "ood_decoder", "group": group, "seeds": list(range(len(wall))), "numbers": numbers,
+            "per_seed": per_seed, "interval_seed0": interval, "wall_time_s": wall}
+
+
+def test_two_seeds_show_mean_each_seed_and_the_first_seeds_interval():
+    ood = entry("main", {"best_iou": 0.5, "val_iou": 0.45, "auroc": 0.9, "ap": 0.7, "fpr95": 0.3},
+                {"best_iou": [0.4, 0.6], "val_iou": [0.45, 0.45], "auroc": [0.9, 0.9], "ap": [0.7, 0.7], "fpr95": [0.3, 0.3]},
+                {"best_iou": [0.38, 0.42]}, [600.0, 660.0])
+    cov = entry("main", {"miou": 0.37, "miou@0.6": 0.4, "aurc": 0.1}, {"miou": [0.37], "miou@0.6": [0.4], "aurc": [0.1]},
+                {"miou@0.6": [0.39, 0.41]}, [600.0])
+    ablation = dict(ood, group="ablation")
+    summary = {"coco": {"r": ood, "a": ablation}, "shapes": {"r": ood}, "mixed": {}, "coverage": {"r": cov, "a": cov}}
+    text = load().table(summary, "main")
+    row = text.splitlines()[2]
+    assert row.startswith("| r | ood_decoder | 2 | 0.500 (0.400, 0.600) [0.38, 0.42] | 0.450 (0.450, 0.450) |")
+    assert "| 0.500 (0.400, 0.600) / 0.700 (0.700, 0.700) | n/a |" in row  # shapes; mixed has no entry
+    assert row.endswith("| 0.370 | 0.400 [0.39, 0.41] | 0.100 | 10.0 / 11.0 min |")
+    assert len(text.splitlines()) == 3 and "| a |" in load().table(summary, "ablation")
