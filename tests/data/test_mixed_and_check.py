@@ -121,3 +121,15 @@ def test_data_check_on_a_wrong_format_names_the_expected_layout(tmp_path, capsys
     assert "unknown dataset format 'kitti'" in capsys.readouterr().err
     assert main(["data", "check", str(root), "--format", "wilddash", "--class-table", "cityscape"]) == 2
     assert "unknown class table 'cityscape'" in capsys.readouterr().err
+
+
+def test_data_check_of_an_image_folder_gives_its_fixed_parts(tmp_path):
+    from selseg.data.check import check_dataset
+    from selseg.data.image_folder import UnlabelledImageFolder
+    from tests.official_layouts import write_imagenet
+
+    root = write_imagenet(tmp_path / "imagenet", synsets=4, per_synset=5) / "train"
+    s = check_dataset(root, "images")["summary"]
+    assert s["images"] == 20 and s["folders"] == 4 and s["sizes"] == {"30x40": 20}
+    parts = s["parts (holdout_fraction 0.2)"]
+    assert parts == {"train": len(UnlabelledImageFolder(root, "train")), "holdout": len(UnlabelledImageFolder(root, "holdout"))}

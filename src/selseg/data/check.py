@@ -56,13 +56,16 @@ def check_labelled_split(fmt: str, root: str | Path, split: str, class_table: st
             "ids": ids, "classes_absent": absent, "void_share": float(sum(raw[v] for v in table.void_ids) / total)}
 
 
-def check_images(root: str | Path, verify: str = "header", num_workers: int = 0) -> dict:
-    """An unlabelled image folder (ImageNet's ``train/``, any folder of natural images)."""
-    from selseg.data.image_folder import UnlabelledImageFolder
+def check_images(root: str | Path, verify: str = "header", num_workers: int = 0, holdout_fraction: float = 0.2) -> dict:
+    """An unlabelled image folder (ImageNet's ``train/``, any folder of natural images), with
+    the sizes of its training and held-out parts under the fixed split rule."""
+    from selseg.data.image_folder import UnlabelledImageFolder, holdout_part
 
     ds = UnlabelledImageFolder(root)
     suffixes = Counter(p.suffix for p in ds.files)
+    held = sum(holdout_part(p.relative_to(ds.root).as_posix(), holdout_fraction) for p in ds.files)
     return {"images": len(ds), "folders": len({p.parent for p in ds.files}), "extensions": dict(suffixes),
+            f"parts (holdout_fraction {holdout_fraction})": {"train": len(ds) - held, "holdout": held},
             "sizes": frame_sizes(ds.files, verify, num_workers)}
 
 
