@@ -145,3 +145,21 @@ def test_dataset_errors_come_before_the_run_folder(tmp_path, trees):
 def test_class_weights_come_from_training_labels(trees, tmp_path):
     dm = SelSegDataModule(tiny_cfg(tmp_path, trees).data)
     assert dm.class_pixel_counts.sum() > 0 and dm.class_pixel_counts.shape == (5,)
+
+
+def test_the_initial_weights_follow_the_seed(tmp_path, trees):
+    class FirstWeights(L.Callback):
+        def __init__(self):
+            self.weights = None
+
+        def on_fit_start(self, trainer, pl_module):
+            if self.weights is None:
+                self.weights = torch.cat([p.detach().flatten().clone() for p in pl_module.parameters()])
+
+    def initial(seed, name):
+        grab = FirstWeights()
+        train(tiny_cfg(tmp_path / name, trees, (1, 1), [f"seed={seed}"]), callbacks=[grab])
+        return grab.weights
+
+    a, b, c = initial(0, "a"), initial(0, "b"), initial(1, "c")
+    assert torch.equal(a, b) and not torch.equal(a, c)

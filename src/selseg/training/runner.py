@@ -107,6 +107,7 @@ def train(cfg, resume: bool = False, callbacks: list | None = None) -> TrainResu
     datamodule = SelSegDataModule(cfg.data)
     table = datamodule.class_table
     class_weights = enet_class_weights(datamodule.class_pixel_counts)
+    L.seed_everything(cfg.seed, workers=True, verbose=False)  # the initial weights follow the seed
     model = model_from_config(cfg, table.num_classes)
     if cfg.model.channels_last:
         model = model.to(memory_format=torch.channels_last)
