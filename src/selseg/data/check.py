@@ -15,7 +15,7 @@ from torch.utils.data import Dataset
 from selseg.data.errors import DatasetError
 from selseg.data.formats import LABELLED_FORMATS, format_class, format_class_table, labelled_dataset
 from selseg.data.image_io import image_size
-from selseg.data.labelled import worker_results
+from selseg.data.labelled import size_histogram, worker_results
 
 FORMATS = (*LABELLED_FORMATS, "images", "coco")
 
@@ -37,14 +37,14 @@ class _Sizes(Dataset):
 def frame_sizes(paths: list[Path], verify: str = "header", num_workers: int = 0) -> dict[str, int]:
     """``"HxW"`` -> number of files, most common first, read from the headers
     (``verify="full"``: every file decoded)."""
-    return dict(Counter(f"{int(h)}x{int(w)}" for h, w in worker_results(_Sizes(paths, verify), num_workers)).most_common())
+    return size_histogram(worker_results(_Sizes(paths, verify), num_workers))
 
 
 def check_labelled_split(fmt: str, root: str | Path, split: str, class_table: str | None = None,
                          verify: str = "header", num_workers: int = 0) -> dict:
     """One split: pairs found, every pair validated, sizes and the raw-id histogram."""
     ds = labelled_dataset(fmt, root, split, class_table)
-    raw = ds.scan_raw(verify, num_workers)
+    raw, sizes = ds.scan_raw(verify, num_workers)  # image headers read once, for the check and the sizes
     table = ds.class_table
     names = {raw_id: name for raw_id, name in zip(table.raw_ids, table.class_names)}
     names.update({v: "void" for v in table.void_ids})
@@ -52,7 +52,7 @@ def check_labelled_split(fmt: str, root: str | Path, split: str, class_table: st
     ids = {int(i): {"name": names[int(i)], "pixels": int(raw[i]), "share": float(raw[i] / total)}
            for i in np.flatnonzero(raw)}
     absent = [n for r, n in zip(table.raw_ids, table.class_names) if raw[r] == 0]
-    return {"split": split, "pairs": len(ds), "sizes": frame_sizes([p.image for p in ds.pairs], verify, num_workers),
+    return {"split": split, "pairs": len(ds), "sizes": sizes,
             "ids": ids, "classes_absent": absent, "void_share": float(sum(raw[v] for v in table.void_ids) / total)}
 
 

@@ -63,7 +63,6 @@ class SelSegDataModule(L.LightningDataModule):
             if not same_classes(ds.class_table, self.class_table):
                 raise DatasetError(f"{d.root}: its class table {ds.class_table.name!r} has other classes than "
                                    f"{self.class_table.name!r} of data.in_dist; mixed datasets need one label space")
-        self.train_set = self.train_sets[0]
         self.val_set = build_labelled(data_cfg, data_cfg.in_dist.val_split, eval_transform(data_cfg))
         ood_cfg = data_cfg.ood
         # part "none": training never reads an OoD image (the segmentation-only baseline)
@@ -84,6 +83,11 @@ class SelSegDataModule(L.LightningDataModule):
             self.ood_set.verify(data_cfg.verify_images)
         self.sample_weights = None if len(self.train_sets) == 1 else mixing_weights(
             [len(ds) for ds in self.train_sets], weights)
+
+    @property
+    def train_set(self):
+        """The training split of ``data.in_dist`` (the first of :attr:`train_sets`)."""
+        return self.train_sets[0]
 
     def training_items(self):
         """The training dataset: in-distribution items (concatenated when mixed), each with a

@@ -4,8 +4,10 @@ mapping raw ids to train ids, and validating. Each official layout (``segnet_lay
 
 from __future__ import annotations
 
+from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 import torch
@@ -32,6 +34,11 @@ def by_stem(paths: list[Path], cut: int = 0) -> dict[str, Path]:
             raise DatasetError(f"{out[key]} and {p}: two files for one frame {key!r}; keep one")
         out[key] = p
     return out
+
+
+def size_histogram(sizes) -> dict[str, int]:
+    """(H, W) sizes -> ``{"HxW": count}``, most common first."""
+    return dict(Counter(f"{int(h)}x{int(w)}" for h, w in sizes).most_common())
 
 
 def pair_by_key(images: dict[str, Path], labels: dict[str, Path], image_dir: Path, label_dir: Path) -> list[LabelledPair]:
@@ -71,46 +78,47 @@ class LabelledDataset(Dataset):
     def __len__(self) -> int:
         return len(self.pairs)
 
-    def check_label(self, pair: LabelledPair, label: np.ndarray) -> None:
+    def check_pair(self, pair: LabelledPair, image_size_hw: tuple[int, int], label: np.ndarray) -> None:
+        """Image and label of one size, every label id known to the class table."""
+        if tuple(image_size_hw) != label.shape:
+            raise DatasetError(f"{pair.image} is {tuple(image_size_hw)} (HxW) but its label {pair.label} is {label.shape}")
         unknown = self.class_table.unknown_ids(label)
         if unknown:
             raise DatasetError(
                 f"{pair.label}: label ids {unknown} are not in class table {self.class_table.name!r} "
                 f"(classes {sorted(self.class_table.raw_ids)}, void {sorted(self.class_table.void_ids)})")
 
-    def raw_id_counts(self, index: int, verify: str = "header") -> np.ndarray:
-        """[256] pixel count of each raw id of pair ``index``, after checking it (readable,
-        image and label of one size, ids known to the class table)."""
+    def raw_id_counts(self, index: int, verify: str = "header") -> tuple[np.ndarray, tuple[int, int]]:
+        """([256] pixel count of each raw id, (H, W)) of pair ``index``, after checking it
+        (readable, image and label of one size, ids known to the class table)."""
         pair = self.pairs[index]
         label = read_label(pair.label)
         size = image_size(pair.image, verify)
-        if size != label.shape:
-            raise DatasetError(f"{pair.image} is {size} (HxW) but its label {pair.label} is {label.shape}")
-        self.check_label(pair, label)
-        return np.bincount(label.ravel(), minlength=256)
+        self.check_pair(pair, size, label)
+        return np.bincount(label.ravel(), minlength=256), size
 
-    def scan_raw(self, verify: str = "header", num_workers: int = 0) -> np.ndarray:
-        """[256] raw-id pixel counts over every pair, each pair validated (see
-        :meth:`raw_id_counts`); ``num_workers`` processes read the label maps."""
-        counts = np.zeros(256, dtype=np.int64)
-        for c in worker_results(_RawCounts(self, verify), num_workers):
+    def scan_raw(self, verify: str = "header", num_workers: int = 0) -> tuple[np.ndarray, dict[str, int]]:
+        """([256] raw-id pixel counts over every pair, ``"HxW"`` -> number of frames, most
+        common first), each pair validated (see :meth:`raw_id_counts`); ``num_workers``
+        processes read the label maps."""
+        counts, sizes = np.zeros(256, dtype=np.int64), []
+        for c, size in worker_results(_RawCounts(self, verify), num_workers):
             counts += np.asarray(c)
-        return counts
+            sizes.append(size)
+        return counts, size_histogram(sizes)
 
     def scan(self, verify: str = "header", num_workers: int = 0) -> torch.Tensor:
         """Validates every pair and returns the [K] pixel count of each class, for the class
         weights. Reads every label map once; images are checked by header, or decoded in
         full with ``verify="full"``."""
-        raw = self.scan_raw(verify, num_workers)
+        raw, _ = self.scan_raw(verify, num_workers)
         train = np.bincount(self._lookup, weights=raw, minlength=256).astype(np.int64)
         return torch.from_numpy(train[: self.class_table.num_classes])
 
     def __getitem__(self, index: int) -> dict:
         pair = self.pairs[index]
         image, label = read_rgb(pair.image), read_label(pair.label)
-        if image.shape[:2] != label.shape:
-            raise DatasetError(f"{pair.image} is {image.shape[:2]} (HxW) but its label {pair.label} is {label.shape}")
-        self.check_label(pair, label)
+        self.check_pair(pair, image.shape[:2], label)
         image_t = torch.from_numpy(image).permute(2, 0, 1).contiguous()
         seg_t = torch.from_numpy(self._lookup[label])
         if self.transform is not None:
@@ -126,10 +134,7 @@ class OfficialLayoutDataset(LabelledDataset):
     default_class_table: str
     layout: str
     splits: tuple[str, ...]
-
-    @staticmethod
-    def find_pairs(root: Path, split: str) -> list[LabelledPair]:
-        raise NotImplementedError
+    find_pairs: Callable[[Path, str], list[LabelledPair]]  # a staticmethod of the subclass
 
     def __init__(self, root: str | Path, split: str, class_table: ClassTable, transform=None) -> None:
         root = Path(root)
@@ -145,7 +150,7 @@ class _RawCounts(Dataset):
     def __len__(self) -> int:
         return len(self.data)
 
-    def __getitem__(self, index: int) -> np.ndarray | DatasetError:
+    def __getitem__(self, index: int) -> tuple[np.ndarray, tuple[int, int]] | DatasetError:
         try:
             return self.data.raw_id_counts(index, self.verify)
         except DatasetError as err:  # returned, so that the message is not buried in a worker traceback
