@@ -44,6 +44,7 @@ def test_base_chain_and_overrides(tmp_path):
     ("stages.s1.trainable=[decoder]", "trainable must be a non-empty subset"),
     ("data.crop_size=[500,500]", "exceeds data.resize"),
     ("augmentation.name=mosaic", "augmentation.name"),
+    ("augmentation.hue_value_method=mean", "hue_value_method must be 'shift' or 'chroma_gamma'"),
     ("data.batch_size=1", "batch_size must be >= 2"),
     ("loss.rejection_ratio=1.5", "rejection_ratio"),
 ])

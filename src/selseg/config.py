@@ -81,6 +81,7 @@ class AugmentationConfig:
     same_dataset_probability: float = 0.25  # a crop from the background's own dataset
     blend_sigma: tuple[float, float] = (1.0, 3.0)  # Gaussian blend std in pixels; [0, 0] = hard paste
     match_hue_value: bool = True
+    hue_value_method: str = "shift"  # shift (plain means, clipped value: the paper's words) | chroma_gamma (ours)
     jitter: tuple[float, float, float, float] = (0.2, 0.2, 0.2, 0.05)  # brightness, contrast, saturation, hue
     border_label: str = "hard"  # hard | ignore (blended border pixels get IGNORE_INDEX)
     border_band: tuple[float, float] = (0.1, 0.9)  # alpha range of the "border" for border_label=ignore
@@ -243,6 +244,9 @@ def validate(cfg: DictConfig, source: str) -> None:
                           f"got {aug.name!r}")
     if aug.border_label not in ("hard", "ignore"):
         raise ConfigError(f"{source}: augmentation.border_label must be 'hard' or 'ignore'")
+    if aug.hue_value_method not in ("shift", "chroma_gamma"):
+        raise ConfigError(f"{source}: augmentation.hue_value_method must be 'shift' or 'chroma_gamma', "
+                          f"got {aug.hue_value_method!r}")
     for key in ("probability", "ood_background_probability", "same_dataset_probability"):
         if not 0 <= aug[key] <= 1:
             raise ConfigError(f"{source}: augmentation.{key} must be in [0, 1], got {aug[key]}")

@@ -6,7 +6,7 @@ import torch
 from skimage.color import rgb2hsv
 
 from selseg.augmentation import DomainMix
-from selseg.augmentation.functional import gaussian_alpha, blend, match_hue_value
+from selseg.augmentation.functional import blend, gamma_for_mean, gaussian_alpha, match_hue_value
 from selseg.conventions import IGNORE_INDEX, OOD
 
 
@@ -89,6 +89,73 @@ def test_hue_value_matching(crop_hue, target_hue):
     assert circular_gap(ch, th) > 0.3 and abs(cv - tv) > 0.2  # different before
     mh, mv = hsv_stats(match_hue_value(crop, region, target, region)[0], region[0, 0])
     assert circular_gap(mh, th) < 0.02 and abs(mv - tv) < 0.01
+
+
+def chroma_weighted_stats(rgb, mask):
+    """Independent oracle for ``chroma_gamma``: scikit-image HSV, circular mean hue weighted by
+    chroma (s x v), mean value."""
+    hsv = rgb2hsv(rgb.permute(1, 2, 0).numpy().astype(np.float64))
+    m = mask.numpy()
+    ang, chroma = 2 * np.pi * hsv[..., 0][m], (hsv[..., 1] * hsv[..., 2])[m]
+    return math.atan2((chroma * np.sin(ang)).sum(), (chroma * np.cos(ang)).sum()), hsv[..., 2][m].mean()
+
+
+def hsv_image(hue, sat, val):
+    from skimage.color import hsv2rgb
+
+    return torch.from_numpy(hsv2rgb(np.stack([hue % 1, sat, val], -1))).permute(2, 0, 1).float()[None]
+
+
+def test_chroma_gamma_matches_chroma_weighted_hue_and_mean_value_without_clipping():
+    rng = np.random.default_rng(1)
+    # target: mostly grey road (low saturation, random hues) with some blue (hue 0.6) pixels; bright
+    grey = rng.uniform(size=(24, 24)) < 0.7
+    target = hsv_image(np.where(grey, rng.uniform(size=(24, 24)), 0.6 + rng.normal(0, 0.02, (24, 24))),
+                       np.where(grey, rng.uniform(0.0, 0.06, (24, 24)), rng.uniform(0.4, 0.8, (24, 24))),
+                       rng.uniform(0.75, 0.95, (24, 24)))
+    # crop: green leaves with dark and bright parts (an additive shift to the target's mean clips)
+    crop = hsv_image(0.3 + rng.normal(0, 0.03, (24, 24)), rng.uniform(0.5, 0.9, (24, 24)),
+                     rng.uniform(0.15, 0.98, (24, 24)))
+    region = torch.zeros(1, 1, 24, 24, dtype=torch.bool)
+    region[..., 2:22, 3:21] = True
+    th, tv = chroma_weighted_stats(target[0], region[0, 0])
+    assert circular_gap(th, 2 * np.pi * 0.6) < 0.1  # the oracle's target hue is the blue, not the grey noise
+    out = match_hue_value(crop, region, target, region, "chroma_gamma")
+    mh, mv = chroma_weighted_stats(out[0], region[0, 0])
+    assert circular_gap(mh, th) < 0.02 and abs(mv - tv) < 0.01
+    v_in, v_out = rgb2hsv(crop[0].permute(1, 2, 0).numpy())[..., 2], rgb2hsv(out[0].permute(1, 2, 0).numpy())[..., 2]
+    m = region[0, 0].numpy()
+    order = np.argsort(v_in[m], kind="stable")
+    assert np.all(np.diff(v_out[m][order]) >= -1e-4)  # monotone: the crop keeps its shading
+    assert (v_out[m] > 0.995).sum() == (v_in[m] > 0.995).sum()  # nothing washed out to white
+    shifted = rgb2hsv(match_hue_value(crop, region, target, region, "shift")[0].permute(1, 2, 0).numpy())[..., 2]
+    assert (shifted[m] > 0.995).sum() > 20  # what the additive shift does to the same crop
+
+
+def test_chroma_gamma_keeps_the_hue_of_a_crop_pasted_on_grey():
+    rng = np.random.default_rng(2)
+    level = torch.from_numpy(rng.uniform(0.2, 0.8, (16, 16))).float()
+    target = level.expand(1, 3, 16, 16).clone()  # exact greys: HSV hue 0 (red) by convention
+    crop = hsv_image(0.33 + rng.normal(0, 0.01, (16, 16)), np.full((16, 16), 0.7), rng.uniform(0.3, 0.7, (16, 16)))
+    region = torch.ones(1, 1, 16, 16, dtype=torch.bool)
+    hue = lambda x: rgb2hsv(x[0].permute(1, 2, 0).numpy())[..., 0]
+    gentle, literal = match_hue_value(crop, region, target, region, "chroma_gamma"), \
+        match_hue_value(crop, region, target, region, "shift")
+    assert np.abs(hue(gentle) - hue(crop)).max() < 2e-3
+    assert circular_gap(2 * np.pi * np.median(hue(literal)), 0.0) < 0.3  # the literal rule turns green red
+    assert abs(rgb2hsv(gentle[0].permute(1, 2, 0).numpy())[..., 2].mean() - level.mean().item()) < 0.01
+
+
+@pytest.mark.parametrize("target", [0.05, 0.3, 0.62, 0.9])
+def test_gamma_for_mean_against_brentq(target):
+    from scipy.optimize import brentq
+
+    rng = np.random.default_rng(3)
+    v = rng.uniform(0.05, 0.95, (1, 1, 10, 12))
+    w = (rng.uniform(size=v.shape) < 0.6).astype(np.float64)
+    expected = brentq(lambda g: (v ** g * w).sum() / w.sum() - target, 1 / 16, 16)
+    got = gamma_for_mean(torch.from_numpy(v).float(), torch.from_numpy(w).float(), torch.tensor([target]))
+    assert got.item() == pytest.approx(expected, rel=1e-3)
 
 
 def border_gradient(image, col):
@@ -178,3 +245,5 @@ def test_bad_inputs_are_refused():
         DomainMix()(grey)
     with pytest.raises(ValueError, match="border_label"):
         DomainMix(border_label="soft")
+    with pytest.raises(ValueError, match="hue_value_method"):
+        DomainMix(hue_value_method="mean")

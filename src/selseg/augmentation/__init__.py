@@ -13,7 +13,8 @@ def build_augmentation(cfg):
     if cfg.name == "domainmix":
         return DomainMix(cfg.probability, cfg.max_crops, tuple(cfg.crop_area), tuple(cfg.crop_aspect),
                          cfg.ood_background_probability, cfg.same_dataset_probability, tuple(cfg.blend_sigma),
-                         cfg.match_hue_value, tuple(cfg.jitter), cfg.border_label, tuple(cfg.border_band))
+                         cfg.match_hue_value, tuple(cfg.jitter), cfg.border_label, tuple(cfg.border_band),
+                         cfg.hue_value_method)
     raise ValueError(f"unknown augmentation {cfg.name!r}")
 
 

@@ -10,7 +10,8 @@ from dataclasses import dataclass
 import torch
 
 from selseg.augmentation.boxes import sample_boxes
-from selseg.augmentation.functional import box_mask, blend, colour_jitter, gaussian_alpha, match_hue_value, translate
+from selseg.augmentation.functional import (HUE_VALUE_METHODS, blend, box_mask, colour_jitter, gaussian_alpha,
+                                            match_hue_value, translate)
 from selseg.conventions import IGNORE_INDEX, OOD
 
 
@@ -47,7 +48,10 @@ class DomainMix:
         same_dataset_probability: chance that a crop comes from the background's own dataset
             (another sample's image), so the origin of a crop is no shortcut.
         blend_sigma: range of the Gaussian blend's std in pixels; (0, 0) = hard paste.
-        match_hue_value: shift each crop's mean hue and value to those of the region it replaces.
+        match_hue_value: move each crop's mean hue and value to those of the region it replaces.
+        hue_value_method: how (:func:`~selseg.augmentation.functional.match_hue_value`):
+            ``shift`` (plain means, additive clipped value; the paper's words) or
+            ``chroma_gamma`` (chroma-weighted hue means, gamma curve for the value; ours).
         jitter: (brightness, contrast, saturation, hue) strengths: offsets ~ U(-b, b),
             factors ~ U(1 - c, 1 + c), U(1 - s, 1 + s), hue ~ U(-h, h) turns; zeros disable.
         border_label: ``hard`` (labels follow the hard crop rectangle; blended pixels outside
@@ -59,7 +63,10 @@ class DomainMix:
                  crop_aspect: tuple[float, float] = (0.5, 2.0), ood_background_probability: float = 0.25,
                  same_dataset_probability: float = 0.25, blend_sigma: tuple[float, float] = (1.0, 3.0),
                  match_hue_value: bool = True, jitter: tuple[float, float, float, float] = (0.2, 0.2, 0.2, 0.05),
-                 border_label: str = "hard", border_band: tuple[float, float] = (0.1, 0.9)) -> None:
+                 border_label: str = "hard", border_band: tuple[float, float] = (0.1, 0.9),
+                 hue_value_method: str = "shift") -> None:
+        if hue_value_method not in HUE_VALUE_METHODS:
+            raise ValueError(f"hue_value_method must be one of {HUE_VALUE_METHODS}, got {hue_value_method!r}")
         if border_label not in ("hard", "ignore"):
             raise ValueError(f"border_label must be 'hard' or 'ignore', got {border_label!r}")
         self.probability, self.max_crops = probability, max_crops
@@ -67,7 +74,7 @@ class DomainMix:
         self.ood_background_probability = ood_background_probability
         self.same_dataset_probability = same_dataset_probability
         self.blend_sigma = tuple(blend_sigma)
-        self.match_hue_value = match_hue_value
+        self.match_hue_value, self.hue_value_method = match_hue_value, hue_value_method
         self.jitter = tuple(jitter)
         self.border_label, self.border_band = border_label, tuple(border_band)
 
@@ -117,7 +124,7 @@ class DomainMix:
             layer = translate(pool[src], dy, dx)
             hard = box_mask(dtop, dleft, h, w, (height, width)) & active[:, None, None, None]
             if self.match_hue_value:
-                layer = match_hue_value(layer, hard, out, hard)
+                layer = match_hue_value(layer, hard, out, hard, self.hue_value_method)
             alpha = gaussian_alpha(hard, p["sigma"][:, m] * active)
             out = blend(out, layer, alpha)
             seg = torch.where(hard, translate(pool_seg[src], dy, dx), seg)

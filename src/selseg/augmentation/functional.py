@@ -61,30 +61,67 @@ def masked_mean(values: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
     return (values * weight).sum(dim=(1, 2, 3)) / weight.sum(dim=(1, 2, 3)).clamp(min=1e-8)
 
 
-def match_hue_value(crop: torch.Tensor, crop_region: torch.Tensor, target: torch.Tensor,
-                    target_region: torch.Tensor) -> torch.Tensor:
-    """Shift the hue (on the circle) and the value (HSV) of ``crop`` so that their means over
-    ``crop_region`` equal the means of ``target`` over ``target_region``.
+HUE_VALUE_METHODS = ("shift", "chroma_gamma")
 
-    The hue is rotated by the difference of circular means (rotation moves the circular mean
-    exactly); the value is shifted additively and clipped to [0, 1] (exact unless clipped).
+
+def gamma_for_mean(values: torch.Tensor, weight: torch.Tensor, target: torch.Tensor,
+                   steps: int = 40, log_range: float = math.log(16.0)) -> torch.Tensor:
+    """Per-sample gamma [B] such that the weighted mean of ``values ** gamma`` over ``weight``
+    equals ``target`` [B], for ``values`` [B, 1, H, W] in [0, 1]: bisection on log(gamma) in
+    [-log_range, log_range] (the mean of v**gamma falls as gamma grows). Targets out of reach
+    (e.g. a black crop) give the nearest end of the range."""
+    v = values.clamp(1e-6, 1.0)
+    lo = torch.full_like(target, -log_range)
+    hi = torch.full_like(target, log_range)
+    for _ in range(steps):
+        mid = (lo + hi) / 2
+        too_bright = masked_mean(v ** mid.exp()[:, None, None, None], weight) > target
+        lo, hi = torch.where(too_bright, mid, lo), torch.where(too_bright, hi, mid)
+    return ((lo + hi) / 2).exp()
+
+
+def match_hue_value(crop: torch.Tensor, crop_region: torch.Tensor, target: torch.Tensor,
+                    target_region: torch.Tensor, method: str = "shift") -> torch.Tensor:
+    """Move the mean hue and mean value (HSV) of ``crop`` over ``crop_region`` to the means of
+    ``target`` over ``target_region``.
+
+    ``shift`` (the paper's words taken literally): the hue is rotated by the difference of the
+    plain circular means (every pixel counts alike, grey ones too, whose hue is noise or 0),
+    and the value shifted additively, clipped to [0, 1] (exact unless clipped).
+
+    ``chroma_gamma`` (ours): the hue means are weighted by each pixel's chroma (saturation x
+    value), so grey pixels, whose hue is undefined, do not pull them; the rotation aligns the
+    mean chroma vectors (none when either region is grey). The value is matched by a gamma
+    curve ``v ** gamma`` (:func:`gamma_for_mean`): monotone, never clipped, so a crop keeps its
+    shading where ``shift`` would wash it out to white or crush it to black.
 
     Args:
         crop, target: [B, 3, H, W] RGB in [0, 1].
         crop_region, target_region: [B, 1, H, W] bool or float weights.
+        method: ``shift`` or ``chroma_gamma``.
 
     Returns:
         The adjusted crop, [B, 3, H, W] RGB in [0, 1]; samples with an empty region unchanged.
     """
+    if method not in HUE_VALUE_METHODS:
+        raise ValueError(f"hue/value matching method must be one of {HUE_VALUE_METHODS}, got {method!r}")
     cw, tw = crop_region.float(), target_region.float()
     hsv_crop, hsv_target = rgb_to_hsv(crop), rgb_to_hsv(target)
     h, s, v = hsv_crop.split(1, dim=1)
-    d_hue = masked_circular_mean(hsv_target[:, :1], tw) - masked_circular_mean(h, cw)
-    d_val = masked_mean(hsv_target[:, 2:], tw) - masked_mean(v, cw)
+    t_h, t_s, t_v = hsv_target.split(1, dim=1)
     valid = (cw.sum(dim=(1, 2, 3)) > 0) & (tw.sum(dim=(1, 2, 3)) > 0)
-    d_hue, d_val = d_hue * valid, d_val * valid
-    h = torch.remainder(h + d_hue[:, None, None, None], 2 * math.pi)
-    v = (v + d_val[:, None, None, None]).clamp(0, 1)
+    if method == "shift":
+        d_hue = masked_circular_mean(t_h, tw) - masked_circular_mean(h, cw)
+        d_val = masked_mean(t_v, tw) - masked_mean(v, cw)
+        h = torch.remainder(h + (d_hue * valid)[:, None, None, None], 2 * math.pi)
+        v = (v + (d_val * valid)[:, None, None, None]).clamp(0, 1)
+    else:
+        crop_chroma, target_chroma = cw * s * v, tw * t_s * t_v
+        chromatic = (crop_chroma.sum(dim=(1, 2, 3)) > 1e-6) & (target_chroma.sum(dim=(1, 2, 3)) > 1e-6)
+        d_hue = masked_circular_mean(t_h, target_chroma) - masked_circular_mean(h, crop_chroma)
+        h = torch.remainder(h + (d_hue * (valid & chromatic))[:, None, None, None], 2 * math.pi)
+        gamma = gamma_for_mean(v, cw, masked_mean(t_v, tw))
+        v = v.clamp(1e-6, 1.0) ** torch.where(valid, gamma, torch.ones_like(gamma))[:, None, None, None]
     return hsv_to_rgb(torch.cat([h, s, v], dim=1)).clamp(0, 1)
 
 
