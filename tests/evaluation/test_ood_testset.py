@@ -173,6 +173,11 @@ def test_evaluate_command_writes_documented_keys(tmp_path, capsys):
     assert m["ood"]["components"]["threshold_from"].startswith("test best F1")  # uncalibrated: SMIYC's protocol
     assert m["ood"]["components"]["threshold"] == m["ood"]["best_threshold"]
     assert cal["coverage"]["0.6"]["coverage"] >= 0.6
+    # the calibration keeps the scorer's numbers on its own (validation) set: here the test folder
+    val = json.loads((tmp_path / "cal.json").read_text())["scorers"][m["score"]]["validation"]
+    for key in ("best_iou", "auroc", "ap", "fpr95"):
+        assert val[key] == pytest.approx(m["ood"][key])
+    assert val["aurc"] == pytest.approx(m["coverage"]["aurc"]) and val["miou"] == pytest.approx(m["seg"]["miou"])
     assert main(["evaluate", "--checkpoint", str(ckpt), "--images", str(tmp_path / "set" / "images"), "--labels",
                  str(tmp_path / "set" / "labels"), "--out", str(tmp_path / "e2"), "--class-table", "camvid"]) == 2
     assert "trained on class table 'synthetic_streets', not 'camvid'" in capsys.readouterr().err

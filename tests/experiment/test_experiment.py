@@ -88,11 +88,30 @@ def test_experiment_trains_evaluates_resumes_and_summarises(experiment, tmp_path
     assert (tmp_path / "docs" / "summary.md").read_text() == text
     assert json.loads((tmp_path / "docs" / "two-stage" / "seed1" / "shapes.json").read_text()) == json.loads(
         (runs["two-stage"][1].path / "eval" / "shapes" / "metrics.json").read_text())
-    assert len([f for f in files if f.suffix == ".json"]) == 1 + 3 * 2  # summary + 3 runs x 2 tasks
+    assert len([f for f in files if f.suffix == ".json"]) == 1 + 3 * 2 * 2  # summary + 3 runs x 2 tasks x 2 files
+    # the validation-set numbers come from each task's calibration (for choosing rows without the test set)
+    cal = json.loads((tmp_path / "docs" / "two-stage" / "seed1" / "shapes.calibration.json").read_text())
+    val = cal["scorers"]["ood_decoder"]["validation"]
+    assert summary["shapes"]["two-stage"]["per_seed"]["validation.best_iou"][1] == pytest.approx(val["best_iou"])
+    assert 0 <= val["best_iou"] <= 1 and 0 <= val["ap"] <= 1
+    assert summary["coverage"]["seg-only"]["per_seed"]["validation.aurc"][0] == pytest.approx(json.loads(
+        (runs["seg-only"][0].path / "eval" / "coverage" / "calibration.json").read_text())
+        ["scorers"]["max_softmax"]["validation"]["aurc"])
 
     # a second call trains nothing and keeps the evaluations
     stamps = {p: p.stat().st_mtime_ns for p in out.rglob("*.ckpt")} | {p: p.stat().st_mtime_ns for p in out.rglob("metrics.json")}
     run_experiment(spec)
+    assert stamps == {p: p.stat().st_mtime_ns for p in stamps}
+
+    # a calibration written before it kept the validation numbers is redone; the test evaluation
+    # is kept when the thresholds do not change (the evaluation is deterministic)
+    cal_path = runs["seg-only"][0].path / "eval" / "shapes" / "calibration.json"
+    old_cal = json.loads(cal_path.read_text())
+    for entry in old_cal["scorers"].values():
+        del entry["validation"]
+    cal_path.write_text(json.dumps(old_cal))
+    run_experiment(spec, rows=["seg-only"], train=False)
+    assert "validation" in json.loads(cal_path.read_text())["scorers"]["max_softmax"]
     assert stamps == {p: p.stat().st_mtime_ns for p in stamps}
 
     # a test set whose recipe changed is refused, not silently reused

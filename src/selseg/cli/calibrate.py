@@ -2,7 +2,9 @@
 
 The calibration file (``CKPT.calibration.json``) holds, per scorer, the threshold reaching
 95% TPR on the validation OoD pixels, the threshold of the best OoD IoU on validation, and the
-thresholds reaching target coverages on the validation labelled pixels. ``selseg evaluate --calibration FILE`` reports the test metrics
+thresholds reaching target coverages on the validation labelled pixels; and, under
+``validation``, the scorer's numbers on the validation set itself (best IoU, AUROC, AP, FPR95;
+AURC; the segmentation's mIoU), the ones to choose configurations by. ``selseg evaluate --calibration FILE`` reports the test metrics
 at those thresholds, next to the (optimistic) best-over-thresholds numbers.
 """
 
@@ -15,7 +17,8 @@ from selseg.cli.evaluate import finite
 from selseg.cli.export import model_from_checkpoint
 from selseg.data.labelled_ood_folder import LabelledOoDFolder
 from selseg.evaluation.evaluate import evaluate
-from selseg.evaluation.streaming import rates_at, selective_at, threshold_for_coverage, threshold_for_tpr
+from selseg.evaluation.streaming import (coverage_aurc, rates_at, selective_at, threshold_for_coverage,
+                                        threshold_for_tpr)
 
 
 def calibration_path(checkpoint: str | Path) -> Path:
@@ -34,11 +37,15 @@ def run_calibrate(checkpoint: str, images: str, labels: str, ood_id: int = 254, 
     ev = evaluate(model, LabelledOoDFolder(images, labels, len(names), ood_id, ignore_id, ood_only, resize),
                   names, batch_size)
     scorers = {}
+    miou = ev.confusion.miou()
     for name in ev.scorers:
         entry = {"coverage_thresholds": {str(c): threshold_for_coverage(ev.coverage[name], c) for c in coverages}}
+        entry["validation"] = {"miou": miou, "aurc": coverage_aurc(ev.coverage[name])}
         if int(ev.ood_hist[name].counts[1].sum()):
+            ood = ev.ood_hist[name].metrics(curve_points=0)
             entry["tpr_threshold"] = threshold_for_tpr(ev.ood_hist[name], tpr)
-            entry["iou_threshold"] = ev.ood_hist[name].metrics()["best_threshold"]  # best IoU on validation
+            entry["iou_threshold"] = ood["best_threshold"]  # best IoU on validation
+            entry["validation"].update({k: ood[k] for k in ("best_iou", "auroc", "ap", "fpr95")})
         scorers[name] = entry
     path = Path(out) if out else calibration_path(checkpoint)
     path.write_text(json.dumps(finite({"checkpoint": str(checkpoint), "class_table": meta["class_table"]["name"],

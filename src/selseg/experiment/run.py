@@ -131,6 +131,12 @@ def stale_keys(metrics_or_calibration: dict, expected: dict) -> list[str]:
     return out
 
 
+def thresholds_of(calibration: dict) -> dict:
+    """The operating points of a calibration file (what the test evaluation depends on)."""
+    return {name: {k: v for k, v in entry.items() if k != "validation"}
+            for name, entry in calibration["scorers"].items()}
+
+
 def evaluate_run(spec: ExperimentSpec, run: RowRun, test_sets: dict, reevaluate: bool = False,
                  examples: int = 0, schedule: str | None = None) -> dict[str, Path]:
     """Calibrates on each task's validation set and evaluates on its test set; returns
@@ -159,9 +165,18 @@ def evaluate_run(spec: ExperimentSpec, run: RowRun, test_sets: dict, reevaluate:
             redo = bool(stale)
             if stale:
                 print(f"selseg experiment: {calibration} is stale ({'; '.join(stale)}): recalibrating")
+        calibrate = lambda: run_calibrate(str(checkpoint), str(val_images), str(val_labels), val_ts.ood_id,
+                                          val_ts.ignore_id, resize=resize, out=str(calibration))
         if redo:
-            run_calibrate(str(checkpoint), str(val_images), str(val_labels), val_ts.ood_id, val_ts.ignore_id,
-                          resize=resize, out=str(calibration))
+            calibrate()
+        elif not all("validation" in e for e in json.loads(calibration.read_text())["scorers"].values()):
+            # written before calibrations kept the validation numbers: recalibrate; the test
+            # evaluation is kept when the thresholds come out the same
+            before = thresholds_of(json.loads(calibration.read_text()))
+            calibrate()
+            redo = thresholds_of(json.loads(calibration.read_text())) != before
+            print(f"selseg experiment: {calibration} gained its validation numbers"
+                  + ("; its thresholds changed: re-evaluating" if redo else ""))
         if not redo and metrics.is_file():
             expected = {"score": run.row.score, "manifest.resize": resize_list, "manifest.images": str(images),
                         "manifest.calibration": str(calibration),
@@ -219,8 +234,9 @@ def run_experiment(spec: ExperimentSpec, schedule: str | None = None, rows: list
 def publish(spec: ExperimentSpec, out: Path, target: Path, schedule: str | None = None) -> list[Path]:
     """Copies the summary (``summary.md``, ``summary.json``, the coverage plots) and every
     evaluated run's ``eval/TASK/metrics.json`` (as ``ROW/seedS/TASK.json``, compact JSON: the
-    same content in about half the bytes) into ``target``, e.g. a docs folder to commit. The
-    example figures stay in the run folders (about 4 MB a row)."""
+    same content in about half the bytes) with its ``calibration.json`` (as
+    ``ROW/seedS/TASK.calibration.json``: thresholds and validation-set numbers) into
+    ``target``, e.g. a docs folder to commit. The example figures stay in the run folders (about 4 MB a row)."""
     target.mkdir(parents=True, exist_ok=True)
     written = []
     for name in ("summary.md", "summary.json", *sorted(p.name for p in out.glob("coverage_*.png"))):
@@ -239,4 +255,6 @@ def publish(spec: ExperimentSpec, out: Path, target: Path, schedule: str | None 
                 metrics = json.loads((folder / "metrics.json").read_text())
                 (dest / f"{task}.json").write_text(json.dumps(metrics, separators=(",", ":")))
                 written.append(dest / f"{task}.json")
+                if (folder / "calibration.json").is_file():  # thresholds and validation-set numbers
+                    written.append(Path(shutil.copy2(folder / "calibration.json", dest / f"{task}.calibration.json")))
     return written

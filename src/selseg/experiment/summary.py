@@ -7,24 +7,35 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-OOD_KEYS = ("best_iou", "val_iou", "auroc", "ap", "fpr95", "siou_gt", "ppv", "mean_f1")
-COVERAGE_KEYS = ("miou", "miou@0.9", "miou@0.8", "miou@0.6", "miou@0.4", "aurc", "val_miou@0.6")
+OOD_KEYS = ("best_iou", "val_iou", "auroc", "ap", "fpr95", "siou_gt", "ppv", "mean_f1", "validation.best_iou",
+            "validation.ap")
+COVERAGE_KEYS = ("miou", "miou@0.9", "miou@0.8", "miou@0.6", "miou@0.4", "aurc", "val_miou@0.6", "validation.miou",
+                 "validation.aurc")
 
 
-def row_numbers(metrics: dict, score: str, kind: str) -> dict[str, float | None]:
-    """The summary's numbers of one evaluation, for one scorer."""
+def row_numbers(metrics: dict, score: str, kind: str, calibration: dict | None = None) -> dict[str, float | None]:
+    """The summary's numbers of one evaluation, for one scorer; ``validation.*`` are the
+    scorer's numbers on the task's validation set, from its calibration file (None without)."""
     block = metrics["scorers"][score]
     cal = block.get("calibrated") or {}
+    val = (((calibration or {}).get("scorers") or {}).get(score) or {}).get("validation") or {}
     if kind == "ood":
         ood = block["ood"]
         comp = ood.get("components") or {}
         return {"best_iou": ood.get("best_iou"), "val_iou": (cal.get("ood_at_val_best_iou") or {}).get("iou"),
                 "auroc": ood.get("auroc"), "ap": ood.get("ap"), "fpr95": ood.get("fpr95"),
-                "siou_gt": comp.get("siou_gt"), "ppv": comp.get("ppv"), "mean_f1": comp.get("mean_f1")}
+                "siou_gt": comp.get("siou_gt"), "ppv": comp.get("ppv"), "mean_f1": comp.get("mean_f1"),
+                "validation.best_iou": val.get("best_iou"), "validation.ap": val.get("ap")}
     cov = block["coverage"]
     at = cov.get("miou_at") or {}
     return {"miou": metrics["seg"]["miou"], **{f"miou@{c}": at.get(c) for c in ("0.9", "0.8", "0.6", "0.4")},
-            "aurc": cov.get("aurc"), "val_miou@0.6": ((cal.get("coverage") or {}).get("0.6") or {}).get("miou")}
+            "aurc": cov.get("aurc"), "val_miou@0.6": ((cal.get("coverage") or {}).get("0.6") or {}).get("miou"),
+            "validation.miou": val.get("miou"), "validation.aurc": val.get("aurc")}
+
+
+def _read_calibration(folder: Path) -> dict | None:
+    path = folder / "calibration.json"
+    return json.loads(path.read_text()) if path.is_file() else None
 
 
 def _mean(values: list) -> float | None:
@@ -62,7 +73,8 @@ def collect(spec, row_runs: dict) -> dict:
                          for run in row_runs[row.name] if (run.path / "eval" / task_name / "metrics.json").is_file()]
             if not evaluated:
                 continue
-            per_seed = [row_numbers(m, row.score, task.kind) for _, m in evaluated]
+            per_seed = [row_numbers(m, row.score, task.kind, _read_calibration(run.path / "eval" / task_name))
+                        for run, m in evaluated]
             first = evaluated[0][1]
             table[row.name] = {
                 "score": row.score, "group": row.group, "seeds": [run.seed for run, _ in evaluated],
@@ -79,7 +91,9 @@ def collect(spec, row_runs: dict) -> dict:
 
 HEADERS = {"best_iou": "best IoU (test-chosen)", "val_iou": "IoU (val-chosen thr.)", "auroc": "AUROC", "ap": "AP",
            "fpr95": "FPR95", "siou_gt": "sIoU gt", "ppv": "PPV", "mean_f1": "mean F1", "miou": "mIoU", "miou@0.9": "mIoU@90%", "miou@0.8": "mIoU@80%", "miou@0.6": "mIoU@60%",
-           "miou@0.4": "mIoU@40%", "aurc": "AURC", "val_miou@0.6": "mIoU @ val-chosen 60% thr."}
+           "miou@0.4": "mIoU@40%", "aurc": "AURC", "val_miou@0.6": "mIoU @ val-chosen 60% thr.",
+           "validation.best_iou": "validation set: best IoU", "validation.ap": "validation set: AP",
+           "validation.miou": "validation set: mIoU", "validation.aurc": "validation set: AURC"}
 
 
 def write_summary(spec, out: Path, row_runs: dict) -> Path:
