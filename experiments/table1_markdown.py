@@ -1,10 +1,12 @@
 """The compact Table-I analogue of docs/results.md, from a published summary.json.
 
-    .venv/bin/python experiments/table1_markdown.py docs/results/summary.json [--group main|ablation]
+    .venv/bin/python experiments/table1_markdown.py docs/results/summary.json [--group main|ablation] [--validation]
 
 One line per row: COCO best IoU [interval] / IoU at the validation threshold / AUROC / AP /
 FPR95, shapes and mixed best IoU / AP, test mIoU, mIoU at 60% coverage [interval], AURC,
 seeds, training wall time. Cells with two seeds give the mean, then each seed's value.
+``--validation``: the same rows on the validation sets instead (best IoU / AP of each OoD
+task's validation set, mIoU and AURC of clean CamVid val), the numbers to choose rows by.
 """
 
 from __future__ import annotations
@@ -14,12 +16,12 @@ import json
 
 
 def cell(entry: dict, key: str, interval: bool = False) -> str:
-    mean, seeds = entry["numbers"][key], entry["per_seed"][key]
+    mean, seeds = entry["numbers"].get(key), entry["per_seed"].get(key, [])
     if mean is None:
         return "n/a"
     text = f"{mean:.3f}"
     if len(seeds) > 1:
-        text += " (" + ", ".join(f"{v:.3f}" for v in seeds) + ")"
+        text += " (" + ", ".join("n/a" if v is None else f"{v:.3f}" for v in seeds) + ")"
     bounds = entry["interval_seed0"].get(key) if interval else None
     if bounds:
         text += f" [{bounds[0]:.2f}, {bounds[1]:.2f}]"
@@ -47,13 +49,28 @@ def table(summary: dict, group: str) -> str:
     return "\n".join(lines)
 
 
+def validation_table(summary: dict, group: str) -> str:
+    coco, shapes, mixed, cov = (summary[t] for t in ("coco", "shapes", "mixed", "coverage"))
+    lines = ["| row | score | seeds | val-coco: best IoU / AP | val-shapes: best IoU / AP | val-mixed: best IoU / AP "
+             "| CamVid val: mIoU | CamVid val: AURC |", "|" + "---|" * 8]
+    pair = (lambda e: f"{cell(e, 'validation.best_iou')} / {cell(e, 'validation.ap')}" if e else "n/a")
+    for name, c in coco.items():
+        if c["group"] != group or name not in cov:
+            continue
+        lines.append(f"| {name} | {c['score']} | {len(c['seeds'])} | {pair(c)} | {pair(shapes.get(name))} "
+                     f"| {pair(mixed.get(name))} | {cell(cov[name], 'validation.miou')} "
+                     f"| {cell(cov[name], 'validation.aurc')} |")
+    return "\n".join(lines)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("summary")
     parser.add_argument("--group", default="main", choices=("main", "ablation"))
+    parser.add_argument("--validation", action="store_true", help="the validation-set numbers instead")
     args = parser.parse_args()
     with open(args.summary) as f:
-        print(table(json.load(f), args.group))
+        print((validation_table if args.validation else table)(json.load(f), args.group))
 
 
 if __name__ == "__main__":

@@ -32,3 +32,16 @@ def test_two_seeds_show_mean_each_seed_and_the_first_seeds_interval():
     assert "| 0.500 (0.400, 0.600) / 0.700 (0.700, 0.700) | n/a |" in row  # shapes; mixed has no entry
     assert row.endswith("| 0.370 | 0.400 [0.39, 0.41] | 0.100 | 10.0 / 11.0 min |")
     assert len(text.splitlines()) == 3 and "| a |" in load().table(summary, "ablation")
+
+
+def test_validation_table_shows_the_validation_numbers_and_marks_missing_ones():
+    ood = entry("main", {"validation.best_iou": 0.3, "validation.ap": 0.5},
+                {"validation.best_iou": [0.2, 0.4], "validation.ap": [0.5, 0.5]}, {}, [600.0, 600.0])
+    old = entry("main", {"best_iou": 0.1}, {"best_iou": [0.1]}, {}, [600.0])  # summarised before the numbers existed
+    cov = entry("main", {"validation.miou": 0.41, "validation.aurc": 0.09},
+                {"validation.miou": [0.41, None], "validation.aurc": [0.09, None]}, {}, [600.0, 600.0])
+    summary = {"coco": {"r": ood, "o": old}, "shapes": {"r": old}, "mixed": {}, "coverage": {"r": cov, "o": old}}
+    lines = load().validation_table(summary, "main").splitlines()
+    assert lines[2] == ("| r | ood_decoder | 2 | 0.300 (0.200, 0.400) / 0.500 (0.500, 0.500) | n/a / n/a | n/a "
+                        "| 0.410 (0.410, n/a) | 0.090 (0.090, n/a) |")
+    assert lines[3] == "| o | ood_decoder | 1 | n/a / n/a | n/a | n/a | n/a | n/a |"
