@@ -76,3 +76,7 @@ rows:
   # (a quarter of them from the same dataset), CutMix 1-2 crops of 5-30%; this row gives
   # DomainMix CutMix's crop count and sizes
   - {name: abl-cutmix-geometry, config: configs/camvid/oodcon_domainmix.yaml, set: [augmentation.max_crops=2, "augmentation.crop_area=[0.05,0.3]"], group: ablation}
+  # ours, not the paper's: hue means weighted by chroma, value matched by a gamma curve (no
+  # clipping); see docs/augmentation.md. One change against oodcon-domainmix, judged on the
+  # validation sets first
+  - {name: oodcon-domainmix-chroma-gamma, config: configs/camvid/oodcon_domainmix.yaml, set: [augmentation.hue_value_method=chroma_gamma], group: ablation}
