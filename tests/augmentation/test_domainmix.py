@@ -113,9 +113,10 @@ def test_chroma_gamma_matches_chroma_weighted_hue_and_mean_value_without_clippin
     target = hsv_image(np.where(grey, rng.uniform(size=(24, 24)), 0.6 + rng.normal(0, 0.02, (24, 24))),
                        np.where(grey, rng.uniform(0.0, 0.06, (24, 24)), rng.uniform(0.4, 0.8, (24, 24))),
                        rng.uniform(0.75, 0.95, (24, 24)))
-    # crop: green leaves with dark and bright parts (an additive shift to the target's mean clips)
-    crop = hsv_image(0.3 + rng.normal(0, 0.03, (24, 24)), rng.uniform(0.5, 0.9, (24, 24)),
-                     rng.uniform(0.15, 0.98, (24, 24)))
+    # crop: leaves with dark and bright parts (an additive shift to the target's mean clips), whose
+    # hue runs with the value (dark green to bright yellow): the gamma changes the chroma weights
+    value = rng.uniform(0.15, 0.98, (24, 24))
+    crop = hsv_image(0.35 - 0.2 * value + rng.normal(0, 0.01, (24, 24)), rng.uniform(0.5, 0.9, (24, 24)), value)
     region = torch.zeros(1, 1, 24, 24, dtype=torch.bool)
     region[..., 2:22, 3:21] = True
     th, tv = chroma_weighted_stats(target[0], region[0, 0])
@@ -132,18 +133,35 @@ def test_chroma_gamma_matches_chroma_weighted_hue_and_mean_value_without_clippin
     assert (shifted[m] > 0.995).sum() > 20  # what the additive shift does to the same crop
 
 
-def test_chroma_gamma_keeps_the_hue_of_a_crop_pasted_on_grey():
+@pytest.mark.parametrize("noise", [0, 2])
+def test_chroma_gamma_keeps_the_hue_of_a_crop_pasted_on_grey(noise):
     rng = np.random.default_rng(2)
     level = torch.from_numpy(rng.uniform(0.2, 0.8, (16, 16))).float()
-    target = level.expand(1, 3, 16, 16).clone()  # exact greys: HSV hue 0 (red) by convention
+    # exact greys (HSV hue 0, red, by convention), or greys with +-noise/255 per channel (JPEG-like)
+    target = (level.expand(1, 3, 16, 16) + torch.from_numpy(rng.integers(-noise, noise + 1, (1, 3, 16, 16)) / 255)).float()
     crop = hsv_image(0.33 + rng.normal(0, 0.01, (16, 16)), np.full((16, 16), 0.7), rng.uniform(0.3, 0.7, (16, 16)))
     region = torch.ones(1, 1, 16, 16, dtype=torch.bool)
     hue = lambda x: rgb2hsv(x[0].permute(1, 2, 0).numpy())[..., 0]
     gentle, literal = match_hue_value(crop, region, target, region, "chroma_gamma"), \
         match_hue_value(crop, region, target, region, "shift")
-    assert np.abs(hue(gentle) - hue(crop)).max() < 2e-3
-    assert circular_gap(2 * np.pi * np.median(hue(literal)), 0.0) < 0.3  # the literal rule turns green red
+    assert np.abs(hue(gentle) - hue(crop)).max() < 2e-3 + 0.004 * noise  # turns (1 = 2 pi)
+    assert circular_gap(2 * np.pi * np.median(hue(literal)), 2 * np.pi * 0.33) > 1.0  # the literal rule recolours
+    if not noise:
+        assert circular_gap(2 * np.pi * np.median(hue(literal)), 0.0) < 0.3  # ... green to red
     assert abs(rgb2hsv(gentle[0].permute(1, 2, 0).numpy())[..., 2].mean() - level.mean().item()) < 0.01
+
+
+def test_chroma_gamma_leaves_empty_regions_alone_and_black_black():
+    rng = np.random.default_rng(4)
+    crop = torch.from_numpy(rng.uniform(0.1, 0.9, (2, 3, 12, 12))).float()
+    crop[0, :, :4] = 0.0  # black rows
+    target = torch.from_numpy(rng.uniform(0.6, 1.0, (2, 3, 12, 12))).float()
+    region = torch.ones(2, 1, 12, 12, dtype=torch.bool)
+    region[1] = False  # second sample: nothing to match
+    out = match_hue_value(crop, region, target, region, "chroma_gamma")
+    assert torch.allclose(out[1], crop[1], atol=1e-5)
+    assert torch.equal(out[0, :, :4], crop[0, :, :4])  # black stays black (a gamma curve fixes 0)
+    assert out[0, :, 4:].mean() > crop[0, :, 4:].mean() + 0.05  # the rest brightened towards the target
 
 
 @pytest.mark.parametrize("target", [0.05, 0.3, 0.62, 0.9])

@@ -113,6 +113,17 @@ def test_experiment_trains_evaluates_resumes_and_summarises(experiment, tmp_path
     run_experiment(spec, rows=["seg-only"], train=False)
     assert "validation" in json.loads(cal_path.read_text())["scorers"]["max_softmax"]
     assert stamps == {p: p.stat().st_mtime_ns for p in stamps}
+    # ... and redone when they do (here: an old file whose thresholds differ from a fresh calibration)
+    for entry in old_cal["scorers"].values():
+        entry["tpr_threshold"] = 0.5
+    cal_path.write_text(json.dumps(old_cal))
+    metrics_path = cal_path.parent / "metrics.json"
+    metrics_path.write_text(json.dumps({**json.loads(metrics_path.read_text()), "marker": 1}))
+    run_experiment(spec, rows=["seg-only"], train=False)
+    assert "marker" not in json.loads(metrics_path.read_text())
+    assert json.loads(metrics_path.read_text())["calibrated"]["ood_at_tpr"]["threshold"] == pytest.approx(
+        json.loads(cal_path.read_text())["scorers"]["max_softmax"]["tpr_threshold"])
+    stamps[metrics_path] = metrics_path.stat().st_mtime_ns
 
     # a test set whose recipe changed is refused, not silently reused
     raw = yaml.safe_load(experiment.read_text())

@@ -62,6 +62,18 @@ def masked_mean(values: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
 
 
 HUE_VALUE_METHODS = ("shift", "chroma_gamma")
+# chroma_gamma: a region whose mean chroma vector is shorter than this is (close to) grey: the
+# hue rotation is scaled down in proportion, to none for exact greys
+GREY_CHROMA = 0.05
+
+
+def mean_chroma_vector(hue: torch.Tensor, chroma: torch.Tensor, region: torch.Tensor) -> torch.Tensor:
+    """Per-sample mean of ``chroma x (cos hue, sin hue)`` over ``region`` [B, 1, H, W]:
+    [B, 2]. Its angle is the chroma-weighted mean hue, its length how colourful and how
+    concentrated in hue the region is (0 for grey)."""
+    n = region.sum(dim=(1, 2, 3)).clamp(min=1e-8)
+    w = chroma * region
+    return torch.stack([(w * torch.cos(hue)).sum(dim=(1, 2, 3)), (w * torch.sin(hue)).sum(dim=(1, 2, 3))], 1) / n[:, None]
 
 
 def gamma_for_mean(values: torch.Tensor, weight: torch.Tensor, target: torch.Tensor,
@@ -70,7 +82,7 @@ def gamma_for_mean(values: torch.Tensor, weight: torch.Tensor, target: torch.Ten
     equals ``target`` [B], for ``values`` [B, 1, H, W] in [0, 1]: bisection on log(gamma) in
     [-log_range, log_range] (the mean of v**gamma falls as gamma grows). Targets out of reach
     (e.g. a black crop) give the nearest end of the range."""
-    v = values.clamp(1e-6, 1.0)
+    v = values.clamp(0.0, 1.0)
     lo = torch.full_like(target, -log_range)
     hi = torch.full_like(target, log_range)
     for _ in range(steps):
@@ -89,11 +101,13 @@ def match_hue_value(crop: torch.Tensor, crop_region: torch.Tensor, target: torch
     plain circular means (every pixel counts alike, grey ones too, whose hue is noise or 0),
     and the value shifted additively, clipped to [0, 1] (exact unless clipped).
 
-    ``chroma_gamma`` (ours): the hue means are weighted by each pixel's chroma (saturation x
-    value), so grey pixels, whose hue is undefined, do not pull them; the rotation aligns the
-    mean chroma vectors (none when either region is grey). The value is matched by a gamma
-    curve ``v ** gamma`` (:func:`gamma_for_mean`): monotone, never clipped, so a crop keeps its
-    shading where ``shift`` would wash it out to white or crush it to black.
+    ``chroma_gamma`` (ours): the value is matched by a gamma curve ``v ** gamma``
+    (:func:`gamma_for_mean`): monotone, never clipped, black stays black, where ``shift`` would
+    wash a crop out to white or crush it to black. Then the hue means are weighted by each
+    pixel's chroma (saturation x value, the crop's after the gamma), so grey pixels, whose hue
+    is undefined, do not pull them: the rotation aligns the mean chroma vectors
+    (:func:`mean_chroma_vector`), in full when both are at least ``GREY_CHROMA`` long, scaled
+    down in proportion below, none when either region is exactly grey.
 
     Args:
         crop, target: [B, 3, H, W] RGB in [0, 1].
@@ -116,12 +130,13 @@ def match_hue_value(crop: torch.Tensor, crop_region: torch.Tensor, target: torch
         h = torch.remainder(h + (d_hue * valid)[:, None, None, None], 2 * math.pi)
         v = (v + (d_val * valid)[:, None, None, None]).clamp(0, 1)
     else:
-        crop_chroma, target_chroma = cw * s * v, tw * t_s * t_v
-        chromatic = (crop_chroma.sum(dim=(1, 2, 3)) > 1e-6) & (target_chroma.sum(dim=(1, 2, 3)) > 1e-6)
-        d_hue = masked_circular_mean(t_h, target_chroma) - masked_circular_mean(h, crop_chroma)
-        h = torch.remainder(h + (d_hue * (valid & chromatic))[:, None, None, None], 2 * math.pi)
-        gamma = gamma_for_mean(v, cw, masked_mean(t_v, tw))
-        v = v.clamp(1e-6, 1.0) ** torch.where(valid, gamma, torch.ones_like(gamma))[:, None, None, None]
+        gamma = torch.where(valid, gamma_for_mean(v, cw, masked_mean(t_v, tw)), torch.ones(()))
+        v = v.clamp(0, 1) ** gamma[:, None, None, None]
+        z_crop, z_target = mean_chroma_vector(h, s * v, cw), mean_chroma_vector(t_h, t_s * t_v, tw)
+        d_hue = torch.atan2(z_target[:, 1], z_target[:, 0]) - torch.atan2(z_crop[:, 1], z_crop[:, 0])
+        d_hue = torch.remainder(d_hue + math.pi, 2 * math.pi) - math.pi  # the short way round
+        strength = (torch.minimum(z_crop.norm(dim=1), z_target.norm(dim=1)) / GREY_CHROMA).clamp(max=1)
+        h = torch.remainder(h + (d_hue * strength * valid)[:, None, None, None], 2 * math.pi)
     return hsv_to_rgb(torch.cat([h, s, v], dim=1)).clamp(0, 1)
 
 

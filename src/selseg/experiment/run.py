@@ -188,6 +188,8 @@ def evaluate_run(spec: ExperimentSpec, run: RowRun, test_sets: dict, reevaluate:
             if stale:
                 print(f"selseg experiment: {metrics} is stale ({'; '.join(stale)}): re-evaluating")
                 redo = True
+        if redo and metrics.is_file():  # gone until redone: a crash in between cannot leave a stale one
+            metrics.unlink()
         if redo or not metrics.is_file():
             run_evaluate(str(checkpoint), str(images), str(labels), str(folder), test_ts.ood_id, test_ts.ignore_id,
                          resize=resize, score=run.row.score, class_table=table, calibration=str(calibration),

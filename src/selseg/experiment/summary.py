@@ -78,7 +78,9 @@ def collect(spec, row_runs: dict) -> dict:
             first = evaluated[0][1]
             table[row.name] = {
                 "score": row.score, "group": row.group, "seeds": [run.seed for run, _ in evaluated],
-                "numbers": {k: _mean([p[k] for p in per_seed]) for k in keys},
+                # a validation number missing for one seed leaves no mean: rows are chosen by them
+                "numbers": {k: None if k.startswith("validation.") and any(p[k] is None for p in per_seed)
+                            else _mean([p[k] for p in per_seed]) for k in keys},
                 "per_seed": {k: [p[k] for p in per_seed] for k in keys},
                 "interval_seed0": {k: _interval(first, row.score, k, task.kind) for k in keys},
                 "wall_time_s": [(run.folder.status() or {}).get("wall_time_s") for run, _ in evaluated],
