@@ -51,8 +51,9 @@ schedules:
     component_sizes: [200, 40]  # ObstacleTrack's 50 / 10 scaled by the 4x pixel count
 rows:
   # the paper's Table I (rows run in this order: the paper's system and the baseline first);
-  # two seeds for the three best rows of task a and for the ablations' reference, oodcon-domainmix
-  - {name: baseline, config: configs/camvid/baseline.yaml, score: max_softmax}
+  # two seeds for the three best rows of task a, for the best of task b (baseline, kl-cutmix) and
+  # for the ablations' reference, oodcon-domainmix
+  - {name: baseline, config: configs/camvid/baseline.yaml, score: max_softmax, seeds: [0, 1]}
   - {name: oodcon-domainmix, config: configs/camvid/oodcon_domainmix.yaml, score: ood_decoder, seeds: [0, 1]}
   - {name: oodcon-cutmix, config: configs/camvid/oodcon_cutmix.yaml, score: ood_decoder, seeds: [0, 1]}
   - {name: bce-domainmix, config: configs/camvid/bce_domainmix.yaml, score: ood_decoder}
