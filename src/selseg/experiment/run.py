@@ -159,9 +159,9 @@ def evaluate_run(spec: ExperimentSpec, run: RowRun, test_sets: dict, reevaluate:
         val_images, val_labels = test_sets[task.calibrate]
         images, labels = test_sets[task.test]
         redo = reevaluate or not calibration.is_file()
+        recorded_cal = None if redo else json.loads(calibration.read_text())
         if not redo:  # an evaluation made under other settings is redone, not reused
-            stale = stale_keys(json.loads(calibration.read_text()), {"resize": resize_list,
-                                                                     "validation_images": str(val_images)})
+            stale = stale_keys(recorded_cal, {"resize": resize_list, "validation_images": str(val_images)})
             redo = bool(stale)
             if stale:
                 print(f"selseg experiment: {calibration} is stale ({'; '.join(stale)}): recalibrating")
@@ -169,10 +169,10 @@ def evaluate_run(spec: ExperimentSpec, run: RowRun, test_sets: dict, reevaluate:
                                           val_ts.ignore_id, resize=resize, out=str(calibration))
         if redo:
             calibrate()
-        elif not all("validation" in e for e in json.loads(calibration.read_text())["scorers"].values()):
+        elif not all("validation" in e for e in recorded_cal["scorers"].values()):
             # written before calibrations kept the validation numbers: recalibrate; the test
             # evaluation is kept when the thresholds come out the same
-            before = thresholds_of(json.loads(calibration.read_text()))
+            before = thresholds_of(recorded_cal)
             calibrate()
             redo = thresholds_of(json.loads(calibration.read_text())) != before
             print(f"selseg experiment: {calibration} gained its validation numbers"
