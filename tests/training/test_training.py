@@ -129,6 +129,19 @@ def test_a_killed_run_keeps_its_wall_time_up_to_its_last_checkpoint(tmp_path, tr
     assert result.wall_time_s == final["wall_time_s"]
 
 
+def test_the_result_reports_the_wall_time_written_in_the_status(tmp_path, trees, monkeypatch):
+    """A clock that moves 0.5 s per reading: a second reading after the status write would differ."""
+    import itertools
+    import types
+
+    from selseg.training import runner
+
+    ticks = itertools.count()
+    monkeypatch.setattr(runner, "time", types.SimpleNamespace(time=lambda: 0.5 * next(ticks)))
+    result = train(tiny_cfg(tmp_path, trees, steps=(2, 1)))
+    assert result.wall_time_s == json.loads(result.run.status_path.read_text())["wall_time_s"]
+
+
 def test_resume_refuses_a_different_config(tmp_path, trees):
     train(tiny_cfg(tmp_path, trees, steps=(2, 2)))
     with pytest.raises(Exception, match=r"differs .* at \['seed'\]"):

@@ -154,6 +154,7 @@ def train(cfg, resume: bool = False, callbacks: list | None = None) -> TrainResu
         done.append(stage_name)
         if leader:
             run.write_status(stages_done=done)
+    wall_time = elapsed()  # read once: the status and the result must report the same figure
     if leader:
-        run.write_status(state="finished", wall_time_s=elapsed(), peak_rss_mib=round(peak_rss_mib(), 1))
-    return TrainResult(run, model, datamodule, elapsed())
+        run.write_status(state="finished", wall_time_s=wall_time, peak_rss_mib=round(peak_rss_mib(), 1))
+    return TrainResult(run, model, datamodule, wall_time)
