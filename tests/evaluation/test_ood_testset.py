@@ -218,3 +218,11 @@ def test_in_distribution_pastes_keep_their_labels(tmp_path):
             assert np.all(label[box][changed] == 254)
         untouched = label == np.where(raw == 5, 255, raw)
         assert untouched.mean() > 0.3
+
+
+def test_object_source_takes_one_source_at_most():
+    from selseg.data.object_sources import CocoSource, ShapeSource, object_source
+
+    assert object_source() is None
+    with pytest.raises(ValueError, match="one object source at most"):
+        object_source(CocoSource("a.json", "imgs"), ShapeSource("pool"))

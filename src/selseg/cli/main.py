@@ -229,8 +229,7 @@ def _add_make_testset(sub) -> None:
 
 def _cmd_make_testset(args) -> int:
     from selseg.data.formats import format_class_table, labelled_dataset
-    from selseg.data.image_folder import UnlabelledImageFolder
-    from selseg.data.object_sources import CocoObjects, RgbaCutouts, ShapeCutouts
+    from selseg.data.object_sources import CocoSource, ShapeSource, object_source
     from selseg.evaluation.ood_testset import make_ood_testset
 
     sources = sum(map(bool, (args.cutouts, args.coco_annotations, args.shapes_from)))
@@ -244,16 +243,10 @@ def _cmd_make_testset(args) -> int:
         raise ConfigError(f"--ood-id/--ignore-id must be above the class ids 0-{table.num_classes - 1}")
     frames = labelled_dataset(args.format, args.in_dist, args.split, table.name)
     frames.scan()
-    if sources == 0:
-        objects = None
-    elif args.shapes_from:
-        objects = ShapeCutouts(UnlabelledImageFolder(args.shapes_from, args.shapes_part, args.shapes_holdout_fraction,
-                                                     half=args.shapes_half), seed=args.seed)
-    elif args.cutouts:
-        objects = RgbaCutouts(args.cutouts)
-    else:
-        objects = CocoObjects(args.coco_annotations, args.coco_images,
-                              tuple(args.exclude) if args.exclude is not None else None)
+    coco = CocoSource(args.coco_annotations, args.coco_images, args.exclude) if args.coco_annotations else None
+    shapes = (ShapeSource(args.shapes_from, args.shapes_part, args.shapes_holdout_fraction, args.shapes_half)
+              if args.shapes_from else None)
+    objects = object_source(coco, shapes, args.cutouts or None, seed=args.seed)
     out = make_ood_testset(frames, objects, args.out, args.seed, tuple(args.objects), tuple(args.height),
                            args.ood_id, args.ignore_id, args.limit, args.in_dist_pastes)
     print(f"selseg: wrote {out}/images, {out}/labels (OoD id {args.ood_id}, ignore id {args.ignore_id}) "

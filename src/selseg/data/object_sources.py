@@ -3,7 +3,9 @@ natural images cut with random shape masks."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Optional
 
 import numpy as np
 from PIL import Image, ImageDraw
@@ -197,3 +199,37 @@ def resize_object(rgb: np.ndarray, mask: np.ndarray, height: int) -> tuple[np.nd
     rgb_r = np.asarray(Image.fromarray(rgb).resize((width, height), Image.BILINEAR))
     mask_r = np.asarray(Image.fromarray(mask.astype(np.uint8) * 255).resize((width, height), Image.BILINEAR)) > 127
     return rgb_r, mask_r
+
+
+@dataclass
+class CocoSource:
+    """COCO instances as objects: ``annotations`` (instances_*.json) and the ``images`` folder."""
+
+    annotations: str = "???"
+    images: str = "???"
+    exclude: Optional[list[str]] = None  # None: the driving categories
+
+
+@dataclass
+class ShapeSource:
+    """Shape cut-outs of the natural images in ``root``: one ``part`` of the fixed OoD split."""
+
+    root: str = "???"
+    part: str = "holdout"
+    holdout_fraction: float = 0.2
+    half: Optional[int] = None  # 0 / 1: one half of the part (validation and test sets cut from disjoint images)
+
+
+def object_source(coco: CocoSource | None = None, shapes: ShapeSource | None = None, cutouts: str | None = None,
+                  seed: int = 0):
+    """The objects a pasted-OoD test set takes, from at most one source (None: the frames alone)."""
+    from selseg.data.image_folder import UnlabelledImageFolder
+
+    if sum(x is not None for x in (coco, shapes, cutouts)) > 1:
+        raise ValueError("one object source at most: COCO instances, shape cut-outs or RGBA cut-outs")
+    if coco is not None:
+        return CocoObjects(coco.annotations, coco.images, tuple(coco.exclude) if coco.exclude is not None else None)
+    if shapes is not None:
+        return ShapeCutouts(UnlabelledImageFolder(shapes.root, shapes.part, shapes.holdout_fraction, half=shapes.half),
+                            seed=seed)
+    return RgbaCutouts(cutouts) if cutouts is not None else None

@@ -89,8 +89,7 @@ def build_test_set(spec: ExperimentSpec, name: str, ts: TestSetSpec, out: Path) 
     if ts.images is not None:
         return Path(ts.images), Path(ts.labels)
     from selseg.data.formats import labelled_dataset
-    from selseg.data.image_folder import UnlabelledImageFolder
-    from selseg.data.object_sources import CocoObjects, ShapeCutouts
+    from selseg.data.object_sources import object_source
     from selseg.evaluation.ood_testset import make_ood_testset
 
     folder = out / "test_sets" / name
@@ -107,12 +106,7 @@ def build_test_set(spec: ExperimentSpec, name: str, ts: TestSetSpec, out: Path) 
         frames = labelled_dataset(spec.in_dist.get("format", "segnet"), spec.in_dist["root"], ts.split,
                                   spec.in_dist.get("class_table"))
         frames.scan()
-        if ts.coco is not None:
-            objects = CocoObjects(ts.coco.annotations, ts.coco.images,
-                                  tuple(ts.coco.exclude) if ts.coco.exclude is not None else None)
-        else:
-            objects = ShapeCutouts(UnlabelledImageFolder(ts.shapes.root, ts.shapes.part, ts.shapes.holdout_fraction,
-                                                         half=ts.shapes.half), seed=ts.seed)
+        objects = object_source(ts.coco, ts.shapes, seed=ts.seed)
         make_ood_testset(frames, objects, folder, ts.seed, tuple(ts.objects), tuple(ts.height), ts.ood_id, ts.ignore_id,
                          in_dist_fraction=ts.in_dist_pastes)
         (folder / "spec.json").write_text(json.dumps(wanted, indent=2))

@@ -11,22 +11,8 @@ from omegaconf import OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from selseg.config import ConfigError, load_config, read_yaml_mapping
+from selseg.data.object_sources import CocoSource, ShapeSource
 from selseg.evaluation.scores import SCORERS
-
-
-@dataclass
-class CocoSource:
-    annotations: str = "???"
-    images: str = "???"
-    exclude: Optional[list[str]] = None  # None: the driving categories
-
-
-@dataclass
-class ShapeSource:
-    root: str = "???"
-    part: str = "holdout"
-    holdout_fraction: float = 0.2
-    half: Optional[int] = None  # 0 / 1: one half of the part (validation and test sets cut from disjoint images)
 
 
 @dataclass
