@@ -68,7 +68,7 @@ rows:
   - {name: abl-supcon, config: configs/camvid/oodcon_domainmix.yaml, set: [stages.stage1.losses.oodcon=0.0, stages.stage1.losses.supcon=1.0], group: ablation}
   - {name: abl-r0.1, config: configs/camvid/oodcon_domainmix.yaml, set: [loss.rejection_ratio=0.1], group: ablation}
   - {name: abl-r0.4, config: configs/camvid/oodcon_domainmix.yaml, set: [loss.rejection_ratio=0.4], group: ablation}
-  - {name: abl-no-ood-background, config: configs/camvid/oodcon_domainmix.yaml, set: [augmentation.ood_background_probability=0.0], group: ablation}
+  - {name: abl-no-ood-background, config: configs/camvid/oodcon_domainmix.yaml, set: [augmentation.ood_background_probability=0.0], group: ablation, seeds: [0, 1]}
   - {name: abl-no-same-dataset, config: configs/camvid/oodcon_domainmix.yaml, set: [augmentation.same_dataset_probability=0.0], group: ablation}
   - {name: abl-no-blend, config: configs/camvid/oodcon_domainmix.yaml, set: ["augmentation.blend_sigma=[0.0,0.0]"], group: ablation}
   - {name: abl-no-hue-value, config: configs/camvid/oodcon_domainmix.yaml, set: [augmentation.match_hue_value=false], group: ablation}
@@ -80,7 +80,7 @@ rows:
   # diagnosis, not a part: DomainMix reduced to CutMix's pastes (OoD crops into driving frames only,
   # CutMix's count and sizes) keeping only its appearance parts (Gaussian blend, hue/value matching,
   # colour jitter); against oodcon-cutmix it measures what the appearance parts cost together
-  - {name: abl-appearance-only, config: configs/camvid/oodcon_domainmix.yaml, set: [augmentation.ood_background_probability=0.0, augmentation.same_dataset_probability=0.0, augmentation.max_crops=2, "augmentation.crop_area=[0.05,0.3]"], group: ablation}
+  - {name: abl-appearance-only, config: configs/camvid/oodcon_domainmix.yaml, set: [augmentation.ood_background_probability=0.0, augmentation.same_dataset_probability=0.0, augmentation.max_crops=2, "augmentation.crop_area=[0.05,0.3]"], group: ablation, seeds: [0, 1]}
   # ours, not the paper's: hue means weighted by chroma, value matched by a gamma curve (no
   # clipping); see docs/augmentation.md. One change against oodcon-domainmix, judged on the
   # validation sets first
