@@ -80,7 +80,7 @@ rows:
   # diagnosis, not a part: DomainMix reduced to CutMix's pastes (OoD crops into driving frames only,
   # CutMix's count and sizes) keeping only its appearance parts (Gaussian blend, hue/value matching,
   # colour jitter); against oodcon-cutmix it measures what the appearance parts cost together
-  - {name: abl-appearance-only, config: configs/camvid/oodcon_domainmix.yaml, set: [augmentation.ood_background_probability=0.0, augmentation.same_dataset_probability=0.0, augmentation.max_crops=2, "augmentation.crop_area=[0.05,0.3]"], group: ablation}
+  - {name: abl-appearance-only, config: configs/camvid/oodcon_domainmix.yaml, set: [augmentation.ood_background_probability=0.0, augmentation.same_dataset_probability=0.0, augmentation.max_crops=2, "augmentation.crop_area=[0.05,0.3]"], group: ablation, seeds: [0, 1]}
   # ours, not the paper's: hue means weighted by chroma, value matched by a gamma curve (no
   # clipping); see docs/augmentation.md. One change against oodcon-domainmix, judged on the
   # validation sets first
