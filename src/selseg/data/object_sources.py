@@ -11,6 +11,7 @@ import numpy as np
 from PIL import Image, ImageDraw
 
 from selseg.data.errors import DatasetError
+from selseg.data.image_folder import UnlabelledImageFolder
 from selseg.data.image_io import list_images, open_image, read_rgb
 
 # COCO categories that are (parts of) the driving datasets' classes: never pasted as OoD
@@ -223,8 +224,6 @@ class ShapeSource:
 def object_source(coco: CocoSource | None = None, shapes: ShapeSource | None = None, cutouts: str | None = None,
                   seed: int = 0):
     """The objects a pasted-OoD test set takes, from at most one source (None: the frames alone)."""
-    from selseg.data.image_folder import UnlabelledImageFolder
-
     if sum(x is not None for x in (coco, shapes, cutouts)) > 1:
         raise ValueError("one object source at most: COCO instances, shape cut-outs or RGBA cut-outs")
     if coco is not None:
