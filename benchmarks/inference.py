@@ -47,7 +47,7 @@ def onnx_session(model):
         return None
     import tempfile
 
-    from selseg.cli.export import DeployedSegmenter
+    from selseg.model.deployed import DeployedSegmenter
 
     with tempfile.NamedTemporaryFile(suffix=".onnx", delete=False) as f:
         path = f.name

@@ -23,6 +23,15 @@ class ConfigError(ValueError):
     """A configuration file or override is invalid; the message names the key and file."""
 
 
+def packaged_config(name: str) -> Path:
+    """A config that ships inside the package (``demo``), as a file path."""
+    path = Path(__file__).parent / "configs" / f"{name}.yaml"
+    if not path.is_file():
+        known = sorted(p.stem for p in path.parent.glob("*.yaml"))
+        raise ConfigError(f"no packaged config {name!r}; packaged: {known}")
+    return path
+
+
 @dataclass
 class InDistDataConfig:
     # segnet ({split}/ + {split}annot/, CamVid) | cityscapes | bdd100k | wilddash: data/formats.py
@@ -96,6 +105,9 @@ class ModelConfig:
     projection_hidden: tuple[int, int] = (256, 256)
     projection_dim: int = 64
     channels_last: bool = False  # NHWC memory format (faster convolutions on recent GPUs)
+    # the network's input normalisation (part of the network); null: the backbone's own
+    input_mean: Optional[tuple[float, float, float]] = None
+    input_std: Optional[tuple[float, float, float]] = None
 
 
 @dataclass
@@ -194,11 +206,17 @@ def load_config(path: str | Path | None = None, overrides: list[str] = ()) -> Di
     cfg = OmegaConf.structured(ExperimentConfig)
     if path is not None:
         cfg = _apply(cfg, _read_yaml(Path(path)), str(path))
+    return apply_overrides(cfg, overrides, str(path) if path else "config")
+
+
+def apply_overrides(cfg: DictConfig, overrides: list[str] = (), source: str = "config") -> DictConfig:
+    """A copy of a loaded config with ``key=value`` overrides applied, validated again."""
+    cfg = OmegaConf.merge(cfg)  # a copy
     for item in overrides:
         if "=" not in item:
             raise ConfigError(f"override {item!r} is not key=value")
         cfg = _apply(cfg, OmegaConf.from_dotlist([item]), f"override {item!r}")
-    validate(cfg, str(path) if path else "config")
+    validate(cfg, source)
     return cfg
 
 

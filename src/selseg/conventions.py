@@ -7,6 +7,8 @@
   are neither, e.g. void when void is not treated as OoD).
 * Scores: higher = more out-of-distribution. OoD is the positive class of every OoD metric.
 * Metrics pool pixels over a whole dataset (never per-image averages).
+* Labelled test folders (``make-ood-testset``, ``evaluate``, ``calibrate``) mark pasted
+  out-of-distribution pixels with :data:`OOD_LABEL` and void pixels with :data:`IGNORE_INDEX`.
 """
 
 from __future__ import annotations
@@ -16,6 +18,14 @@ import torch
 IGNORE_INDEX = 255
 IN_DIST = 0
 OOD = 1
+
+OOD_LABEL = 254  # label value of out-of-distribution pixels in labelled test folders
+DEFAULT_SCORER = "ood_decoder"  # the headline scorer of evaluations (every scorer is reported)
+REPORTED_COVERAGES = (0.9, 0.8, 0.6, 0.4)  # mIoU at these coverages; the calibrated operating points
+DEFAULT_TPR = 0.95  # the calibrated OoD operating point (and FPR95)
+# SegmentMeIfYouCan size filters in pixels: predicted components below the first are dropped,
+# ground-truth components below the second become void (its AnomalyTrack)
+COMPONENT_SIZES = (500, 100)
 
 
 def is_ood(ood_target: torch.Tensor) -> torch.Tensor:

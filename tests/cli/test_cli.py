@@ -4,6 +4,7 @@ from importlib import resources
 import pytest
 
 from selseg.cli.main import main
+from selseg.evaluation.result import EvaluationResult
 from tests.fakedata import tiny_overrides, write_ood_folder, write_segnet_tree
 
 DEMO = str(resources.files("selseg") / "configs" / "demo.yaml")
@@ -28,12 +29,14 @@ def test_train_end_to_end(tmp_path, overrides, capsys):
                  "logs/stage1/attempt0/metrics.csv"):
         assert (run / name).is_file(), name
     assert list((run / "logs" / "stage1").glob("events.out.tfevents.*"))
-    metrics = json.loads((run / "metrics.json").read_text())
-    assert set(metrics["ood"]) == {"ood_decoder", "max_softmax", "entropy", "max_logit", "energy", "combined"}
-    for m in metrics["ood"].values():
+    metrics = EvaluationResult.read(run / "metrics.json")  # the one layout, as selseg evaluate writes it
+    assert json.loads((run / "metrics.json").read_text())["layout"] == 2
+    assert set(metrics.scorers) == {"ood_decoder", "max_softmax", "entropy", "max_logit", "energy", "combined"}
+    for block in metrics.scorers.values():
+        m = block["ood"]
         assert 0 <= m["auroc"] <= 1 and 0 <= m["ap"] <= 1 and 0 <= m["best_iou"] <= 1
-    assert 0 <= metrics["seg"]["miou"] <= 1 and len(metrics["seg"]["per_class_iou"]) == 5
-    assert len(metrics["coverage"]["ood_decoder"]["curve"]) == 20
+    assert 0 <= metrics.seg["miou"] <= 1 and len(metrics.seg["per_class_iou"]) == 5
+    assert len(metrics.block("ood_decoder")["coverage"]["curve"]) == 20
     assert "report" in capsys.readouterr().out
     # a second start in the same folder is refused; --resume of a finished run trains nothing
     assert main(["train", "--config", DEMO, *sets(overrides)]) == 2

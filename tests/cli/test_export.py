@@ -22,14 +22,15 @@ def checkpoint(tmp_path_factory):
 def test_export_matches_pytorch_at_any_size(checkpoint, tmp_path, capsys):
     import onnxruntime
 
-    from selseg.cli.export import DeployedSegmenter, model_from_checkpoint
+    from selseg.model.checkpoint import load_checkpoint
+    from selseg.model.deployed import DeployedSegmenter
 
     out = tmp_path / "model.onnx"
     assert main(["export", "--checkpoint", str(checkpoint), "--out", str(out), "--height", "64", "--width", "96"]) == 0
     assert "max |onnxruntime - torch|" in capsys.readouterr().out
     session = onnxruntime.InferenceSession(str(out), providers=["CPUExecutionProvider"])
-    model, meta = model_from_checkpoint(checkpoint)
-    assert meta["class_table"]["name"] == "synthetic_streets"
+    model, meta = load_checkpoint(checkpoint)
+    assert meta.class_table.name == "synthetic_streets"
     images = torch.rand(3, 3, 40, 56)
     seg, ood = session.run(None, {"images": images.numpy()})
     with torch.no_grad():

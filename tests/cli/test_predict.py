@@ -45,8 +45,8 @@ def test_predict_coverage_needs_a_calibration(trained, tmp_path, capsys):
 
 
 def test_select_hardest_picks_the_lowest_miou(trained, tmp_path):
-    from selseg.cli.export import model_from_checkpoint
-    from selseg.cli.select_hardest import per_image_scores
+    from selseg.evaluation.per_image import per_image_scores
+    from selseg.model.checkpoint import load_checkpoint
     from selseg.data.labelled_ood_folder import LabelledOoDFolder
 
     ckpt, frames = trained
@@ -62,7 +62,7 @@ def test_select_hardest_picks_the_lowest_miou(trained, tmp_path):
             str(tmp_path / "labels"), "--count", "3", "--out", str(tmp_path / "hard.json"), "--copy-to", str(tmp_path / "hard")]
     assert main(args) == 0
     chosen = json.loads((tmp_path / "hard.json").read_text())["images"]
-    model, _ = model_from_checkpoint(ckpt)
+    model, _ = load_checkpoint(ckpt)
     every = per_image_scores(model, LabelledOoDFolder(frames / "train", tmp_path / "labels", 5), 5)
     worst = sorted(r["miou"] for r in every)[:3]
     assert [r["miou"] for r in chosen] == pytest.approx(worst)

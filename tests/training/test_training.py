@@ -10,7 +10,7 @@ from selseg.augmentation import CutMix
 from selseg.config import load_config
 from selseg.data.datamodule import SelSegDataModule
 from selseg.losses import Criterion
-from selseg.training.module import Normalize, initial_ood_target
+from selseg.training.module import initial_ood_target
 from selseg.training.runner import train
 from tests.fakedata import tiny_overrides, write_ood_folder, write_segnet_tree
 
@@ -61,7 +61,7 @@ def test_a_few_steps_lower_the_loss(trees):
     model = build_model(5).train()
     criterion = Criterion({"ce": 1.0, "oodcon": 1.0}, max_vectors=None)
     opt = torch.optim.Adam(model.parameters(), lr=1e-3)
-    x = Normalize()(batch["image"])
+    x = batch["image"]  # uint8 RGB: the network normalises its input
     losses = []
     for _ in range(12):
         terms = criterion(model(x), batch["seg"], batch["ood_target"])

@@ -6,11 +6,25 @@ import argparse
 import sys
 from pathlib import Path
 
+from selseg.api.arguments import ArgumentError
+from selseg.cli.progress import progress_bar
 from selseg.config import ConfigError
+from selseg.conventions import COMPONENT_SIZES, DEFAULT_SCORER, DEFAULT_TPR, IGNORE_INDEX, OOD_LABEL, REPORTED_COVERAGES
 from selseg.data.errors import DatasetError
+from selseg.evaluation.result import ResultFileError
+from selseg.model.checkpoint import CheckpointError
 from selseg.training.run_folder import RunFolderError
 
-USER_ERRORS = (ConfigError, DatasetError, RunFolderError, FileNotFoundError)
+USER_ERRORS = (ArgumentError, CheckpointError, ConfigError, DatasetError, ResultFileError, RunFolderError,
+               FileNotFoundError)
+
+
+def _quiet(p) -> None:
+    p.add_argument("--quiet", action="store_true", help="no progress bar (there is none when stderr is not a terminal)")
+
+
+def _size(values) -> tuple[int, int] | None:
+    return tuple(values) if values else None
 
 
 def _add_train(sub) -> None:
@@ -22,6 +36,7 @@ def _add_train(sub) -> None:
     p.add_argument("--run-dir", help="the run folder (overrides run_dir); with --resume and no --config, "
                                      "the run's own config.yaml is used")
     p.add_argument("--no-eval", action="store_true", help="skip the evaluation and report after training")
+    _quiet(p)
     p.set_defaults(func=_cmd_train)
 
 
@@ -29,6 +44,7 @@ def _add_demo(sub) -> None:
     p = sub.add_parser("demo", help="train and evaluate on an embedded synthetic dataset (CPU, minutes)")
     p.add_argument("--out", default="runs/demo", help="run folder (default: runs/demo)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    _quiet(p)
     p.set_defaults(func=_cmd_demo)
 
 
@@ -64,9 +80,9 @@ def _add_export(sub) -> None:
 
 
 def _cmd_export(args) -> int:
-    from selseg.cli.export import export_onnx
+    from selseg.api import export_onnx
 
-    diff = export_onnx(args.checkpoint, args.out, args.height, args.width)
+    diff = export_onnx(args.checkpoint, out=args.out, height=args.height, width=args.width).max_abs_difference
     check = "onnxruntime not installed: not checked" if diff is None else f"max |onnxruntime - torch| = {diff:.2e}"
     print(f"selseg: wrote {args.out} ({check})")
     return 0
@@ -77,11 +93,12 @@ def _add_evaluate(sub) -> None:
     p.add_argument("--checkpoint", required=True)
     p.add_argument("--images", required=True, help="folder of images")
     p.add_argument("--labels", required=True, help="folder of label PNGs with the images' stems")
-    p.add_argument("--ood-id", type=int, default=254, help="label value of OoD pixels (default 254)")
-    p.add_argument("--ignore-id", type=int, default=255, help="label value of void pixels (default 255)")
+    p.add_argument("--ood-id", type=int, default=OOD_LABEL, help=f"label value of OoD pixels (default {OOD_LABEL})")
+    p.add_argument("--ignore-id", type=int, default=IGNORE_INDEX,
+                   help=f"label value of void pixels (default {IGNORE_INDEX})")
     p.add_argument("--ood-only", action="store_true", help="labels are 0 in-distribution / ood-id / ignore-id, no classes")
     p.add_argument("--resize", type=int, nargs=2, metavar=("H", "W"), help="evaluate at this size (labels nearest)")
-    p.add_argument("--score", default="ood_decoder", help="the headline scorer (every scorer is in metrics.json)")
+    p.add_argument("--score", default=DEFAULT_SCORER, help="the headline scorer (every scorer is in metrics.json)")
     p.add_argument("--class-table", help="refuse a checkpoint trained on another class table")
     p.add_argument("--batch-size", type=int, default=4)
     p.add_argument("--calibration", help="a calibration file from selseg calibrate: also report the test "
@@ -90,11 +107,12 @@ def _add_evaluate(sub) -> None:
                    help="95%% intervals from N resamples of the images (AUROC, AP, FPR95, best IoU, mIoU)")
     p.add_argument("--examples", type=int, default=0, metavar="N",
                    help="also draw the N worst and N best images by mIoU (examples_worst.png, examples_best.png)")
-    p.add_argument("--component-sizes", type=int, nargs=2, default=[500, 100], metavar=("PRED", "GT"),
+    p.add_argument("--component-sizes", type=int, nargs=2, default=list(COMPONENT_SIZES), metavar=("PRED", "GT"),
                    help="SegmentMeIfYouCan size filters in pixels: predicted components below PRED are dropped, "
                         "ground-truth components below GT become void (benchmark: 500 100 AnomalyTrack, "
                         "50 10 ObstacleTrack, at its resolution)")
     p.add_argument("--out", required=True, help="folder for metrics.json")
+    _quiet(p)
     p.set_defaults(func=_cmd_evaluate)
 
 
@@ -103,13 +121,14 @@ def _add_calibrate(sub) -> None:
     p.add_argument("--checkpoint", required=True)
     p.add_argument("--images", required=True, help="validation images (generic labelled OoD format)")
     p.add_argument("--labels", required=True)
-    p.add_argument("--ood-id", type=int, default=254)
-    p.add_argument("--ignore-id", type=int, default=255)
+    p.add_argument("--ood-id", type=int, default=OOD_LABEL)
+    p.add_argument("--ignore-id", type=int, default=IGNORE_INDEX)
     p.add_argument("--ood-only", action="store_true")
     p.add_argument("--resize", type=int, nargs=2, metavar=("H", "W"))
-    p.add_argument("--tpr", type=float, default=0.95)
-    p.add_argument("--coverages", type=float, nargs="+", default=[0.9, 0.8, 0.6, 0.4])
+    p.add_argument("--tpr", type=float, default=DEFAULT_TPR)
+    p.add_argument("--coverages", type=float, nargs="+", default=list(REPORTED_COVERAGES))
     p.add_argument("--out", help="calibration file (default: CHECKPOINT.calibration.json)")
+    _quiet(p)
     p.set_defaults(func=_cmd_calibrate)
 
 
@@ -121,17 +140,19 @@ def _add_predict(sub) -> None:
     p.add_argument("--threshold", type=float, help="reject pixels with score >= this")
     p.add_argument("--coverage", type=float, help="reject to reach this coverage, with the threshold calibrated "
                                                   "by selseg calibrate (CHECKPOINT.calibration.json)")
-    p.add_argument("--score", default="ood_decoder")
+    p.add_argument("--score", default=DEFAULT_SCORER)
     p.add_argument("--resize", type=int, nargs=2, metavar=("H", "W"))
+    _quiet(p)
     p.set_defaults(func=_cmd_predict)
 
 
 def _cmd_predict(args) -> int:
-    from selseg.cli.predict import run_predict
+    from selseg.api import predict
 
-    files = run_predict(args.checkpoint, args.inputs, args.out, args.threshold, args.coverage, args.score,
-                        tuple(args.resize) if args.resize else None)
-    print(f"selseg: {len(files)} images -> {args.out}")
+    with progress_bar(args.quiet) as progress:
+        run = predict(args.checkpoint, args.inputs, out=args.out, threshold=args.threshold, coverage=args.coverage,
+                      score=args.score, resize=_size(args.resize), progress=progress)
+    print(f"selseg: {len(run.images)} images -> {run.out}")
     return 0
 
 
@@ -142,19 +163,22 @@ def _add_select_hardest(sub) -> None:
     p.add_argument("--labels", required=True, help="label PNGs (generic labelled format: class ids, --ood-id, --ignore-id)")
     p.add_argument("--count", type=int, required=True)
     p.add_argument("--by", choices=("miou", "pixel_accuracy"), default="miou")
-    p.add_argument("--ood-id", type=int, default=254)
-    p.add_argument("--ignore-id", type=int, default=255)
+    p.add_argument("--ood-id", type=int, default=OOD_LABEL)
+    p.add_argument("--ignore-id", type=int, default=IGNORE_INDEX)
     p.add_argument("--resize", type=int, nargs=2, metavar=("H", "W"))
     p.add_argument("--out", required=True, help="JSON file with the chosen images and their scores")
     p.add_argument("--copy-to", help="also copy them as a new images/ + labels/ test set")
+    _quiet(p)
     p.set_defaults(func=_cmd_select_hardest)
 
 
 def _cmd_select_hardest(args) -> int:
-    from selseg.cli.select_hardest import run_select_hardest
+    from selseg.api import select_hardest
 
-    chosen = run_select_hardest(args.checkpoint, args.images, args.labels, args.count, args.out, args.by, args.ood_id,
-                                args.ignore_id, tuple(args.resize) if args.resize else None, args.copy_to)
+    with progress_bar(args.quiet) as progress:
+        chosen = select_hardest(args.checkpoint, images=args.images, labels=args.labels, count=args.count,
+                                out=args.out, by=args.by, ood_id=args.ood_id, ignore_id=args.ignore_id,
+                                resize=_size(args.resize), copy_to=args.copy_to, progress=progress)
     print(f"selseg: {len(chosen)} hardest images by {args.by} -> {args.out}")
     return 0
 
@@ -168,30 +192,41 @@ def _add_compare(sub) -> None:
 
 
 def _cmd_compare(args) -> int:
-    from selseg.cli.compare import run_compare
+    from selseg.api import compare
 
-    out = run_compare(args.runs, args.out, tuple(args.scores))
+    out = compare(args.runs, out=args.out, scores=tuple(args.scores))
     print(f"selseg: wrote {out}/table.md, {out}/coverage.png, {out}/roc_pr.png")
     return 0
 
 
 def _cmd_calibrate(args) -> int:
-    from selseg.cli.calibrate import run_calibrate
+    from selseg.api import calibrate
 
-    path = run_calibrate(args.checkpoint, args.images, args.labels, args.ood_id, args.ignore_id, args.ood_only,
-                         tuple(args.resize) if args.resize else None, args.tpr, tuple(args.coverages), out=args.out)
-    print(f"selseg: wrote {path}")
+    with progress_bar(args.quiet) as progress:
+        cal = calibrate(args.checkpoint, images=args.images, labels=args.labels, ood_id=args.ood_id,
+                        ignore_id=args.ignore_id, ood_only=args.ood_only, resize=_size(args.resize), tpr=args.tpr,
+                        coverages=tuple(args.coverages), out=args.out, progress=progress)
+    print(f"selseg: wrote {cal.path}")
     return 0
 
 
-def _cmd_evaluate(args) -> int:
-    from selseg.cli.evaluate import run_evaluate
+def _fmt(x) -> str:
+    return "n/a" if x is None or x != x else f"{x:.3f}"
 
-    m = run_evaluate(args.checkpoint, args.images, args.labels, args.out, args.ood_id, args.ignore_id, args.ood_only,
-                     tuple(args.resize) if args.resize else None, args.score, args.class_table, args.batch_size,
-                     args.calibration, args.bootstrap, args.examples, tuple(args.component_sizes))
-    print(f"selseg: {args.score}: OoD best IoU {m['ood']['best_iou']:.3f}, AUROC {m['ood']['auroc']:.3f}, "
-          f"AP {m['ood']['ap']:.3f}, FPR95 {m['ood']['fpr95']:.3f}; seg mIoU {m['seg']['miou']:.3f}; "
+
+def _cmd_evaluate(args) -> int:
+    from selseg.api import evaluate_checkpoint
+
+    with progress_bar(args.quiet) as progress:
+        result = evaluate_checkpoint(
+            args.checkpoint, images=args.images, labels=args.labels, out=args.out, ood_id=args.ood_id,
+            ignore_id=args.ignore_id, ood_only=args.ood_only, resize=_size(args.resize), score=args.score,
+            class_table=args.class_table, batch_size=args.batch_size, calibration=args.calibration,
+            bootstrap=args.bootstrap, examples=args.examples, component_sizes=tuple(args.component_sizes),
+            progress=progress)
+    ood = result.ood or {}
+    print(f"selseg: {result.score}: OoD best IoU {_fmt(ood.get('best_iou'))}, AUROC {_fmt(ood.get('auroc'))}, "
+          f"AP {_fmt(ood.get('ap'))}, FPR95 {_fmt(ood.get('fpr95'))}; seg mIoU {_fmt(result.miou)}; "
           f"wrote {Path(args.out) / 'metrics.json'}")
     return 0
 
@@ -218,61 +253,72 @@ def _add_make_testset(sub) -> None:
     p.add_argument("--objects", type=int, nargs=2, default=[1, 2], metavar=("MIN", "MAX"), help="objects per frame")
     p.add_argument("--height", type=float, nargs=2, default=[0.15, 0.4], metavar=("MIN", "MAX"),
                    help="object height as a fraction of the frame height")
-    p.add_argument("--ood-id", type=int, default=254)
-    p.add_argument("--ignore-id", type=int, default=255)
+    p.add_argument("--ood-id", type=int, default=OOD_LABEL)
+    p.add_argument("--ignore-id", type=int, default=IGNORE_INDEX)
     p.add_argument("--limit", type=int, help="only the first N frames")
     p.add_argument("--in-dist-pastes", type=float, default=0.0, metavar="FRACTION",
                    help="this share of the pastes are shape cut-outs of other frames of the split, keeping their "
                         "labels: pasted regions that are not OoD, a control for detectors of seams")
+    _quiet(p)
     p.set_defaults(func=_cmd_make_testset)
 
 
 def _cmd_make_testset(args) -> int:
-    from selseg.data.formats import format_class_table, labelled_dataset
-    from selseg.data.object_sources import CocoSource, ShapeSource, object_source
-    from selseg.evaluation.ood_testset import make_ood_testset
+    from selseg.api import make_ood_testset
+    from selseg.data.object_sources import CocoSource, ShapeSource
 
-    sources = sum(map(bool, (args.cutouts, args.coco_annotations, args.shapes_from)))
-    if sources > 1 or (sources == 0 and args.objects[1] > 0):
-        raise ConfigError("give one of --coco-annotations JSON --coco-images DIR, --cutouts DIR, --shapes-from DIR "
-                          "(or --objects 0 0: the frames and labels alone, e.g. WildDash for the coverage task)")
     if args.coco_annotations and not args.coco_images:
         raise ConfigError("--coco-annotations needs --coco-images")
-    table = format_class_table(args.format, args.class_table)
-    if max(table.num_classes - 1, 0) >= min(args.ood_id, args.ignore_id):
-        raise ConfigError(f"--ood-id/--ignore-id must be above the class ids 0-{table.num_classes - 1}")
-    frames = labelled_dataset(args.format, args.in_dist, args.split, table.name)
-    frames.scan()
     coco = CocoSource(args.coco_annotations, args.coco_images, args.exclude) if args.coco_annotations else None
     shapes = (ShapeSource(args.shapes_from, args.shapes_part, args.shapes_holdout_fraction, args.shapes_half)
               if args.shapes_from else None)
-    objects = object_source(coco, shapes, args.cutouts or None, seed=args.seed)
-    out = make_ood_testset(frames, objects, args.out, args.seed, tuple(args.objects), tuple(args.height),
-                           args.ood_id, args.ignore_id, args.limit, args.in_dist_pastes)
+    sources = sum(map(bool, (coco, shapes, args.cutouts)))
+    if sources > 1 or (sources == 0 and args.objects[1] > 0):
+        raise ConfigError("give one of --coco-annotations JSON --coco-images DIR, --cutouts DIR, --shapes-from DIR "
+                          "(or --objects 0 0: the frames and labels alone, e.g. WildDash for the coverage task)")
+    with progress_bar(args.quiet) as progress:
+        out = make_ood_testset(args.in_dist, out=args.out, format=args.format, class_table=args.class_table,
+                               split=args.split, coco=coco, shapes=shapes, cutouts=args.cutouts, seed=args.seed,
+                               objects=tuple(args.objects), height=tuple(args.height), ood_id=args.ood_id,
+                               ignore_id=args.ignore_id, limit=args.limit, in_dist_pastes=args.in_dist_pastes,
+                               progress=progress)
     print(f"selseg: wrote {out}/images, {out}/labels (OoD id {args.ood_id}, ignore id {args.ignore_id}) "
           f"and {out}/manifest.json")
     return 0
 
 
+def _report_run(run) -> None:
+    if run.metrics is not None:
+        print(f"selseg: report {run.run_dir / 'report.md'}, metrics {run.run_dir / 'metrics.json'}, "
+              f"figures {run.run_dir}/*.png")
+    print(f"selseg: run folder {run.run_dir} (checkpoints in {run.run_dir / 'checkpoints'})")
+
+
 def _cmd_train(args) -> int:
-    from selseg.cli.jobs import train_and_report
+    from selseg.api import train
+    from selseg.training.runner import is_global_zero
 
     config = args.config
-    overrides = list(args.overrides)
-    if args.run_dir:
-        overrides.append(f"run_dir={args.run_dir}")
-        if config is None and args.resume:
-            config = str(Path(args.run_dir) / "config.yaml")
+    if config is None and args.resume and args.run_dir:
+        config = str(Path(args.run_dir) / "config.yaml")
     if config is None:
         raise ConfigError("selseg train needs --config FILE (or --resume --run-dir RUN)")
-    train_and_report(config, overrides, resume=args.resume, evaluate=not args.no_eval)
+    overrides = [*args.overrides, *(["trainer.enable_progress_bar=false"] if args.quiet else [])]
+    with progress_bar(args.quiet) as progress:
+        run = train(config, overrides=overrides, run_dir=args.run_dir, resume=args.resume, evaluate=not args.no_eval,
+                    progress=progress)
+    if is_global_zero():
+        _report_run(run)
     return 0
 
 
 def _cmd_demo(args) -> int:
-    from selseg.cli.jobs import run_demo
+    from selseg.api import run_demo
 
-    run_demo(Path(args.out), list(args.overrides))
+    overrides = [*args.overrides, *(["trainer.enable_progress_bar=false"] if args.quiet else [])]
+    with progress_bar(args.quiet) as progress:
+        run = run_demo(Path(args.out), overrides=overrides, progress=progress)
+    _report_run(run)
     return 0
 
 
@@ -287,6 +333,7 @@ def _add_experiment(sub) -> None:
     p.add_argument("--examples", type=int, default=0, metavar="N",
                    help="worst/best N images of each row's first seed on its OoD tasks")
     p.add_argument("--publish", metavar="DIR", help="then copy the summary and every metrics.json into DIR (e.g. docs/results)")
+    _quiet(p)
     p.set_defaults(func=_cmd_experiment)
 
 
@@ -295,8 +342,9 @@ def _cmd_experiment(args) -> int:
     from selseg.experiment.spec import load_experiment
 
     spec = load_experiment(args.file)
-    summary = run_experiment(spec, args.schedule, args.rows, train=not args.no_train,
-                             reevaluate=args.reevaluate, examples=args.examples)
+    with progress_bar(args.quiet) as progress:
+        summary = run_experiment(spec, args.schedule, args.rows, train=not args.no_train,
+                                 reevaluate=args.reevaluate, examples=args.examples, progress=progress)
     print(f"selseg: summary {summary}")
     if args.publish:
         from selseg.experiment.run import publish

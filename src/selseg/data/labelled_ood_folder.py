@@ -11,7 +11,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from selseg.conventions import IGNORE_INDEX, IN_DIST, OOD
+from selseg.conventions import IGNORE_INDEX, IN_DIST, OOD, OOD_LABEL
 from selseg.data.errors import DatasetError
 from selseg.data.image_io import read_label, read_rgb
 from selseg.data.segnet_layout import find_pairs
@@ -30,8 +30,8 @@ class LabelledOoDFolder(Dataset):
         resize: (H, W) to resize to (labels nearest), or None.
     """
 
-    def __init__(self, images: str | Path, labels: str | Path, num_classes: int, ood_id: int = 254,
-                 ignore_id: int = 255, ood_only: bool = False, resize: tuple[int, int] | None = None) -> None:
+    def __init__(self, images: str | Path, labels: str | Path, num_classes: int, ood_id: int = OOD_LABEL,
+                 ignore_id: int = IGNORE_INDEX, ood_only: bool = False, resize: tuple[int, int] | None = None) -> None:
         if ood_id == ignore_id:
             raise ValueError("ood_id and ignore_id must differ")
         self.pairs = find_pairs(Path(images), Path(labels))

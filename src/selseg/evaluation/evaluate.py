@@ -6,16 +6,16 @@ from __future__ import annotations
 import torch
 from torch.utils.data import DataLoader, Dataset
 
-from selseg.conventions import IGNORE_INDEX, OOD
+from selseg.conventions import COMPONENT_SIZES, IGNORE_INDEX, OOD, REPORTED_COVERAGES
 from selseg.evaluation.components import ComponentMetrics
 from selseg.evaluation.confusion import ConfusionMatrix
 from selseg.evaluation.scores import SCORERS
 from selseg.evaluation.selective import COVERAGES, miou_at
 from selseg.evaluation.streaming import (CoverageHistogram, OoDHistogram, PerImageSummaries, coverage_aurc,
                                         failure_metrics)
-from selseg.training.module import Normalize
+from selseg.progress import ProgressCallback, tracked
 
-MIOU_COVERAGES = (0.9, 0.8, 0.6, 0.4)
+MIOU_COVERAGES = REPORTED_COVERAGES
 
 
 class Evaluator:
@@ -28,7 +28,7 @@ class Evaluator:
 
     def __init__(self, class_names: tuple[str, ...], scorers: tuple[str, ...] = tuple(SCORERS),
                  per_image: bool = False, component_thresholds: dict[str, float] | None = None,
-                 component_sizes: tuple[int, int] = (500, 100)) -> None:
+                 component_sizes: tuple[int, int] = COMPONENT_SIZES) -> None:
         unknown = sorted(set(scorers) - set(SCORERS))
         if unknown:
             raise KeyError(f"unknown scorers {unknown}; known: {sorted(SCORERS)}")
@@ -96,12 +96,14 @@ class Evaluator:
 def evaluate(model: torch.nn.Module, dataset: Dataset, class_names: tuple[str, ...], batch_size: int = 4,
              device: str = "cpu", scorers: tuple[str, ...] = tuple(SCORERS), per_image: bool = False,
              component_thresholds: dict[str, float] | None = None,
-             component_sizes: tuple[int, int] = (500, 100)) -> Evaluator:
-    """Runs ``model`` (eval mode) over ``dataset`` (items with uint8 ``image``, ``seg`` and
-    optionally ``ood_target``) and returns the filled :class:`Evaluator`."""
+             component_sizes: tuple[int, int] = COMPONENT_SIZES, progress: ProgressCallback | None = None,
+             what: str = "evaluating") -> Evaluator:
+    """Runs ``model`` (eval mode; it takes uint8 RGB) over ``dataset`` (items with uint8
+    ``image``, ``seg`` and optionally ``ood_target``) and returns the filled :class:`Evaluator`;
+    ``progress(what, images_done, images)`` after each batch."""
     model = model.to(device).eval()
-    normalize = Normalize().to(device)
     evaluator = Evaluator(class_names, scorers, per_image, component_thresholds, component_sizes)
-    for batch in DataLoader(dataset, batch_size=batch_size, shuffle=False):
-        evaluator.update(model(normalize(batch["image"].to(device))), batch)
+    batches = DataLoader(dataset, batch_size=batch_size, shuffle=False)
+    for batch in tracked(batches, what, len(dataset), progress, size=lambda b: b["image"].shape[0]):
+        evaluator.update(model(batch["image"].to(device)), batch)
     return evaluator

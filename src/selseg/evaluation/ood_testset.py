@@ -10,8 +10,9 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from selseg.conventions import IGNORE_INDEX
+from selseg.conventions import IGNORE_INDEX, OOD_LABEL
 from selseg.data.object_sources import resize_labels, resize_object
+from selseg.progress import ProgressCallback, tracked
 
 
 def paste_objects(image: np.ndarray, seg: np.ndarray, objects, rng: np.random.Generator,
@@ -53,8 +54,9 @@ def paste_objects(image: np.ndarray, seg: np.ndarray, objects, rng: np.random.Ge
 
 
 def make_ood_testset(frames, objects, out: str | Path, seed: int = 0, count: tuple[int, int] = (1, 2),
-                     height: tuple[float, float] = (0.15, 0.4), ood_id: int = 254, ignore_id: int = 255,
-                     limit: int | None = None, in_dist_fraction: float = 0.0) -> Path:
+                     height: tuple[float, float] = (0.15, 0.4), ood_id: int = OOD_LABEL, ignore_id: int = IGNORE_INDEX,
+                     limit: int | None = None, in_dist_fraction: float = 0.0,
+                     progress: ProgressCallback | None = None) -> Path:
     """Writes ``out/images/NAME.png``, ``out/labels/NAME.png`` and ``out/manifest.json`` for
     every frame of ``frames`` (items with uint8 ``image`` [3, H, W], ``seg``, ``name``).
     ``in_dist_fraction`` of the pastes are shape cut-outs of other frames of ``frames``,
@@ -70,7 +72,7 @@ def make_ood_testset(frames, objects, out: str | Path, seed: int = 0, count: tup
                 "seed": seed, "ood_id": ood_id, "ignore_id": ignore_id, "count": list(count),
                 "height": list(height), "in_dist_fraction": in_dist_fraction, "frames": {}}
     n = len(frames) if limit is None else min(limit, len(frames))
-    for i in range(n):
+    for i in tracked(range(n), "pasting objects", n, progress):
         item = frames[i]
         rng = np.random.default_rng((seed, i))
         image, label, placed = paste_objects(item["image"].permute(1, 2, 0).numpy(), item["seg"].numpy(), objects,

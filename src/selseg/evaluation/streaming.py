@@ -14,7 +14,7 @@ import math
 
 import torch
 
-from selseg.conventions import IGNORE_INDEX
+from selseg.conventions import DEFAULT_TPR, IGNORE_INDEX, REPORTED_COVERAGES
 from selseg.evaluation.confusion import ConfusionMatrix
 from selseg.evaluation.ood_metrics import OoDCurve, auroc, average_precision, curve_metrics
 
@@ -115,7 +115,7 @@ def coverage_aurc(hist: CoverageHistogram) -> float:
     return aurc_from_bins(*pixels_and_errors(hist))
 
 
-def threshold_for_tpr(hist: OoDHistogram, tpr: float = 0.95) -> float:
+def threshold_for_tpr(hist: OoDHistogram, tpr: float = DEFAULT_TPR) -> float:
     """The highest bin edge t with TPR(score >= t) >= ``tpr``: calibrate on validation data."""
     curve = hist.curve()
     if curve.positives == 0:
@@ -227,7 +227,7 @@ class PerImageSummaries:
         for name in self.scorers:
             cells = torch.stack(self.coverage[name]).double()  # [n, B, 3, K]
             resampled = (weights @ cells.view(n, -1)).view(resamples, *cells.shape[1:])
-            values = {f"miou@{c}": coarse_miou_at(resampled, c) for c in (0.9, 0.8, 0.6, 0.4)}
+            values = {f"miou@{c}": coarse_miou_at(resampled, c) for c in REPORTED_COVERAGES}
             counts = resampled[:, :, 2].sum(-1)
             errors = counts - resampled[:, :, 0].sum(-1)
             values["aurc"] = [aurc_from_bins(counts[r], errors[r]) for r in range(resamples)]
@@ -236,7 +236,7 @@ class PerImageSummaries:
             whole = cells.sum(0, keepdim=True)
             total, err = whole[0, :, 2].sum(-1), whole[0, :, 2].sum(-1) - whole[0, :, 0].sum(-1)
             out.setdefault("coverage_coarse_point", {})[name] = {
-                **{f"miou@{c}": coarse_miou_at(whole, c)[0] for c in (0.9, 0.8, 0.6, 0.4)},
+                **{f"miou@{c}": coarse_miou_at(whole, c)[0] for c in REPORTED_COVERAGES},
                 "aurc": aurc_from_bins(total, err)}
         return out
 

@@ -12,12 +12,14 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from selseg.cli.calibrate import run_calibrate
-from selseg.cli.evaluate import run_evaluate
-from selseg.cli.jobs import train_and_report
+from selseg.api.evaluation import calibrate, evaluate_checkpoint
+from selseg.api.training import train as train_config
 from selseg.config import ConfigError, load_config
 from selseg.data.formats import format_class_table
+from selseg.evaluation.calibration import Calibration
+from selseg.evaluation.result import EvaluationResult
 from selseg.experiment.spec import ExperimentSpec, RowSpec, TestSetSpec
+from selseg.progress import ProgressCallback
 from selseg.training.run_folder import RunFolder
 
 
@@ -76,7 +78,8 @@ def train_run(run: RowRun, log=print) -> None:
         return
     resume = folder.config_path.is_file()
     log(f"selseg experiment: {'resuming' if resume else 'training'} {run.row.name} seed {run.seed} -> {run.path}")
-    train_and_report(config, run.overrides, resume=resume, evaluate=False)
+    train_config(config, overrides=run.overrides, resume=resume, evaluate=False)
+    log(f"selseg experiment: run folder {run.path}")
 
 
 def final_checkpoint(run: RowRun, cfg) -> Path:
@@ -113,26 +116,42 @@ def build_test_set(spec: ExperimentSpec, name: str, ts: TestSetSpec, out: Path) 
     return folder / "images", folder / "labels"
 
 
-def stale_keys(metrics_or_calibration: dict, expected: dict) -> list[str]:
-    """The keys of ``expected`` (dotted paths into the file's dict) whose recorded values differ."""
-    out = []
-    for key, value in expected.items():
-        node = metrics_or_calibration
-        for part in key.split("."):
-            node = node.get(part) if isinstance(node, dict) else None
-        if node != value:
-            out.append(f"{key}: {node!r} -> {value!r}")
-    return out
+def stale_settings(recorded: dict, expected: dict) -> list[str]:
+    """The settings of ``expected`` whose recorded values differ, as ``key: old -> new``."""
+    return [f"{key}: {recorded.get(key)!r} -> {value!r}" for key, value in expected.items() if recorded.get(key) != value]
 
 
-def thresholds_of(calibration: dict) -> dict:
-    """The operating points of a calibration file (what the test evaluation depends on)."""
-    return {name: {k: v for k, v in entry.items() if k != "validation"}
-            for name, entry in calibration["scorers"].items()}
+def _calibration_to_use(spec, task, checkpoint, path: Path, images, labels, resize, reevaluate: bool,
+                        progress) -> tuple[bool, Calibration]:
+    """The task's calibration (made anew when missing, stale or asked for); returns whether
+    the test evaluation must be redone because the thresholds changed."""
+    val_ts = spec.test_sets[task.calibrate]
+
+    def make() -> Calibration:
+        return calibrate(checkpoint, images=images, labels=labels, ood_id=val_ts.ood_id, ignore_id=val_ts.ignore_id,
+                         resize=resize, out=path, progress=progress)
+
+    if reevaluate or not path.is_file():
+        return True, make()
+    recorded = Calibration.read(path)
+    stale = stale_settings(recorded.settings(), {"resize": list(resize) if resize else None,
+                                                 "validation_images": str(images)})
+    if stale:
+        print(f"selseg experiment: {path} is stale ({'; '.join(stale)}): recalibrating")
+        return True, make()
+    if not recorded.has_validation_numbers():
+        # written before calibrations kept the validation numbers: recalibrate; the test
+        # evaluation is kept when the thresholds come out the same
+        fresh = make()
+        changed = fresh.thresholds() != recorded.thresholds()
+        print(f"selseg experiment: {path} gained its validation numbers"
+              + ("; its thresholds changed: re-evaluating" if changed else ""))
+        return changed, fresh
+    return False, recorded
 
 
 def evaluate_run(spec: ExperimentSpec, run: RowRun, test_sets: dict, reevaluate: bool = False,
-                 examples: int = 0, schedule: str | None = None) -> dict[str, Path]:
+                 examples: int = 0, schedule: str | None = None, progress: ProgressCallback | None = None) -> dict[str, Path]:
     """Calibrates on each task's validation set and evaluates on its test set; returns
     {task: metrics.json}. A schedule's ``resize`` / ``component_sizes`` replace the experiment's."""
     run_cfg = load_config(run.folder.config_path)
@@ -148,53 +167,35 @@ def evaluate_run(spec: ExperimentSpec, run: RowRun, test_sets: dict, reevaluate:
         folder = run.path / "eval" / task_name
         folder.mkdir(parents=True, exist_ok=True)
         calibration, metrics = folder / "calibration.json", folder / "metrics.json"
-        val_ts, test_ts = spec.test_sets[task.calibrate], spec.test_sets[task.test]
-        resize_list = list(resize) if resize else None
-        val_images, val_labels = test_sets[task.calibrate]
+        test_ts = spec.test_sets[task.test]
         images, labels = test_sets[task.test]
-        redo = reevaluate or not calibration.is_file()
-        recorded_cal = None if redo else json.loads(calibration.read_text())
-        if not redo:  # an evaluation made under other settings is redone, not reused
-            stale = stale_keys(recorded_cal, {"resize": resize_list, "validation_images": str(val_images)})
-            redo = bool(stale)
-            if stale:
-                print(f"selseg experiment: {calibration} is stale ({'; '.join(stale)}): recalibrating")
-        calibrate = lambda: run_calibrate(str(checkpoint), str(val_images), str(val_labels), val_ts.ood_id,
-                                          val_ts.ignore_id, resize=resize, out=str(calibration))
-        if redo:
-            calibrate()
-        elif not all("validation" in e for e in recorded_cal["scorers"].values()):
-            # written before calibrations kept the validation numbers: recalibrate; the test
-            # evaluation is kept when the thresholds come out the same
-            before = thresholds_of(recorded_cal)
-            calibrate()
-            redo = thresholds_of(json.loads(calibration.read_text())) != before
-            print(f"selseg experiment: {calibration} gained its validation numbers"
-                  + ("; its thresholds changed: re-evaluating" if redo else ""))
-        if not redo and metrics.is_file():
-            expected = {"score": run.row.score, "manifest.resize": resize_list, "manifest.images": str(images),
-                        "manifest.calibration": str(calibration),
-                        "bootstrap.resamples": spec.bootstrap if spec.bootstrap else None}
-            recorded = json.loads(metrics.read_text())
-            if task.kind == "ood" and (recorded.get("ood") or {}).get("components"):
-                expected["ood.components.min_pred_size"], expected["ood.components.min_gt_size"] = component_sizes
-            stale = stale_keys(recorded, expected)
+        redo, _ = _calibration_to_use(spec, task, checkpoint, calibration, *test_sets[task.calibrate], resize,
+                                      reevaluate, progress)
+        if not redo and metrics.is_file():  # an evaluation made under other settings is redone, not reused
+            recorded = EvaluationResult.read(metrics).settings()
+            expected = {"score": run.row.score, "resize": list(resize) if resize else None, "images": str(images),
+                        "calibration": str(calibration), "bootstrap": spec.bootstrap if spec.bootstrap else None}
+            if task.kind == "ood" and recorded["component_sizes"] is not None:
+                expected["component_sizes"] = list(component_sizes)
+            stale = stale_settings(recorded, expected)
             if stale:
                 print(f"selseg experiment: {metrics} is stale ({'; '.join(stale)}): re-evaluating")
                 redo = True
         if redo and metrics.is_file():  # gone until redone: a crash in between cannot leave a stale one
             metrics.unlink()
         if redo or not metrics.is_file():
-            run_evaluate(str(checkpoint), str(images), str(labels), str(folder), test_ts.ood_id, test_ts.ignore_id,
-                         resize=resize, score=run.row.score, class_table=table, calibration=str(calibration),
-                         bootstrap=spec.bootstrap, examples=examples if task.kind == "ood" else 0,
-                         component_sizes=component_sizes)
+            evaluate_checkpoint(checkpoint, images=images, labels=labels, out=folder, ood_id=test_ts.ood_id,
+                                ignore_id=test_ts.ignore_id, resize=resize, score=run.row.score, class_table=table,
+                                calibration=calibration, bootstrap=spec.bootstrap,
+                                examples=examples if task.kind == "ood" else 0, component_sizes=component_sizes,
+                                progress=progress)
         out[task_name] = metrics
     return out
 
 
 def run_experiment(spec: ExperimentSpec, schedule: str | None = None, rows: list[str] | None = None,
-                   train: bool = True, reevaluate: bool = False, examples: int = 0, log=print) -> Path:
+                   train: bool = True, reevaluate: bool = False, examples: int = 0, log=print,
+                   progress: ProgressCallback | None = None) -> Path:
     """Every (selected) row: train, evaluate; then the summary of every row that has results."""
     from selseg.experiment.summary import write_summary
 
@@ -220,7 +221,7 @@ def run_experiment(spec: ExperimentSpec, schedule: str | None = None, rows: list
             elif run.folder.is_finished():
                 run.folder.check_config(load_config(row.config, run.overrides))
             if run.folder.is_finished():
-                evaluate_run(spec, run, test_sets, reevaluate, examples if run is runs[0] else 0, schedule)
+                evaluate_run(spec, run, test_sets, reevaluate, examples if run is runs[0] else 0, schedule, progress)
                 log(f"selseg experiment: {row.name} seed {run.seed} evaluated ({time.time() - start:.0f} s)")
     summary = write_summary(spec, out, {r.name: row_runs(spec, r, schedule) for r in spec.rows})
     (out / "experiment.json").write_text(json.dumps({"schedule": schedule, "rows": [r.name for r in spec.rows]}, indent=2))

@@ -11,6 +11,7 @@ from omegaconf import OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from selseg.config import ConfigError, load_config, read_yaml_mapping
+from selseg.conventions import COMPONENT_SIZES, DEFAULT_SCORER, IGNORE_INDEX, OOD_LABEL
 from selseg.data.object_sources import CocoSource, ShapeSource
 from selseg.evaluation.scores import SCORERS
 
@@ -29,8 +30,8 @@ class TestSetSpec:
     objects: tuple[int, int] = (1, 2)
     height: tuple[float, float] = (0.15, 0.4)
     in_dist_pastes: float = 0.0  # share of pastes cut from other in-distribution frames (seam control)
-    ood_id: int = 254
-    ignore_id: int = 255
+    ood_id: int = OOD_LABEL
+    ignore_id: int = IGNORE_INDEX
 
 
 @dataclass
@@ -45,7 +46,7 @@ class RowSpec:
     name: str = "???"
     config: Optional[str] = None  # a training config; or
     scores_of: Optional[str] = None  # another row's runs, scored differently (no training)
-    score: str = "ood_decoder"
+    score: str = DEFAULT_SCORER
     set: list[str] = field(default_factory=list)  # config overrides
     seeds: list[int] = field(default_factory=lambda: [0])
     group: str = "main"  # main | ablation
@@ -67,7 +68,7 @@ class ExperimentSpec:
     resize: Optional[tuple[int, int]] = None  # evaluation size (H, W)
     bootstrap: int = 0  # resamples for the 95% intervals
     # SegmentMeIfYouCan size filters (predicted, ground truth) in pixels at the evaluation size
-    component_sizes: tuple[int, int] = (500, 100)
+    component_sizes: tuple[int, int] = COMPONENT_SIZES
     test_sets: dict[str, TestSetSpec] = field(default_factory=dict)
     tasks: dict[str, TaskSpec] = field(default_factory=dict)
     schedules: dict[str, ScheduleSpec] = field(default_factory=dict)

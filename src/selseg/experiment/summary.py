@@ -7,18 +7,22 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from selseg.evaluation.calibration import Calibration
+from selseg.evaluation.result import EvaluationResult
+
 OOD_KEYS = ("best_iou", "val_iou", "auroc", "ap", "fpr95", "siou_gt", "ppv", "mean_f1", "validation.best_iou",
             "validation.ap")
 COVERAGE_KEYS = ("miou", "miou@0.9", "miou@0.8", "miou@0.6", "miou@0.4", "aurc", "val_miou@0.6", "validation.miou",
                  "validation.aurc")
 
 
-def row_numbers(metrics: dict, score: str, kind: str, calibration: dict | None = None) -> dict[str, float | None]:
+def row_numbers(metrics: EvaluationResult, score: str, kind: str,
+                calibration: Calibration | None = None) -> dict[str, float | None]:
     """The summary's numbers of one evaluation, for one scorer; ``validation.*`` are the
     scorer's numbers on the task's validation set, from its calibration file (None without)."""
-    block = metrics["scorers"][score]
+    block = metrics.block(score)
     cal = block.get("calibrated") or {}
-    val = (((calibration or {}).get("scorers") or {}).get(score) or {}).get("validation") or {}
+    val = ((calibration.scorers if calibration else {}).get(score) or {}).get("validation") or {}
     if kind == "ood":
         ood = block["ood"]
         comp = ood.get("components") or {}
@@ -28,14 +32,14 @@ def row_numbers(metrics: dict, score: str, kind: str, calibration: dict | None =
                 "validation.best_iou": val.get("best_iou"), "validation.ap": val.get("ap")}
     cov = block["coverage"]
     at = cov.get("miou_at") or {}
-    return {"miou": metrics["seg"]["miou"], **{f"miou@{c}": at.get(c) for c in ("0.9", "0.8", "0.6", "0.4")},
+    return {"miou": metrics.miou, **{f"miou@{c}": at.get(c) for c in ("0.9", "0.8", "0.6", "0.4")},
             "aurc": cov.get("aurc"), "val_miou@0.6": ((cal.get("coverage") or {}).get("0.6") or {}).get("miou"),
             "validation.miou": val.get("miou"), "validation.aurc": val.get("aurc")}
 
 
-def _read_calibration(folder: Path) -> dict | None:
+def _read_calibration(folder: Path) -> Calibration | None:
     path = folder / "calibration.json"
-    return json.loads(path.read_text()) if path.is_file() else None
+    return Calibration.read(path) if path.is_file() else None
 
 
 def _mean(values: list) -> float | None:
@@ -54,8 +58,8 @@ def _cell(mean, values, interval) -> str:
     return text
 
 
-def _interval(metrics: dict, score: str, key: str, kind: str):
-    boot = metrics.get("bootstrap") or {}
+def _interval(metrics: EvaluationResult, score: str, key: str, kind: str):
+    boot = metrics.bootstrap or {}
     if kind == "ood":
         return ((boot.get("ood") or {}).get(score) or {}).get(key)
     return (((boot.get("coverage") or {}).get(score) or {}).get(key)) if key != "miou" else boot.get("seg.miou")
@@ -69,7 +73,7 @@ def collect(spec, row_runs: dict) -> dict:
         keys = OOD_KEYS if task.kind == "ood" else COVERAGE_KEYS
         table = {}
         for row in spec.rows:
-            evaluated = [(run, json.loads((run.path / "eval" / task_name / "metrics.json").read_text()))
+            evaluated = [(run, EvaluationResult.read(run.path / "eval" / task_name / "metrics.json"))
                          for run in row_runs[row.name] if (run.path / "eval" / task_name / "metrics.json").is_file()]
             if not evaluated:
                 continue
@@ -84,7 +88,7 @@ def collect(spec, row_runs: dict) -> dict:
                 "per_seed": {k: [p[k] for p in per_seed] for k in keys},
                 "interval_seed0": {k: _interval(first, row.score, k, task.kind) for k in keys},
                 "wall_time_s": [(run.folder.status() or {}).get("wall_time_s") for run, _ in evaluated],
-                "curve": first["scorers"][row.score]["coverage"].get("curve") if task.kind == "coverage" else None,
+                "curve": first.block(row.score)["coverage"].get("curve") if task.kind == "coverage" else None,
                 "metrics": [str(run.path / "eval" / task_name / "metrics.json") for run, _ in evaluated],
             }
         out[task_name] = table

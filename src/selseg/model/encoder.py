@@ -6,6 +6,8 @@ import timm
 import torch
 from torch import nn
 
+from selseg.model.preprocessing import IMAGENET_MEAN, IMAGENET_STD
+
 
 class PretrainedWeightsUnavailable(RuntimeError):
     """ImageNet weights were asked for but could not be loaded."""
@@ -42,6 +44,10 @@ class DilatedResNetEncoder(nn.Module):
                 "model.weights_path=/path/to/weights.safetensors."
             ) from err
         self.out_channels: int = self.body.feature_info.channels()[-1]
+        cfg = getattr(self.body, "pretrained_cfg", None) or {}
+        # the normalisation of the backbone's ImageNet training (timm's pretrained config)
+        self.input_mean: tuple[float, float, float] = tuple(cfg.get("mean", IMAGENET_MEAN))
+        self.input_std: tuple[float, float, float] = tuple(cfg.get("std", IMAGENET_STD))
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
         return self.body(images)[-1]

@@ -8,26 +8,31 @@ from torch import nn
 
 from selseg.model.encoder import DilatedResNetEncoder
 from selseg.model.heads import OoDDecoder, ProjectionHead, SegmentationDecoder
+from selseg.model.preprocessing import InputNormalization
 
 PARTS = ("encoder", "seg_decoder", "ood_decoder", "projection_head")
 
 
 class SelectiveSegmenter(nn.Module):
-    """Composes the four parts passed in.
+    """Composes the four parts passed in, behind the input normalisation of its encoder.
 
-    ``forward(images)`` with images [B, 3, H, W] (float, ImageNet-normalised) returns a dict:
+    ``forward(images)`` with images [B, 3, H, W], RGB in [0, 1] (float) or [0, 255] (uint8),
+    returns a dict:
 
     * ``seg_logits`` [B, K, H, W]
     * ``ood_logits`` [B, 1, H, W] (higher = more OoD)
     * with ``return_embeddings`` (default: ``self.training``) also ``features``
       [B, C, H/8, W/8] (encoder output) and ``projections`` [B, D, H/8, W/8] (not normalised).
 
-    The projection head is never run unless embeddings are asked for.
+    The projection head is never run unless embeddings are asked for. ``normalize`` maps the
+    RGB input to what the encoder expects (default: ImageNet mean and std); its mean and std
+    are buffers of the state dict.
     """
 
     def __init__(self, encoder: nn.Module, seg_decoder: nn.Module, ood_decoder: nn.Module,
-                 projection_head: nn.Module) -> None:
+                 projection_head: nn.Module, normalize: nn.Module | None = None) -> None:
         super().__init__()
+        self.normalize = normalize if normalize is not None else InputNormalization()
         self.encoder = encoder
         self.seg_decoder = seg_decoder
         self.ood_decoder = ood_decoder
@@ -37,7 +42,7 @@ class SelectiveSegmenter(nn.Module):
         if images.ndim != 4 or images.shape[1] != 3:
             raise ValueError(f"expected images [B, 3, H, W], got {tuple(images.shape)}")
         size = (images.shape[-2], images.shape[-1])
-        features = self.encoder(images)
+        features = self.encoder(self.normalize(images))
         out = {
             "seg_logits": self.seg_decoder(features, size),
             "ood_logits": self.ood_decoder(features, size),
@@ -50,7 +55,9 @@ class SelectiveSegmenter(nn.Module):
 
 def build_model(num_classes: int, backbone: str = "resnet18", pretrained: bool = False, *,
                 weights_path: str | None = None, ood_hidden: tuple[int, ...] = (256, 256, 256),
-                projection_hidden: tuple[int, ...] = (256, 256), projection_dim: int = 64) -> SelectiveSegmenter:
+                projection_hidden: tuple[int, ...] = (256, 256), projection_dim: int = 64,
+                input_mean: tuple[float, float, float] | None = None,
+                input_std: tuple[float, float, float] | None = None) -> SelectiveSegmenter:
     """DeepLabV3 (dilated ResNet, output stride 8, ASPP) + OoD decoder + projection head.
 
     Args:
@@ -61,6 +68,8 @@ def build_model(num_classes: int, backbone: str = "resnet18", pretrained: bool =
         ood_hidden: widths of the OoD decoder's three hidden layers.
         projection_hidden: widths of the projection head's two hidden layers.
         projection_dim: dimension of the contrastive space (64 in the paper).
+        input_mean, input_std: the input normalisation; None: the backbone's own (timm's
+            pretrained config of the backbone, ImageNet mean and std for the ResNets).
     """
     if num_classes < 1:
         raise ValueError(f"num_classes must be >= 1, got {num_classes}")
@@ -71,4 +80,5 @@ def build_model(num_classes: int, backbone: str = "resnet18", pretrained: bool =
         seg_decoder=SegmentationDecoder(channels, num_classes),
         ood_decoder=OoDDecoder(channels, tuple(ood_hidden)),
         projection_head=ProjectionHead(channels, tuple(projection_hidden), projection_dim),
+        normalize=InputNormalization(tuple(input_mean or encoder.input_mean), tuple(input_std or encoder.input_std)),
     )

@@ -10,10 +10,8 @@ from torch import nn
 from selseg.conventions import IGNORE_INDEX, IN_DIST, OOD
 from selseg.evaluation.confusion import ConfusionMatrix
 from selseg.losses.criterion import Criterion
+from selseg.model.checkpoint import MODEL_PREFIX, migrate_state_dict
 from selseg.training.freezing import apply_trainable, set_stage_modes
-
-IMAGENET_MEAN = (0.485, 0.456, 0.406)
-IMAGENET_STD = (0.229, 0.224, 0.225)
 
 
 def initial_ood_target(seg: torch.Tensor, void_is_ood: bool) -> torch.Tensor:
@@ -22,19 +20,6 @@ def initial_ood_target(seg: torch.Tensor, void_is_ood: bool) -> torch.Tensor:
     void = seg == IGNORE_INDEX
     target = torch.full_like(seg, IN_DIST, dtype=torch.uint8)
     return target.masked_fill(void, OOD if void_is_ood else IGNORE_INDEX)
-
-
-class Normalize(nn.Module):
-    """uint8 or [0, 1] images -> ImageNet-normalised float."""
-
-    def __init__(self) -> None:
-        super().__init__()
-        self.register_buffer("mean", torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1), persistent=False)
-        self.register_buffer("std", torch.tensor(IMAGENET_STD).view(1, 3, 1, 1), persistent=False)
-
-    def forward(self, images: torch.Tensor) -> torch.Tensor:
-        x = images.float() / 255.0 if images.dtype == torch.uint8 else images.float()
-        return (x - self.mean) / self.std
 
 
 class SelSegModule(L.LightningModule):
@@ -67,7 +52,6 @@ class SelSegModule(L.LightningModule):
         self.void_is_ood = void_is_ood
         self.num_classes = num_classes
         self.metadata = metadata or {}
-        self.normalize = Normalize()
         self.memory_format = torch.channels_last if channels_last else torch.contiguous_format
         # kept out of the module tree, so parameters and state_dict keys stay those of `model`
         self.__dict__["_network"] = torch.compile(self.model) if compile else self.model
@@ -86,7 +70,8 @@ class SelSegModule(L.LightningModule):
         set_stage_modes(self.model, self.trainable)
 
     def _inputs(self, images: torch.Tensor) -> torch.Tensor:
-        return self.normalize(images).contiguous(memory_format=self.memory_format)
+        """uint8 or [0, 1] RGB, as the network takes it (it normalises), in the memory format."""
+        return images.contiguous(memory_format=self.memory_format)
 
     def forward(self, images: torch.Tensor) -> dict[str, torch.Tensor]:
         return self._network(self._inputs(images), return_embeddings=False)
@@ -134,3 +119,8 @@ class SelSegModule(L.LightningModule):
 
     def on_save_checkpoint(self, checkpoint: dict) -> None:
         checkpoint["selseg"] = self.metadata
+
+    def on_load_checkpoint(self, checkpoint: dict) -> None:
+        # resuming from a checkpoint of an earlier version: its state dict in today's layout
+        version = int((checkpoint.get("selseg") or {}).get("selseg_checkpoint_version", 1))
+        checkpoint["state_dict"] = migrate_state_dict(checkpoint["state_dict"], version, MODEL_PREFIX)

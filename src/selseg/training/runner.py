@@ -20,7 +20,7 @@ from selseg.config import to_dict
 from selseg.data.datamodule import SelSegDataModule
 from selseg.losses.criterion import Criterion
 from selseg.losses.weighted_ce import enet_class_weights
-from selseg.model.segmenter import build_model
+from selseg.model.checkpoint import CHECKPOINT_VERSION, load_model_weights, model_from_config
 from selseg.training.module import SelSegModule
 from selseg.training.run_folder import RunFolder
 
@@ -43,24 +43,6 @@ def peak_rss_mib() -> float:
 def is_global_zero() -> bool:
     """False in the processes that DDP launches for ranks > 0 (they re-run the command)."""
     return getattr(rank_zero_only, "rank", 0) == 0
-
-
-def model_from_config(cfg, num_classes: int) -> torch.nn.Module:
-    return build_model_from_dict(cfg.model, num_classes)
-
-
-def build_model_from_dict(m, num_classes: int, pretrained: bool | None = None) -> torch.nn.Module:
-    """The model described by a ModelConfig (or its dict in a checkpoint)."""
-    m = dict(m)
-    return build_model(num_classes, m["backbone"], m["pretrained"] if pretrained is None else pretrained,
-                       weights_path=m.get("weights_path"), ood_hidden=tuple(m["ood_hidden"]),
-                       projection_hidden=tuple(m["projection_hidden"]), projection_dim=m["projection_dim"])
-
-
-def load_model_weights(model: torch.nn.Module, checkpoint: Path) -> None:
-    """Loads a selseg Lightning checkpoint's model weights (``weights_only=True``)."""
-    state = torch.load(checkpoint, map_location="cpu", weights_only=True)["state_dict"]
-    model.load_state_dict({k[len("model."):]: v for k, v in state.items() if k.startswith("model.")})
 
 
 class WallTimeHeartbeat(L.Callback):
@@ -108,7 +90,7 @@ def train(cfg, resume: bool = False, callbacks: list | None = None) -> TrainResu
     table = datamodule.class_table
     class_weights = enet_class_weights(datamodule.class_pixel_counts)
     L.seed_everything(cfg.seed, workers=True, verbose=False)  # the initial weights follow the seed
-    model = model_from_config(cfg, table.num_classes)
+    model = model_from_config(cfg.model, table.num_classes)
     if cfg.model.channels_last:
         model = model.to(memory_format=torch.channels_last)
     leader = is_global_zero()
@@ -118,7 +100,7 @@ def train(cfg, resume: bool = False, callbacks: list | None = None) -> TrainResu
             {"class_names": list(table.class_names), "pixel_counts": datamodule.class_pixel_counts.tolist(),
              "enet_weights": class_weights.tolist()}, indent=2))
     L.seed_everything(cfg.seed, workers=True, verbose=False)
-    metadata = {"class_table": table.to_dict(), "config": to_dict(cfg), "selseg_checkpoint_version": 1}
+    metadata = {"class_table": table.to_dict(), "config": to_dict(cfg), "selseg_checkpoint_version": CHECKPOINT_VERSION}
     previous = (run.status() or {}) if resume else {}
     done = list(previous.get("stages_done", []))
 

@@ -1,47 +1,39 @@
-"""``selseg compare RUN...``: one table like the paper's Table I, one coverage plot like its
-Fig. 5, and ROC / PR plots, from the metrics.json of training runs or of ``selseg evaluate``."""
+"""One table like the paper's Table I, one coverage plot like its Fig. 5, and ROC / PR plots,
+from the metrics of training runs, ``selseg evaluate`` or the experiment runner (any layout)."""
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
+from selseg.evaluation.result import EvaluationResult
 
-def load_metrics(path: str | Path) -> tuple[str, dict]:
-    """(label, metrics) from a run folder or a metrics.json file."""
+
+def load_metrics(path: str | Path) -> tuple[str, EvaluationResult]:
+    """(label, result) from a run or evaluation folder or a metrics.json file."""
     path = Path(path)
-    file = path / "metrics.json" if path.is_dir() else path
-    if not file.is_file():
-        raise FileNotFoundError(f"{file}: no metrics.json (train with evaluation, or run selseg evaluate)")
-    return (path.name if path.is_dir() else path.parent.name), json.loads(file.read_text())
-
-
-def scorer_blocks(metrics: dict) -> dict[str, dict]:
-    """{scorer: {"ood": ..., "coverage": ...}} for both metrics.json layouts."""
-    if "scorers" in metrics:
-        return metrics["scorers"]
-    return {name: {"ood": metrics.get("ood", {}).get(name), "coverage": metrics["coverage"].get(name)}
-            for name in metrics.get("coverage", {})}
+    return (path.name if path.is_dir() else path.parent.name), EvaluationResult.read(path)
 
 
 def _fmt(x) -> str:
     return "n/a" if x is None else f"{x:.3f}"
 
 
-def run_compare(runs: list[str], out: str, scores: tuple[str, ...] = ("ood_decoder", "max_softmax")) -> Path:
+def compare(runs: list[str | Path], *, out: str | Path, scores: tuple[str, ...] = ("ood_decoder", "max_softmax")) -> Path:
+    """Writes ``out/table.md``, ``out/coverage.png`` and ``out/roc_pr.png`` for the ``scores``
+    of every run; returns ``out``."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    loaded = [load_metrics(run) for run in runs]  # every file read (and checked) before anything is drawn
     out_dir = Path(out)
     out_dir.mkdir(parents=True, exist_ok=True)
     rows = ["| run | score | best IoU | AUROC | AP | FPR95 | mIoU | mIoU @ 60% | AURC |", "|---|---|---|---|---|---|---|---|---|"]
     fig_c, ax_c = plt.subplots(figsize=(5.5, 4))
     fig_r, (ax_roc, ax_pr) = plt.subplots(1, 2, figsize=(10, 4))
-    for run in runs:
-        label, metrics = load_metrics(run)
-        for score, block in scorer_blocks(metrics).items():
+    for label, result in loaded:
+        for score, block in result.scorers.items():
             if score not in scores:
                 continue
             ood, cov = block.get("ood") or {}, block.get("coverage") or {}

@@ -1,0 +1,17 @@
+"""The application layer: what every ``selseg`` command does, as functions to call from Python.
+
+Keyword-only options, ``Path``-or-``str`` arguments, typed results; errors name the argument.
+Long jobs take ``progress(what, done, total)`` and print nothing.
+"""
+
+from selseg.api.arguments import ArgumentError
+from selseg.api.comparison import compare
+from selseg.api.evaluation import calibrate, evaluate_checkpoint
+from selseg.api.export import ExportResult, export_onnx
+from selseg.api.prediction import PredictionRun, predict
+from selseg.api.hardest import select_hardest
+from selseg.api.testsets import make_ood_testset
+from selseg.api.training import TrainOutcome, run_demo, train
+
+__all__ = ["ArgumentError", "ExportResult", "PredictionRun", "TrainOutcome", "calibrate", "compare",
+           "evaluate_checkpoint", "export_onnx", "make_ood_testset", "predict", "run_demo", "select_hardest", "train"]

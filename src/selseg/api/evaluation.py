@@ -1,0 +1,154 @@
+"""Evaluating a checkpoint on a labelled folder, and choosing its operating points on another."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from pathlib import Path
+
+from selseg.api.arguments import ArgumentError, check_positive, check_resize, check_scorer
+from selseg.conventions import COMPONENT_SIZES, DEFAULT_SCORER, DEFAULT_TPR, IGNORE_INDEX, OOD_LABEL, REPORTED_COVERAGES
+from selseg.data.class_table import ClassTable, get_class_table, same_classes
+from selseg.data.labelled_ood_folder import LabelledOoDFolder
+from selseg.evaluation.calibration import Calibration, calibrate_evaluator, calibrated_metrics, calibration_path
+from selseg.evaluation.evaluate import evaluate
+from selseg.evaluation.examples import write_worst_best
+from selseg.evaluation.result import EvaluationResult
+from selseg.evaluation.scores import SCORERS
+from selseg.model.checkpoint import CheckpointMeta, load_checkpoint
+from selseg.progress import ProgressCallback
+from selseg.provenance import command_line, git_commit
+
+
+def listing_checksum(paths: list[Path]) -> str:
+    """sha256 of the sorted file names and sizes (cheap on thousands of images; it changes
+    when a file is added, removed, renamed or resized, not when bytes change in place)."""
+    h = hashlib.sha256()
+    for p in sorted(paths):
+        h.update(f"{p.name}\t{p.stat().st_size}\n".encode())
+    return h.hexdigest()
+
+
+def check_class_table(meta: CheckpointMeta, wanted: str | None, images: Path) -> None:
+    """Refuses a checkpoint whose classes differ from the class table ``wanted`` (a name) or
+    from the one a test set built by ``make-ood-testset`` records in its manifest.json."""
+    have = meta.class_table
+    if wanted is not None and not same_classes(have, get_class_table(wanted)):
+        raise ArgumentError(f"{meta.path}: trained on class table {have.name!r}, not {wanted!r} (other classes)")
+    manifest = Path(images).parent / "manifest.json"
+    recorded = json.loads(manifest.read_text()).get("class_table") if manifest.is_file() else None
+    if recorded and not same_classes(have, ClassTable.from_dict(recorded)):
+        raise ArgumentError(f"{meta.path}: trained on class table {have.name!r}, but {manifest} says the test set "
+                            f"is labelled with {recorded['name']!r}: its class ids mean other classes")
+
+
+def _read_matching_calibration(calibration: str | Path, meta: CheckpointMeta, resize) -> Calibration:
+    cal = Calibration.read(calibration)
+    if cal.class_table != meta.class_table.name:
+        raise ArgumentError(f"{calibration}: calibrated for class table {cal.class_table!r}, "
+                            f"the checkpoint has {meta.class_table.name!r}")
+    if cal.resize != (list(resize) if resize else None):
+        raise ArgumentError(f"{calibration}: calibrated at resize {cal.resize}, evaluating at "
+                            f"{list(resize) if resize else None}: thresholds do not transfer across resolutions")
+    return cal
+
+
+def evaluate_checkpoint(checkpoint: str | Path, *, images: str | Path, labels: str | Path,
+                        out: str | Path | None = None, ood_id: int = OOD_LABEL, ignore_id: int = IGNORE_INDEX,
+                        ood_only: bool = False, resize: tuple[int, int] | None = None, score: str = DEFAULT_SCORER,
+                        class_table: str | None = None, batch_size: int = 4, calibration: str | Path | None = None,
+                        bootstrap: int = 0, examples: int = 0, component_sizes: tuple[int, int] = COMPONENT_SIZES,
+                        progress: ProgressCallback | None = None) -> EvaluationResult:
+    """Evaluates a checkpoint on a labelled folder (``images`` + ``labels`` PNGs holding class
+    ids, ``ood_id`` for OoD pixels and ``ignore_id`` for void) with every scorer.
+
+    Args:
+        out: a folder for ``metrics.json`` (and the example figures); None writes nothing.
+        ood_only: the labels carry no classes (0 = in-distribution).
+        resize: (H, W) to evaluate at (labels nearest).
+        score: the headline scorer (every scorer is in the result).
+        class_table: refuse a checkpoint trained on another class table.
+        calibration: a calibration file: the test metrics at its validation-chosen thresholds too.
+        bootstrap: resamples of the images for 95% intervals (0: none).
+        examples: also draw the N worst and N best images by mIoU (needs ``out``).
+        component_sizes: SegmentMeIfYouCan size filters (predicted, ground truth) in pixels.
+        progress: ``progress(what, done, total)`` after each batch.
+    """
+    start = time.time()
+    check_scorer(score)
+    resize = check_resize(resize)
+    check_positive(batch_size, "batch_size")
+    if bootstrap < 0 or examples < 0:
+        raise ArgumentError(f"bootstrap={bootstrap} and examples={examples} must be >= 0")
+    if examples and out is None:
+        raise ArgumentError("examples > 0 needs out (the folder the figures go to)")
+    model, meta = load_checkpoint(checkpoint)
+    check_class_table(meta, class_table, Path(images))
+    names = meta.class_names
+    data = LabelledOoDFolder(images, labels, len(names), ood_id, ignore_id, ood_only, resize)
+    cal = _read_matching_calibration(calibration, meta, resize) if calibration is not None else None
+    # component metrics at the validation-chosen best-F1 (= best-IoU) threshold when calibrated
+    val_thresholds = {n: e["iou_threshold"] for n, e in (cal.scorers if cal else {}).items() if "iou_threshold" in e}
+    ev = evaluate(model, data, names, batch_size, per_image=bootstrap > 0, component_thresholds=val_thresholds,
+                  component_sizes=component_sizes, progress=progress, what="evaluating")
+    seg = ev.segmentation()
+    ood = ev.ood()  # once: each call computes every scorer's curves over 2^20 bins
+    for name in val_thresholds:
+        ood[name]["components"]["threshold_from"] = "validation best F1 threshold"
+    has_ood = any(int(h.counts[1].sum()) for h in ev.ood_hist.values())
+    # the other scorers: SegmentMeIfYouCan's own protocol, the test set's best pixel F1
+    # threshold, which needs a second pass
+    best = {n: m["best_threshold"] for n, m in ood.items()
+            if n not in val_thresholds and m.get("best_threshold") == m.get("best_threshold")}
+    if best and has_ood:
+        second = evaluate(model, data, names, batch_size, scorers=tuple(best), component_thresholds=best,
+                          component_sizes=component_sizes, progress=progress, what="component metrics")
+        for name, acc in second.components.items():
+            ood[name]["components"] = {**acc.result(),
+                                       "threshold_from": "test best F1 threshold (SegmentMeIfYouCan's protocol)"}
+    calibrated = calibrated_metrics(ev, cal) if cal is not None else {}
+    result = EvaluationResult(
+        score=score, seg=seg["seg"],
+        scorers={name: {"ood": ood[name], "coverage": seg["coverage"][name], "failure": seg["failure"][name],
+                        "calibrated": calibrated.get(name)} for name in SCORERS},
+        bootstrap=ev.per_image.bootstrap(bootstrap) if bootstrap > 0 else None,
+        manifest={"checkpoint": str(checkpoint), "class_table": meta.class_table.name, "config": meta.config,
+                  "git_commit": git_commit(), "images": str(images), "labels": str(labels),
+                  "image_count": len(data), "listing_sha256": listing_checksum([p.image for p in data.pairs]
+                                                                                + [p.label for p in data.pairs]),
+                  "ood_id": ood_id, "ignore_id": ignore_id, "ood_only": ood_only,
+                  "resize": list(resize) if resize else None, "seed": meta.config.get("seed"),
+                  "calibration": str(calibration) if calibration is not None else None, "command": command_line(),
+                  "wall_time_s": round(time.time() - start, 1)})
+    if out is not None:
+        result.write(out)
+        if examples > 0:
+            write_worst_best(model, data, meta.class_table, examples, Path(out), progress=progress)
+    return result
+
+
+def calibrate(checkpoint: str | Path, *, images: str | Path, labels: str | Path, ood_id: int = OOD_LABEL,
+              ignore_id: int = IGNORE_INDEX, ood_only: bool = False, resize: tuple[int, int] | None = None,
+              tpr: float = DEFAULT_TPR, coverages: tuple[float, ...] = REPORTED_COVERAGES, batch_size: int = 4,
+              out: str | Path | None = None, progress: ProgressCallback | None = None) -> Calibration:
+    """Chooses every scorer's operating points on a validation folder (same format as
+    :func:`evaluate_checkpoint`'s) and writes them to ``out`` (default
+    ``CHECKPOINT.calibration.json``)."""
+    if not 0 < tpr <= 1:
+        raise ArgumentError(f"tpr={tpr} must be in (0, 1]")
+    if not coverages or not all(0 < c <= 1 for c in coverages):
+        raise ArgumentError(f"coverages={list(coverages)} must be in (0, 1]")
+    resize = check_resize(resize)
+    check_positive(batch_size, "batch_size")
+    model, meta = load_checkpoint(checkpoint)
+    check_class_table(meta, None, Path(images))
+    names = meta.class_names
+    ev = evaluate(model, LabelledOoDFolder(images, labels, len(names), ood_id, ignore_id, ood_only, resize),
+                  names, batch_size, progress=progress, what="calibrating")
+    cal = Calibration(checkpoint=str(checkpoint), class_table=meta.class_table.name, validation_images=str(images),
+                      validation_labels=str(labels), image_count=ev.images, tpr=tpr,
+                      resize=list(resize) if resize else None,
+                      scorers=calibrate_evaluator(ev, tpr=tpr, coverages=tuple(coverages)))
+    cal.write(Path(out) if out is not None else calibration_path(checkpoint))
+    return cal

@@ -1,0 +1,115 @@
+"""Operating points chosen on validation data: the calibration file (``CKPT.calibration.json``).
+
+Per scorer it holds the threshold reaching the target TPR on the validation OoD pixels
+(``tpr_threshold``), the threshold of the best OoD IoU on validation (``iou_threshold``), the
+thresholds reaching target coverages on the validation labelled pixels
+(``coverage_thresholds``), and under ``validation`` the scorer's numbers on the validation set
+itself (best IoU, AUROC, AP, FPR95; AURC; the segmentation's mIoU), the ones to choose
+configurations by. The test metrics at those thresholds come from :func:`calibrated_metrics`.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+from selseg.conventions import DEFAULT_TPR, REPORTED_COVERAGES
+from selseg.evaluation.result import ResultFileError, finite
+from selseg.evaluation.streaming import (coverage_aurc, rates_at, selective_at, threshold_for_coverage,
+                                        threshold_for_tpr)
+
+
+def calibration_path(checkpoint: str | Path) -> Path:
+    """Where a checkpoint's calibration file lives by default: ``CHECKPOINT.calibration.json``."""
+    return Path(f"{checkpoint}.calibration.json")
+
+
+@dataclass
+class Calibration:
+    checkpoint: str
+    class_table: str
+    validation_images: str
+    validation_labels: str
+    image_count: int
+    tpr: float
+    resize: list[int] | None
+    scorers: dict[str, dict] = field(default_factory=dict)
+    path: Path | None = field(default=None, compare=False)  # where it was read from or written to
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d.pop("path")
+        return finite(d)
+
+    def write(self, path: str | Path) -> Path:
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(self.to_dict(), indent=2))
+        self.path = path
+        return path
+
+    @classmethod
+    def read(cls, path: str | Path) -> "Calibration":
+        path = Path(path)
+        if not path.is_file():
+            raise FileNotFoundError(f"{path}: calibration file not found (run selseg calibrate first)")
+        try:
+            d = json.loads(path.read_text())
+            return cls(**{k: d[k] for k in ("checkpoint", "class_table", "validation_images", "validation_labels",
+                                             "image_count", "tpr", "resize", "scorers")}, path=path)
+        except (json.JSONDecodeError, KeyError, TypeError) as err:
+            raise ResultFileError(f"{path}: not a selseg calibration file ({type(err).__name__}: {err})") from None
+
+    def thresholds(self) -> dict[str, dict]:
+        """The operating points per scorer (what test evaluations at them depend on)."""
+        return {name: {k: v for k, v in entry.items() if k != "validation"} for name, entry in self.scorers.items()}
+
+    def has_validation_numbers(self) -> bool:
+        return all("validation" in e for e in self.scorers.values())
+
+    def coverage_threshold(self, scorer: str, coverage: float) -> float:
+        """The threshold of ``scorer`` (accept ``score < t``) that reached ``coverage`` on validation."""
+        table = self.scorers.get(scorer, {}).get("coverage_thresholds", {})
+        key = next((k for k in table if abs(float(k) - coverage) < 1e-9), None)
+        if key is None:
+            raise KeyError(f"{self.path or 'the calibration'} has no {scorer} threshold for coverage {coverage}; "
+                           f"it has {sorted(table)}")
+        return float(table[key])
+
+    def settings(self) -> dict:
+        """What the thresholds depend on besides the checkpoint."""
+        return {"resize": self.resize, "validation_images": self.validation_images}
+
+
+def calibrate_evaluator(ev, *, tpr: float = DEFAULT_TPR,
+                        coverages: tuple[float, ...] = REPORTED_COVERAGES) -> dict[str, dict]:
+    """Per scorer of a filled :class:`~selseg.evaluation.evaluate.Evaluator`: the operating
+    points and the validation numbers (the ``scorers`` of a :class:`Calibration`)."""
+    scorers = {}
+    miou = ev.confusion.miou()
+    for name in ev.scorers:
+        entry = {"coverage_thresholds": {str(c): threshold_for_coverage(ev.coverage[name], c) for c in coverages}}
+        entry["validation"] = {"miou": miou, "aurc": coverage_aurc(ev.coverage[name])}
+        if int(ev.ood_hist[name].counts[1].sum()):
+            ood = ev.ood_hist[name].metrics(curve_points=0)
+            entry["tpr_threshold"] = threshold_for_tpr(ev.ood_hist[name], tpr)
+            entry["iou_threshold"] = ood["best_threshold"]  # best IoU on validation
+            entry["validation"].update({k: ood[k] for k in ("best_iou", "auroc", "ap", "fpr95")})
+        scorers[name] = entry
+    return scorers
+
+
+def calibrated_metrics(ev, calibration: Calibration) -> dict:
+    """Test metrics of a filled Evaluator at the calibrated thresholds, per scorer."""
+    out = {}
+    for name, entry in calibration.scorers.items():
+        if name not in ev.scorers:
+            continue
+        res = {"coverage": {c: selective_at(ev.coverage[name], t) for c, t in entry["coverage_thresholds"].items()}}
+        if "tpr_threshold" in entry:
+            res["ood_at_tpr"] = rates_at(ev.ood_hist[name], entry["tpr_threshold"])
+        if "iou_threshold" in entry:
+            res["ood_at_val_best_iou"] = rates_at(ev.ood_hist[name], entry["iou_threshold"])
+        out[name] = res
+    return out
