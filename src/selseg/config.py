@@ -98,8 +98,11 @@ class AugmentationConfig:
 
 @dataclass
 class ModelConfig:
+    # a timm name; resnet18 is the paper's, tf_efficientnet_lite0/1/2 have offline ImageNet
+    # weights (`selseg weights` lists them)
     backbone: str = "resnet18"
     pretrained: bool = False
+    output_stride: int = 8  # 8 (the paper's) or 16
     weights_path: Optional[str] = None
     ood_hidden: tuple[int, int, int] = (256, 256, 256)
     projection_hidden: tuple[int, int] = (256, 256)
@@ -281,6 +284,8 @@ def validate(cfg: DictConfig, source: str) -> None:
         raise ConfigError(f"{source}: augmentation.crop_area must satisfy 0 < min <= max <= 1")
     if cfg.loss.implementation not in ("dense", "streamed"):
         raise ConfigError(f"{source}: loss.implementation must be 'dense' or 'streamed'")
+    if cfg.model.output_stride not in (8, 16):
+        raise ConfigError(f"{source}: model.output_stride must be 8 or 16, got {cfg.model.output_stride}")
     if not 0 <= cfg.loss.rejection_ratio < 1:
         raise ConfigError(f"{source}: loss.rejection_ratio must be in [0, 1)")
 

@@ -98,7 +98,8 @@ def model_from_config(model_cfg, num_classes: int, *, pretrained: bool | None = 
     return build_model(num_classes, m["backbone"], m["pretrained"] if pretrained is None else pretrained,
                        weights_path=m.get("weights_path"), ood_hidden=tuple(m["ood_hidden"]),
                        projection_hidden=tuple(m["projection_hidden"]), projection_dim=m["projection_dim"],
-                       input_mean=tuple(mean) if mean else None, input_std=tuple(std) if std else None)
+                       input_mean=tuple(mean) if mean else None, input_std=tuple(std) if std else None,
+                       output_stride=m.get("output_stride", 8))
 
 
 def load_weights(model: nn.Module, checkpoint: dict, path: str | Path) -> None:

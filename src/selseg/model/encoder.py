@@ -1,4 +1,4 @@
-"""Dilated ResNet encoder (output stride 8), from timm."""
+"""The dilated encoder (output stride 8 or 16), from timm, with offline ImageNet weights."""
 
 from __future__ import annotations
 
@@ -6,48 +6,59 @@ import timm
 import torch
 from torch import nn
 
-from selseg.model.preprocessing import IMAGENET_MEAN, IMAGENET_STD
+from selseg.model.pretrained_weights import (PRETRAINED_WEIGHTS, PretrainedWeightsUnavailable, imagenet_state_dict,
+                                             load_into, normalization)
+
+__all__ = ["DilatedEncoder", "DilatedResNetEncoder", "PretrainedWeightsUnavailable"]
 
 
-class PretrainedWeightsUnavailable(RuntimeError):
-    """ImageNet weights were asked for but could not be loaded."""
+class DilatedEncoder(nn.Module):
+    """A timm backbone whose last stages are dilated instead of strided, so its deepest
+    features keep ``output_stride`` (8: the paper's; or 16) of the input resolution.
 
-
-class DilatedResNetEncoder(nn.Module):
-    """ResNet whose last two stages are dilated so the output stride is 8.
-
-    Maps images [B, 3, H, W] to features [B, C, ceil(H/8), ceil(W/8)] (C = 512 for
-    ResNet-18/34), the encoder ``E`` of the paper.
+    Maps images [B, 3, H, W] (normalised) to features [B, C, ceil(H/s), ceil(W/s)] (C = 512
+    for ResNet-18/34, 320 for EfficientNet-Lite0..2): the encoder ``E`` of the paper.
 
     Args:
-        backbone: a timm ResNet name (``resnet18``, ``resnet34``, ``resnet50`` ...).
-        pretrained: load ImageNet weights through timm's weights API.
-        weights_path: a local weights file for ``pretrained=True`` on a machine without
-            network access (passed to timm as ``pretrained_cfg_overlay={"file": ...}``).
+        backbone: a timm model name (``resnet18``, ``tf_efficientnet_lite0``, ...).
+        pretrained: load ImageNet weights: from an installed weights package
+            (:mod:`selseg.model.pretrained_weights`, offline) when the backbone has one,
+            from ``weights_path`` when given, else through timm's weights API (needs network
+            access or the Hugging Face cache).
+        weights_path: a local weights file (timm's layout, or a registered package's).
+        output_stride: 8 or 16.
     """
 
-    def __init__(self, backbone: str = "resnet18", pretrained: bool = False,
-                 weights_path: str | None = None) -> None:
+    def __init__(self, backbone: str = "resnet18", pretrained: bool = False, weights_path: str | None = None,
+                 output_stride: int = 8) -> None:
         super().__init__()
-        kwargs = {"features_only": True, "output_stride": 8, "out_indices": (4,)}
-        if weights_path is not None:
-            kwargs["pretrained_cfg_overlay"] = {"file": weights_path}
+        if output_stride not in (8, 16):
+            raise ValueError(f"output_stride must be 8 or 16, got {output_stride}")
+        offline = pretrained and (weights_path is not None or backbone in PRETRAINED_WEIGHTS)
+        kwargs = {"features_only": True, "output_stride": output_stride, "out_indices": (-1,)}
         try:
-            self.body = timm.create_model(backbone, pretrained=pretrained, **kwargs)
+            self.body = timm.create_model(backbone, pretrained=pretrained and not offline, **kwargs)
         except Exception as err:  # timm raises hub/network/file errors of many types
             if not pretrained:
                 raise
             raise PretrainedWeightsUnavailable(
                 f"could not load ImageNet weights for {backbone!r} ({type(err).__name__}: {err}). "
-                "This machine may have no network access: set model.pretrained=false to train "
-                "from scratch, or download the timm weights elsewhere and set "
-                "model.weights_path=/path/to/weights.safetensors."
+                f"This machine may have no network access: choose a backbone with offline weights "
+                f"({', '.join(sorted(PRETRAINED_WEIGHTS))}; `selseg weights` lists them), set "
+                "model.weights_path=/path/to/weights.safetensors, or set model.pretrained=false to train "
+                "from scratch."
             ) from err
+        if offline:
+            load_into(self.body, imagenet_state_dict(backbone, weights_path=weights_path))
         self.out_channels: int = self.body.feature_info.channels()[-1]
-        cfg = getattr(self.body, "pretrained_cfg", None) or {}
-        # the normalisation of the backbone's ImageNet training (timm's pretrained config)
-        self.input_mean: tuple[float, float, float] = tuple(cfg.get("mean", IMAGENET_MEAN))
-        self.input_std: tuple[float, float, float] = tuple(cfg.get("std", IMAGENET_STD))
+        self.output_stride = output_stride
+        # the normalisation of the backbone's ImageNet training (registry, else timm's config)
+        mean, std = normalization(backbone)
+        self.input_mean: tuple[float, float, float] = tuple(mean)
+        self.input_std: tuple[float, float, float] = tuple(std)
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
         return self.body(images)[-1]
+
+
+DilatedResNetEncoder = DilatedEncoder  # the name of selseg 0.1

@@ -6,7 +6,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from selseg.model.encoder import DilatedResNetEncoder
+from selseg.model.encoder import DilatedEncoder
 from selseg.model.heads import OoDDecoder, ProjectionHead, SegmentationDecoder
 from selseg.model.preprocessing import InputNormalization
 
@@ -57,27 +57,32 @@ def build_model(num_classes: int, backbone: str = "resnet18", pretrained: bool =
                 weights_path: str | None = None, ood_hidden: tuple[int, ...] = (256, 256, 256),
                 projection_hidden: tuple[int, ...] = (256, 256), projection_dim: int = 64,
                 input_mean: tuple[float, float, float] | None = None,
-                input_std: tuple[float, float, float] | None = None) -> SelectiveSegmenter:
-    """DeepLabV3 (dilated ResNet, output stride 8, ASPP) + OoD decoder + projection head.
+                input_std: tuple[float, float, float] | None = None, output_stride: int = 8) -> SelectiveSegmenter:
+    """DeepLabV3 (dilated encoder, output stride 8, ASPP) + OoD decoder + projection head.
 
     Args:
         num_classes: K, the number of in-distribution classes.
-        backbone: timm ResNet name; ``resnet18`` is the paper's.
-        pretrained: ImageNet weights for the encoder (needs network access or ``weights_path``).
-        weights_path: local file with the encoder's timm weights.
+        backbone: timm model name; ``resnet18`` is the paper's, ``tf_efficientnet_lite0..2``
+            have offline ImageNet weights (:mod:`selseg.model.pretrained_weights`).
+        pretrained: ImageNet weights for the encoder (offline for the registered backbones,
+            else ``weights_path`` or network access).
+        weights_path: local file with the encoder's weights.
         ood_hidden: widths of the OoD decoder's three hidden layers.
         projection_hidden: widths of the projection head's two hidden layers.
         projection_dim: dimension of the contrastive space (64 in the paper).
         input_mean, input_std: the input normalisation; None: the backbone's own (timm's
             pretrained config of the backbone, ImageNet mean and std for the ResNets).
+        output_stride: 8 (the paper's: ASPP rates 12/24/36) or 16 (rates 6/12/18, about a
+            quarter of the decoder's work).
     """
     if num_classes < 1:
         raise ValueError(f"num_classes must be >= 1, got {num_classes}")
-    encoder = DilatedResNetEncoder(backbone, pretrained=pretrained, weights_path=weights_path)
+    encoder = DilatedEncoder(backbone, pretrained=pretrained, weights_path=weights_path, output_stride=output_stride)
     channels = encoder.out_channels
+    rates = (12, 24, 36) if output_stride == 8 else (6, 12, 18)
     return SelectiveSegmenter(
         encoder=encoder,
-        seg_decoder=SegmentationDecoder(channels, num_classes),
+        seg_decoder=SegmentationDecoder(channels, num_classes, rates),
         ood_decoder=OoDDecoder(channels, tuple(ood_hidden)),
         projection_head=ProjectionHead(channels, tuple(projection_hidden), projection_dim),
         normalize=InputNormalization(tuple(input_mean or encoder.input_mean), tuple(input_std or encoder.input_std)),
