@@ -128,6 +128,7 @@ class StageConfig:
     losses: dict[str, float] = field(default_factory=dict)
     max_steps: int = 1000
     lr: float = 1e-3
+    encoder_lr_factor: float = 1.0  # the encoder's lr is lr times this (e.g. 0.1 for an ImageNet encoder)
     weight_decay: float = 1e-4
     lr_schedule: str = "poly"  # poly | constant
     val_every_n_steps: Optional[int] = None  # null: once per epoch
@@ -253,6 +254,8 @@ def validate(cfg: DictConfig, source: str) -> None:
                               f"non-zero weight, got {dict(stage.losses)}")
         if stage.max_steps < 1:
             raise ConfigError(f"{source}: stages.{name}.max_steps must be >= 1")
+        if not stage.lr > 0 or not stage.encoder_lr_factor >= 0:
+            raise ConfigError(f"{source}: stages.{name}.lr must be > 0 and encoder_lr_factor >= 0")
         if stage.lr_schedule not in ("poly", "constant"):
             raise ConfigError(f"{source}: stages.{name}.lr_schedule must be 'poly' or 'constant'")
     aug = cfg.augmentation

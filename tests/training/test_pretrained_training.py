@@ -2,6 +2,7 @@
 
 from importlib import resources
 
+import pytest
 import torch
 
 from selseg import build_model, load_checkpoint
@@ -40,3 +41,21 @@ def test_a_run_with_the_pretrained_encoder_starts_from_imagenet_and_reloads_offl
     with torch.no_grad():
         out = model(torch.rand(1, 3, 40, 48))
     assert out["seg_logits"].shape == (1, 5, 40, 48) and torch.isfinite(out["ood_logits"]).all()
+
+
+def test_the_encoder_can_learn_slower_than_the_heads():
+    from selseg.losses.criterion import Criterion
+    from selseg.training.module import SelSegModule
+
+    def optimizer(factor, trainable):
+        module = SelSegModule(build_model(5, "test_resnet"), Criterion({"ce": 1.0}, torch.ones(5)), None, trainable,
+                              lr=0.01, weight_decay=0.0, max_steps=10, lr_schedule="constant", void_is_ood=True,
+                              num_classes=5, encoder_lr_factor=factor)
+        return module.configure_optimizers()
+
+    groups = optimizer(0.1, ["encoder", "seg_decoder"]).param_groups
+    assert [g["lr"] for g in groups] == [pytest.approx(0.001), 0.01]
+    model_encoder = {id(p) for p in build_model(5, "test_resnet").encoder.parameters()}  # other ids: a count check
+    assert len(groups[0]["params"]) == len(model_encoder)
+    assert len(optimizer(1.0, ["encoder", "seg_decoder"]).param_groups) == 1  # as before the option
+    assert [g["lr"] for g in optimizer(0.1, ["ood_decoder"]).param_groups] == [0.01]

@@ -32,6 +32,8 @@ class SelSegModule(L.LightningModule):
             batches on the device (after the loader).
         trainable: the model parts this stage updates; the others are frozen.
         lr, weight_decay, max_steps, lr_schedule: AdamW with poly (power 0.9) or constant lr.
+        encoder_lr_factor: the encoder's learning rate is ``lr`` times this (e.g. 0.1 for an
+            ImageNet encoder: fine-tuned more gently than the new heads).
         void_is_ood: void pixels are OoD pixels.
         num_classes: K, for the validation mIoU.
         metadata: stored in every checkpoint under ``"selseg"`` (class table, config).
@@ -42,13 +44,14 @@ class SelSegModule(L.LightningModule):
     def __init__(self, model: nn.Module, criterion: Criterion, augmentation, trainable: list[str], *,
                  lr: float, weight_decay: float, max_steps: int, lr_schedule: str, void_is_ood: bool,
                  num_classes: int, metadata: dict | None = None, channels_last: bool = False,
-                 compile: bool = False) -> None:
+                 compile: bool = False, encoder_lr_factor: float = 1.0) -> None:
         super().__init__()
         self.model = model
         self.criterion = criterion
         self.augmentation = augmentation
         self.trainable = list(trainable)
         self.lr, self.weight_decay, self.max_steps, self.lr_schedule = lr, weight_decay, max_steps, lr_schedule
+        self.encoder_lr_factor = encoder_lr_factor
         self.void_is_ood = void_is_ood
         self.num_classes = num_classes
         self.metadata = metadata or {}
@@ -110,8 +113,14 @@ class SelSegModule(L.LightningModule):
         self.log("val/miou", ConfusionMatrix.from_matrix(confusion).miou(), sync_dist=True)
 
     def configure_optimizers(self):
-        params = [p for p in self.model.parameters() if p.requires_grad]
-        optimizer = torch.optim.AdamW(params, lr=self.lr, weight_decay=self.weight_decay)
+        trained = [p for p in self.model.parameters() if p.requires_grad]
+        groups = [{"params": trained}]
+        if self.encoder_lr_factor != 1.0:  # one group otherwise: checkpoints of earlier versions resume
+            encoder = {id(p) for p in self.model.encoder.parameters()}
+            groups = [g for g in ({"params": [p for p in trained if id(p) in encoder],
+                                   "lr": self.lr * self.encoder_lr_factor},
+                                  {"params": [p for p in trained if id(p) not in encoder]}) if g["params"]]
+        optimizer = torch.optim.AdamW(groups, lr=self.lr, weight_decay=self.weight_decay)
         if self.lr_schedule == "constant":
             return optimizer
         poly = torch.optim.lr_scheduler.PolynomialLR(optimizer, total_iters=self.max_steps, power=0.9)

@@ -119,7 +119,7 @@ def train(cfg, resume: bool = False, callbacks: list | None = None) -> TrainResu
             weight_decay=stage.weight_decay, max_steps=stage.max_steps, lr_schedule=stage.lr_schedule,
             void_is_ood=cfg.data.void_is_ood, num_classes=table.num_classes,
             metadata={**metadata, "stage": stage_name}, channels_last=cfg.model.channels_last,
-            compile=cfg.trainer.compile)
+            compile=cfg.trainer.compile, encoder_lr_factor=stage.encoder_lr_factor)
         trainer = _trainer(cfg, stage_name, stage, run, [WallTimeHeartbeat(run, stage_name, elapsed), *(callbacks or [])])
         last = run.last_checkpoint(stage_name)
         with warnings.catch_warnings():
