@@ -99,3 +99,14 @@ def test_the_progress_bar_draws_items_and_rate_on_a_terminal_only():
         assert bar is None
     with progress_bar(stream=io.StringIO()) as bar:  # not a terminal: no bar
         assert bar is None
+
+
+def test_demo_never_deletes_a_folder_it_did_not_make(tmp_path):
+    from selseg.training.run_folder import RunFolderError
+
+    mine = tmp_path / "my-run"
+    mine.mkdir()
+    (mine / "config.yaml").write_text("name: mine\n")
+    with pytest.raises(RunFolderError, match="was not written by selseg demo"):
+        selseg.run_demo(mine)
+    assert (mine / "config.yaml").read_text() == "name: mine\n"

@@ -107,22 +107,24 @@ def test_resume_continues_an_interrupted_stage(tmp_path, trees):
 
 
 class CrashAt(L.Callback):
-    """Stands in for a killed process: the run never gets to mark itself interrupted."""
+    """An error inside training (not a kill: tests/training/test_faults.py kills real processes)."""
 
     def __init__(self, step):
         self.step = step
 
     def on_train_batch_end(self, trainer, *args):
         if trainer.global_step >= self.step:
-            raise RuntimeError("killed")
+            raise RuntimeError("crashed")
 
 
-def test_a_killed_run_keeps_its_wall_time_up_to_its_last_checkpoint(tmp_path, trees):
+def test_a_crashed_run_is_marked_failed_with_its_error_and_resumes(tmp_path, trees):
     cfg = tiny_cfg(tmp_path, trees, steps=(6, 2))
-    with pytest.raises(RuntimeError, match="killed"):
+    with pytest.raises(RuntimeError, match="crashed"):
         train(cfg, callbacks=[CrashAt(3)])
     status = json.loads((tmp_path / "run" / "status.json").read_text())
-    assert status["state"] == "running" and status["step"] == 2 and status["wall_time_s"] > 0
+    assert status["state"] == "failed" and status["error"] == "RuntimeError: crashed"
+    assert status["step"] == 3 and status["wall_time_s"] > 0
+    assert not (tmp_path / "run" / ".lock").exists()  # released: the next command may train here
     result = train(cfg, resume=True)
     final = json.loads(result.run.status_path.read_text())
     assert final["state"] == "finished" and final["wall_time_s"] > status["wall_time_s"]

@@ -14,9 +14,11 @@ from selseg.data.synthetic import write_ood_photos, write_street_dataset
 from selseg.evaluation.report import write_report
 from selseg.evaluation.result import EvaluationResult
 from selseg.progress import ProgressCallback
-from selseg.training.run_folder import RunFolder
+from selseg.training.run_folder import RunFolderError
 from selseg.training.runner import is_global_zero
 from selseg.training.runner import train as train_stages
+
+DEMO_MARKER = ".selseg-demo"
 
 
 @dataclass
@@ -62,11 +64,18 @@ def train(config: str | Path | DictConfig, *, overrides: list[str] = (), run_dir
 def run_demo(out: str | Path = "runs/demo", *, overrides: list[str] = (),
              progress: ProgressCallback | None = None) -> TrainOutcome:
     """Generates the embedded dataset under ``out/data`` and trains and evaluates the demo
-    config there. An earlier demo in ``out`` is replaced."""
+    config there. An earlier demo in ``out`` (a folder with selseg's demo marker) is replaced;
+    any other non-empty folder is refused, never deleted."""
     out = Path(out)
     data = out / "data"
-    if RunFolder(out).config_path.exists():
+    marker = out / DEMO_MARKER
+    if out.exists() and any(out.iterdir()):
+        if not marker.is_file():
+            raise RunFolderError(f"{out} is not empty and was not written by selseg demo: choose another --out "
+                                 "(selseg deletes only the demo folders it made)")
         shutil.rmtree(out)
+    out.mkdir(parents=True, exist_ok=True)
+    marker.write_text("written by selseg demo: `selseg demo` replaces this folder\n")
     write_street_dataset(data / "streets", {"train": 160, "val": 24, "test": 32}, size=(96, 128), seed=0)
     write_ood_photos(data / "ood")
     config = resources.files("selseg") / "configs" / "demo.yaml"

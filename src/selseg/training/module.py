@@ -3,7 +3,10 @@ and which loss terms apply."""
 
 from __future__ import annotations
 
+import random
+
 import lightning as L
+import numpy as np
 import torch
 from torch import nn
 
@@ -128,8 +131,29 @@ class SelSegModule(L.LightningModule):
 
     def on_save_checkpoint(self, checkpoint: dict) -> None:
         checkpoint["selseg"] = self.metadata
+        # the random streams the augmentation and the loaders draw from, so that a resumed run
+        # continues them (Lightning stores none)
+        checkpoint["selseg_rng"] = rng_states()
 
     def on_load_checkpoint(self, checkpoint: dict) -> None:
         # resuming from a checkpoint of an earlier version: its state dict in today's layout
         version = int((checkpoint.get("selseg") or {}).get("selseg_checkpoint_version", 1))
         checkpoint["state_dict"] = migrate_state_dict(checkpoint["state_dict"], version, MODEL_PREFIX)
+        if "selseg_rng" in checkpoint:
+            restore_rng_states(checkpoint["selseg_rng"])
+
+
+def rng_states() -> dict:
+    """torch's, numpy's and Python's global random states, as tensors and plain values (they
+    load with ``weights_only=True``)."""
+    kind, keys, pos, has_gauss, cached = np.random.get_state()
+    return {"torch": torch.get_rng_state(), "numpy": [kind, torch.from_numpy(keys.astype(np.int64)), pos, has_gauss,
+                                                       cached], "python": random.getstate()}
+
+
+def restore_rng_states(states: dict) -> None:
+    torch.set_rng_state(states["torch"])
+    kind, keys, pos, has_gauss, cached = states["numpy"]
+    np.random.set_state((kind, keys.numpy().astype(np.uint32), pos, has_gauss, cached))
+    version, state, gauss = states["python"]
+    random.setstate((version, tuple(state), gauss))

@@ -3,10 +3,17 @@
 Layout::
 
     RUN/config.yaml                  the resolved config
-    RUN/status.json                  state (running | interrupted | finished), stages done, wall time
+    RUN/status.json                  state (running | interrupted | failed | finished), pid, host,
+                                     stages done, wall time
+    RUN/.lock                        pid and host of the process training in the folder (while it does)
     RUN/class_stats.json             training-label pixel counts and the CE class weights
-    RUN/checkpoints/STAGE/last.ckpt  link to the newest rolling checkpoint of the stage in progress
+    RUN/checkpoints/STAGE/stepN.ckpt the newest rolling checkpoint of the stage in progress
+    RUN/checkpoints/STAGE/last.ckpt  link to it
+    RUN/checkpoints/STAGE/interrupted-stepN.ckpt   written when Ctrl-C / SIGTERM stopped the stage
     RUN/checkpoints/STAGE.ckpt       the weights a stage ended with
+
+Every checkpoint is written atomically (``checkpoint_io.py``); a resumed stage continues from
+the newest checkpoint of the stage that loads (:meth:`RunFolder.resume_checkpoint`).
     RUN/logs/STAGE/                  TensorBoard events
     RUN/logs/STAGE/attemptN/         metrics.csv (CSVLogger) of the N-th start of the stage
 """
@@ -15,11 +22,16 @@ from __future__ import annotations
 
 import json
 import os
+import re
+import socket
+import warnings
 from pathlib import Path
 
+import torch
 from omegaconf import OmegaConf
 
 from selseg.config import with_schema_defaults
+from selseg.training.checkpoint_io import TMP_MARK
 
 
 class RunFolderError(RuntimeError):
@@ -55,15 +67,105 @@ class RunFolder:
         paths = (self.log_dir() / stage).glob("attempt*/metrics.csv")
         return sorted(paths, key=lambda p: int(p.parent.name.removeprefix("attempt")))
 
+    @property
+    def lock_path(self) -> Path:
+        return self.path / ".lock"
+
     def status(self) -> dict | None:
+        """The status, with a "running" state whose process is gone reported as "interrupted"
+        (``stale: true``): a run killed before it could say so."""
         if not self.status_path.is_file():
             return None
-        return json.loads(self.status_path.read_text())
+        try:
+            status = json.loads(self.status_path.read_text())
+        except json.JSONDecodeError as err:
+            raise RunFolderError(f"{self.status_path}: not valid JSON ({err}); delete it to start the folder anew") from None
+        if status.get("state") == "running" and not _alive(status.get("pid"), status.get("host")):
+            status.update(state="interrupted", stale=True)
+        return status
 
     def write_status(self, **fields) -> None:
         status = self.status() or {}
+        status.pop("stale", None)
         status.update(fields)
         _atomic_write(self.status_path, json.dumps(status, indent=2))
+
+    def acquire_lock(self) -> None:
+        """Claims the folder for this process: ``RUN/.lock`` with pid and host, created
+        atomically; a lock whose process is gone (same host) is taken over, a live one refused."""
+        self.path.mkdir(parents=True, exist_ok=True)
+        record = json.dumps({"pid": os.getpid(), "host": socket.gethostname()})
+        for _ in range(2):
+            try:
+                fd = os.open(self.lock_path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+            except FileExistsError:
+                try:
+                    holder = json.loads(self.lock_path.read_text() or "{}")
+                except (OSError, json.JSONDecodeError):
+                    holder = {}
+                if holder.get("pid") == os.getpid() and holder.get("host") == socket.gethostname():
+                    raise RunFolderError(f"{self.path}: this process already trains in this folder") from None
+                if _alive(holder.get("pid"), holder.get("host")):
+                    raise RunFolderError(
+                        f"{self.path}: another selseg process (pid {holder.get('pid')} on {holder.get('host')}) is "
+                        f"training in this folder; wait for it, or stop it (it saves a checkpoint on Ctrl-C / "
+                        f"SIGTERM). If it runs on another machine and is gone, delete {self.lock_path}") from None
+                self.lock_path.unlink(missing_ok=True)  # its process is gone
+                continue
+            with os.fdopen(fd, "w") as f:
+                f.write(record)
+            return
+        raise RunFolderError(f"{self.path}: could not take {self.lock_path}")
+
+    def release_lock(self) -> None:
+        try:
+            holder = json.loads(self.lock_path.read_text())
+        except (OSError, json.JSONDecodeError):
+            return
+        if holder.get("pid") == os.getpid() and holder.get("host") == socket.gethostname():
+            self.lock_path.unlink(missing_ok=True)
+
+    def stage_checkpoints(self, stage: str) -> list[tuple[int, Path]]:
+        """(step, path) of the stage's rolling and interrupt checkpoints, newest first."""
+        found = []
+        for p in self.stage_dir(stage).glob("*.ckpt"):
+            m = re.fullmatch(r"(?:interrupted-)?step(\d+)\.ckpt", p.name)
+            if m and TMP_MARK not in p.name and p.is_file():
+                found.append((int(m.group(1)), p))
+        return sorted(found, key=lambda sp: (sp[0], sp[1].name.startswith("interrupted")), reverse=True)
+
+    def resume_checkpoint(self, stage: str) -> Path | None:
+        """The newest checkpoint of ``stage`` that loads (None when the stage has none); warns
+        when ``last.ckpt`` points elsewhere or nowhere. Checkpoint files that all fail to load
+        are an error, never a silent restart."""
+        for tmp in self.stage_dir(stage).glob(f".*{TMP_MARK}*"):  # half-written by a killed process (we hold the lock)
+            tmp.unlink()
+        candidates = self.stage_checkpoints(stage)
+        broken = []
+        chosen = None
+        for step, path in candidates:
+            try:
+                ckpt = torch.load(path, map_location="cpu", weights_only=True)
+                if isinstance(ckpt, dict) and "state_dict" in ckpt and "global_step" in ckpt:
+                    chosen = path
+                    break
+                broken.append(f"{path.name} (not a training checkpoint)")
+            except Exception as err:  # a truncated or foreign file
+                broken.append(f"{path.name} ({type(err).__name__})")
+        if candidates and chosen is None:
+            raise RunFolderError(f"{self.stage_dir(stage)}: no checkpoint of stage {stage!r} loads ({', '.join(broken)}); "
+                                 "delete them to restart the stage from its first step")
+        last = self.last_checkpoint(stage)
+        if chosen is not None and (last.exists() or last.is_symlink()):
+            target = last.resolve() if last.is_symlink() else last
+            if not target.exists() or target.resolve() != chosen.resolve():
+                warnings.warn(f"{last} points to {target.name if last.is_symlink() else 'itself'}"
+                              f"{'' if target.exists() else ' (missing)'}; resuming from the newest checkpoint that "
+                              f"loads, {chosen.name}" + (f" (skipped: {', '.join(broken)})" if broken else ""),
+                              stacklevel=2)
+        elif broken:
+            warnings.warn(f"skipped checkpoints that do not load: {', '.join(broken)}", stacklevel=2)
+        return chosen
 
     def is_finished(self) -> bool:
         status = self.status()
@@ -91,7 +193,7 @@ class RunFolder:
                                  "it, or set run_dir to another folder")
         self.path.mkdir(parents=True, exist_ok=True)
         _atomic_write(self.config_path, resolved)
-        self.write_status(state="running", pid=os.getpid())
+        self.write_status(state="running", pid=os.getpid(), host=socket.gethostname())
 
 
 def _tables_by_name(cfg: dict) -> dict:
@@ -115,6 +217,21 @@ def _differing_keys(a, b, prefix: str = "") -> list[str]:
     if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
         a, b = list(a), list(b)
     return [] if a == b else [prefix.rstrip(".")]
+
+
+def _alive(pid, host) -> bool:
+    """Whether process ``pid`` runs (on this host; a process on another host is taken to)."""
+    if not isinstance(pid, int):
+        return False
+    if host is not None and host != socket.gethostname():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
 def _atomic_write(path: Path, text: str) -> None:

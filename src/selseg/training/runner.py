@@ -21,6 +21,8 @@ from selseg.data.datamodule import SelSegDataModule
 from selseg.losses.criterion import Criterion
 from selseg.losses.weighted_ce import enet_class_weights
 from selseg.model.checkpoint import CHECKPOINT_VERSION, load_model_weights, model_from_config
+from selseg.training.checkpoint_io import AtomicCheckpointIO
+from selseg.training.graceful_stop import GracefulStop
 from selseg.training.module import SelSegModule
 from selseg.training.run_folder import RunFolder
 
@@ -73,7 +75,32 @@ def _trainer(cfg, stage_name: str, stage, run: RunFolder, callbacks: list) -> L.
                      limit_val_batches=t.limit_val_batches, deterministic=t.deterministic,
                      enable_progress_bar=t.enable_progress_bar, num_sanity_val_steps=1,
                      callbacks=[checkpoints, LearningRateMonitor("step"), *callbacks], logger=loggers,
-                     default_root_dir=run.path, **val)
+                     default_root_dir=run.path, plugins=[AtomicCheckpointIO()], **val)
+
+
+class TrainingInterrupted(KeyboardInterrupt):
+    """A stage stopped before its last step (Ctrl-C, SIGTERM, or a callback that stopped it);
+    its checkpoint of the step it reached is in the run folder: ``--resume`` continues."""
+
+    def __init__(self, message: str, signum: int | None = None) -> None:
+        super().__init__(message)
+        self.signum = signum
+
+
+def _stopped(stage: str, step: int, steps: int, stop: GracefulStop, err: BaseException | None = None) -> str:
+    if stop.saved:
+        how = f" by signal {stop.signal_received} (checkpoint {Path(stop.saved).name})"
+    else:
+        how = f" ({type(err).__name__}: no checkpoint of this step)" if err is not None else ""
+    return f"stage {stage!r} stopped at step {step} of {steps}{how}; continue with --resume"
+
+
+def _resume_point(run: RunFolder, stage_name: str) -> Path | None:
+    chosen = run.resume_checkpoint(stage_name)
+    if chosen is None and (run.log_dir() / stage_name).is_dir():
+        warnings.warn(f"{run.stage_dir(stage_name)}: stage {stage_name!r} was started but wrote no checkpoint: it "
+                      "restarts at its first step", stacklevel=2)
+    return chosen
 
 
 def train(cfg, resume: bool = False, callbacks: list | None = None) -> TrainResult:
@@ -81,7 +108,10 @@ def train(cfg, resume: bool = False, callbacks: list | None = None) -> TrainResu
 
     ``callbacks`` are extra Lightning callbacks given to every stage's Trainer.
     Stages already finished in the run folder are skipped on ``resume`` (their weights are
-    loaded); the stage in progress continues from its ``last.ckpt``.
+    loaded); the stage in progress continues from its newest checkpoint that loads. The folder
+    is locked while this process trains in it; Ctrl-C / SIGTERM stop at the end of the step
+    with a checkpoint (:class:`TrainingInterrupted`), any other failure marks the run
+    ``failed`` with its error.
     """
     start = time.time()
     run = RunFolder(cfg.run_dir)
@@ -94,11 +124,23 @@ def train(cfg, resume: bool = False, callbacks: list | None = None) -> TrainResu
     if cfg.model.channels_last:
         model = model.to(memory_format=torch.channels_last)
     leader = is_global_zero()
-    if leader:  # ranks > 0 only train; the run folder and its status are rank 0's
-        run.start(cfg, resume)
-        (run.path / "class_stats.json").write_text(json.dumps(
-            {"class_names": list(table.class_names), "pixel_counts": datamodule.class_pixel_counts.tolist(),
-             "enet_weights": class_weights.tolist()}, indent=2))
+    if leader:  # ranks > 0 only train; the run folder, its lock and its status are rank 0's
+        run.acquire_lock()
+    try:
+        if leader:
+            run.start(cfg, resume)
+            (run.path / "class_stats.json").write_text(json.dumps(
+                {"class_names": list(table.class_names), "pixel_counts": datamodule.class_pixel_counts.tolist(),
+                 "enet_weights": class_weights.tolist()}, indent=2))
+        return _train_stages(cfg, run, model, datamodule, class_weights, resume, callbacks or [], start, leader)
+    finally:
+        if leader:
+            run.release_lock()
+
+
+def _train_stages(cfg, run: RunFolder, model, datamodule, class_weights, resume: bool, callbacks: list,
+                  start: float, leader: bool) -> TrainResult:
+    table = datamodule.class_table
     L.seed_everything(cfg.seed, workers=True, verbose=False)
     metadata = {"class_table": table.to_dict(), "config": to_dict(cfg), "selseg_checkpoint_version": CHECKPOINT_VERSION}
     previous = (run.status() or {}) if resume else {}
@@ -120,21 +162,35 @@ def train(cfg, resume: bool = False, callbacks: list | None = None) -> TrainResu
             void_is_ood=cfg.data.void_is_ood, num_classes=table.num_classes,
             metadata={**metadata, "stage": stage_name}, channels_last=cfg.model.channels_last,
             compile=cfg.trainer.compile, encoder_lr_factor=stage.encoder_lr_factor)
-        trainer = _trainer(cfg, stage_name, stage, run, [WallTimeHeartbeat(run, stage_name, elapsed), *(callbacks or [])])
-        last = run.last_checkpoint(stage_name)
-        with warnings.catch_warnings():
-            # frozen parts are in eval mode on purpose (their BatchNorm statistics stay fixed)
-            warnings.filterwarnings("ignore", message=r".*module\(s\) in eval mode at the start of training.*")
-            trainer.fit(module, datamodule=datamodule, ckpt_path=last if resume and last.is_file() else None,
-                        weights_only=True)
+        stop = GracefulStop(run.stage_dir(stage_name))
+        trainer = _trainer(cfg, stage_name, stage, run, [WallTimeHeartbeat(run, stage_name, elapsed), stop, *callbacks])
+        resume_from = _resume_point(run, stage_name) if resume else None
+        try:
+            with warnings.catch_warnings():
+                # frozen parts are in eval mode on purpose (their BatchNorm statistics stay fixed)
+                warnings.filterwarnings("ignore", message=r".*module\(s\) in eval mode at the start of training.*")
+                trainer.fit(module, datamodule=datamodule, ckpt_path=resume_from, weights_only=True)
+        except (KeyboardInterrupt, SystemExit) as err:  # a second Ctrl-C; Lightning's own exit on SIGINT / SIGTERM
+            if leader:
+                run.write_status(state="interrupted", stage=stage_name, step=trainer.global_step, wall_time_s=elapsed())
+            raise TrainingInterrupted(_stopped(stage_name, trainer.global_step, stage.max_steps, stop, err),
+                                      stop.signal_received) from None
+        except BaseException as err:
+            if leader:
+                run.write_status(state="failed", stage=stage_name, step=trainer.global_step, wall_time_s=elapsed(),
+                                 error=f"{type(err).__name__}: {err}"[:500])
+            raise
         if trainer.interrupted or trainer.global_step < stage.max_steps:
             if leader:
                 run.write_status(state="interrupted", stage=stage_name, step=trainer.global_step, wall_time_s=elapsed())
-            raise KeyboardInterrupt(f"stage {stage_name!r} stopped at step {trainer.global_step} of "
-                                    f"{stage.max_steps}; continue with --resume")
+            raise TrainingInterrupted(_stopped(stage_name, trainer.global_step, stage.max_steps, stop),
+                                      stop.signal_received)
         trainer.save_checkpoint(final, weights_only=False)  # collective: every rank calls it
         done.append(stage_name)
         if leader:
+            for _, path in run.stage_checkpoints(stage_name):  # selseg's own interrupt checkpoints
+                if path.name.startswith("interrupted-"):
+                    path.unlink()
             run.write_status(stages_done=done)
     wall_time = elapsed()  # read once: the status and the result must report the same figure
     if leader:
