@@ -41,7 +41,15 @@ tasks:
   mixed: {test: test-mixed, calibrate: val-mixed, kind: ood}
   coverage: {test: test-clean, calibrate: val-clean, kind: coverage}
 schedules:
-  cpu: {}
+  # the paper's encoder, from scratch (no ResNet-18 ImageNet weights load offline): every table of
+  # docs/results.md before the ImageNet section; pinned here, since the shipped configs now
+  # start from the ImageNet EfficientNet-Lite0
+  cpu:
+    set: [model.backbone=resnet18, model.pretrained=false, model.output_stride=8]
+  # the same rows from the ImageNet EfficientNet-Lite0 at output stride 8 (the shipped configs'
+  # encoder, chosen in docs/performance.md), same schedule; out: runs/experiments/camvid-table1-cpu-imagenet
+  cpu-imagenet:
+    set: [model.backbone=tf_efficientnet_lite0, model.pretrained=true, model.output_stride=8]
   # 360x480 frames, 352x352 crops, bf16, 20x the steps (12000 stage-1 steps of batch 8)
   gpu:
     set: ["data.resize=[360,480]", "data.crop_size=[352,352]", data.num_workers=8, trainer.accelerator=gpu,
