@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import math
+from numbers import Integral, Real
+
 from selseg.evaluation.scores import SCORERS
 
 
@@ -15,16 +18,69 @@ def check_scorer(score: str, name: str = "score") -> str:
     return score
 
 
+def _is_real(value) -> bool:
+    """A finite number (int, float, numpy scalar), not a bool."""
+    return (isinstance(value, Real) and not isinstance(value, bool)
+            and (isinstance(value, Integral) or math.isfinite(value)))
+
+
+def _is_whole(value) -> bool:
+    return _is_real(value) and value % 1 == 0
+
+
+def _integer(value, name: str, what: str) -> int:
+    """``value`` as an int: an int, or a float without a fractional part (never a bool)."""
+    if not _is_whole(value):
+        raise ArgumentError(f"{name}={value!r} must be {what}")
+    return int(value)
+
+
 def check_resize(resize, name: str = "resize") -> tuple[int, int] | None:
     if resize is None:
         return None
-    size = tuple(int(v) for v in resize)
-    if len(size) != 2 or min(size) < 1:
-        raise ArgumentError(f"{name}={list(resize)} must be two positive sizes (H, W)")
-    return size
+    what = "two positive sizes (H, W)"
+    try:
+        size = tuple(resize)
+    except TypeError:
+        raise ArgumentError(f"{name}={resize!r} must be {what}") from None
+    if len(size) != 2 or not all(_is_whole(v) and v >= 1 for v in size):
+        raise ArgumentError(f"{name}={list(size)} must be {what}")
+    return tuple(int(v) for v in size)
 
 
 def check_positive(value: int, name: str) -> int:
-    if int(value) < 1:
+    if _integer(value, name, "an integer >= 1") < 1:
         raise ArgumentError(f"{name}={value} must be >= 1")
     return int(value)
+
+
+def check_non_negative(value: int, name: str) -> int:
+    if _integer(value, name, "an integer >= 0") < 0:
+        raise ArgumentError(f"{name}={value} must be >= 0")
+    return int(value)
+
+
+def check_fraction(value: float, name: str, *, zero: bool = True, one: bool = True) -> float:
+    """A number in [0, 1]; ``zero`` / ``one`` False exclude that end."""
+    interval = f"{'[' if zero else '('}0, 1{']' if one else ')'}"
+    ok = _is_real(value) and (0 <= value if zero else 0 < value) and (value <= 1 if one else value < 1)
+    if not ok:
+        raise ArgumentError(f"{name}={value!r} must be in {interval}")
+    return float(value)
+
+
+def check_label_ids(ood_id: int, ignore_id: int, num_classes: int | None = None, ood_only: bool = False) -> None:
+    """Label values of OoD and void pixels: distinct, in a label PNG's 0-255 and, with the
+    classes (``num_classes``; ``ood_only``: labels carry 0 for in-distribution alone) known,
+    above the class ids, so no class is read as OoD or void."""
+    for name, value in (("ood_id", ood_id), ("ignore_id", ignore_id)):
+        if not 0 <= _integer(value, name, "an integer label value in 0-255") <= 255:
+            raise ArgumentError(f"{name}={value} must be a label value in 0-255")
+    if ood_id == ignore_id:
+        raise ArgumentError(f"ood_id={ood_id} and ignore_id={ignore_id} must differ")
+    if num_classes is not None:
+        top = 0 if ood_only else num_classes - 1
+        for name, value in (("ood_id", ood_id), ("ignore_id", ignore_id)):
+            if value <= top:
+                what = "0 (in-distribution)" if ood_only else f"the class ids 0-{top}"
+                raise ArgumentError(f"{name}={value} must be above {what}")

@@ -7,7 +7,8 @@ import json
 import time
 from pathlib import Path
 
-from selseg.api.arguments import ArgumentError, check_positive, check_resize, check_scorer
+from selseg.api.arguments import (ArgumentError, check_fraction, check_label_ids, check_non_negative, check_positive,
+                                  check_resize, check_scorer)
 from selseg.conventions import COMPONENT_SIZES, DEFAULT_SCORER, DEFAULT_TPR, IGNORE_INDEX, OOD_LABEL, REPORTED_COVERAGES
 from selseg.data.class_table import ClassTable, get_class_table, same_classes
 from selseg.data.labelled_ood_folder import LabelledOoDFolder
@@ -41,6 +42,15 @@ def check_class_table(meta: CheckpointMeta, wanted: str | None, images: Path) ->
     if recorded and not same_classes(have, ClassTable.from_dict(recorded)):
         raise ArgumentError(f"{meta.path}: trained on class table {have.name!r}, but {manifest} says the test set "
                             f"is labelled with {recorded['name']!r}: its class ids mean other classes")
+
+
+def check_component_sizes(sizes, name: str = "component_sizes") -> tuple[int, int]:
+    """(predicted, ground truth) component size filters in pixels, each >= 0 (0: no filter)."""
+    try:
+        pred, gt = sizes
+    except (TypeError, ValueError):
+        raise ArgumentError(f"{name}={sizes!r} must be two sizes in pixels (predicted, ground truth)") from None
+    return check_non_negative(pred, f"{name}[0]"), check_non_negative(gt, f"{name}[1]")
 
 
 def _read_matching_calibration(calibration: str | Path, meta: CheckpointMeta, resize) -> Calibration:
@@ -79,13 +89,16 @@ def evaluate_checkpoint(checkpoint: str | Path, *, images: str | Path, labels: s
     check_scorer(score)
     resize = check_resize(resize)
     check_positive(batch_size, "batch_size")
-    if bootstrap < 0 or examples < 0:
-        raise ArgumentError(f"bootstrap={bootstrap} and examples={examples} must be >= 0")
+    check_non_negative(bootstrap, "bootstrap")
+    check_non_negative(examples, "examples")
+    component_sizes = check_component_sizes(component_sizes)
+    check_label_ids(ood_id, ignore_id)
     if examples and out is None:
         raise ArgumentError("examples > 0 needs out (the folder the figures go to)")
     model, meta = load_checkpoint(checkpoint)
     check_class_table(meta, class_table, Path(images))
     names = meta.class_names
+    check_label_ids(ood_id, ignore_id, len(names), ood_only)
     data = LabelledOoDFolder(images, labels, len(names), ood_id, ignore_id, ood_only, resize)
     cal = _read_matching_calibration(calibration, meta, resize) if calibration is not None else None
     # component metrics at the validation-chosen best-F1 (= best-IoU) threshold when calibrated
@@ -135,15 +148,16 @@ def calibrate(checkpoint: str | Path, *, images: str | Path, labels: str | Path,
     """Chooses every scorer's operating points on a validation folder (same format as
     :func:`evaluate_checkpoint`'s) and writes them to ``out`` (default
     ``CHECKPOINT.calibration.json``)."""
-    if not 0 < tpr <= 1:
-        raise ArgumentError(f"tpr={tpr} must be in (0, 1]")
+    check_fraction(tpr, "tpr", zero=False)
     if not coverages or not all(0 < c <= 1 for c in coverages):
         raise ArgumentError(f"coverages={list(coverages)} must be in (0, 1]")
     resize = check_resize(resize)
     check_positive(batch_size, "batch_size")
+    check_label_ids(ood_id, ignore_id)
     model, meta = load_checkpoint(checkpoint)
     check_class_table(meta, None, Path(images))
     names = meta.class_names
+    check_label_ids(ood_id, ignore_id, len(names), ood_only)
     ev = evaluate(model, LabelledOoDFolder(images, labels, len(names), ood_id, ignore_id, ood_only, resize),
                   names, batch_size, progress=progress, what="calibrating")
     cal = Calibration(checkpoint=str(checkpoint), class_table=meta.class_table.name, validation_images=str(images),

@@ -6,7 +6,7 @@ import json
 import shutil
 from pathlib import Path
 
-from selseg.api.arguments import ArgumentError, check_positive, check_resize
+from selseg.api.arguments import ArgumentError, check_label_ids, check_positive, check_resize
 from selseg.conventions import IGNORE_INDEX, OOD_LABEL
 from selseg.data.labelled_ood_folder import LabelledOoDFolder
 from selseg.evaluation.per_image import per_image_scores
@@ -25,8 +25,10 @@ def select_hardest(checkpoint: str | Path, *, images: str | Path, labels: str | 
         raise ArgumentError(f"by={by!r} must be 'miou' or 'pixel_accuracy'")
     check_positive(count, "count")
     resize = check_resize(resize)
+    check_label_ids(ood_id, ignore_id)
     model, meta = load_checkpoint(checkpoint)
     k = meta.num_classes
+    check_label_ids(ood_id, ignore_id, k)
     data = LabelledOoDFolder(images, labels, k, ood_id, ignore_id, False, resize)
     rows = [r for r in per_image_scores(model, data, k, progress=progress) if r["labelled_pixels"] > 0]
     hardest = sorted(rows, key=lambda r: (r[by], r["name"]))[:count]

@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+from numbers import Integral
 from pathlib import Path
 
-from selseg.api.arguments import ArgumentError
+from selseg.api.arguments import ArgumentError, check_fraction, check_label_ids, check_non_negative, check_positive
 from selseg.conventions import IGNORE_INDEX, OOD_LABEL
 from selseg.data.formats import format_class_table, labelled_dataset
 from selseg.data.object_sources import CocoSource, ShapeSource, object_source
@@ -25,19 +26,26 @@ def make_ood_testset(in_dist: str | Path, *, out: str | Path, format: str = "seg
     cut-outs (``cutouts``); with ``objects=(0, 0)`` and no source, the frames and labels alone.
     ``in_dist_pastes``: this share of the pastes are shape cut-outs of other frames of the
     split, keeping their labels (a control for detectors of seams)."""
+    if (len(objects) != 2 or not all(isinstance(n, Integral) and not isinstance(n, bool) for n in objects)
+            or not 0 <= objects[0] <= objects[1]):
+        raise ArgumentError(f"objects={list(objects)} must be two counts, 0 <= min <= max")
     sources = sum(x is not None for x in (coco, shapes, cutouts))
     if sources > 1 or (sources == 0 and objects[1] > 0):
         raise ArgumentError("give one of coco, shapes, cutouts (or objects=(0, 0): the frames and labels alone, "
                             "e.g. WildDash for the coverage task)")
-    if not 0 <= objects[0] <= objects[1]:
-        raise ArgumentError(f"objects={list(objects)} must be 0 <= min <= max")
-    if not 0 < height[0] <= height[1] <= 1:
+    if len(height) != 2 or not 0 < height[0] <= height[1] <= 1:
         raise ArgumentError(f"height={list(height)} must be fractions of the frame height, 0 < min <= max <= 1")
-    if not 0 <= in_dist_pastes <= 1:
-        raise ArgumentError(f"in_dist_pastes={in_dist_pastes} must be in [0, 1]")
+    check_fraction(in_dist_pastes, "in_dist_pastes")
+    check_non_negative(seed, "seed")
+    if limit is not None:
+        check_positive(limit, "limit")
+    if shapes is not None:
+        check_fraction(shapes.holdout_fraction, "shapes.holdout_fraction", zero=False, one=False)
+        if shapes.half not in (None, 0, 1):
+            raise ArgumentError(f"shapes.half={shapes.half!r} must be None, 0 or 1")
+    check_label_ids(ood_id, ignore_id)
     table = format_class_table(format, class_table)
-    if max(table.num_classes - 1, 0) >= min(ood_id, ignore_id):
-        raise ArgumentError(f"ood_id/ignore_id must be above the class ids 0-{table.num_classes - 1}")
+    check_label_ids(ood_id, ignore_id, table.num_classes)
     frames = labelled_dataset(format, in_dist, split, table.name)
     frames.scan()
     source = object_source(coco, shapes, str(cutouts) if cutouts is not None else None, seed=seed)

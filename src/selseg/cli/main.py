@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from selseg.api.arguments import ArgumentError
+from selseg.api.arguments import ArgumentError, check_non_negative, check_positive
 from selseg.cli.progress import progress_bar
 from selseg.config import ConfigError
 from selseg.conventions import COMPONENT_SIZES, DEFAULT_SCORER, DEFAULT_TPR, IGNORE_INDEX, OOD_LABEL, REPORTED_COVERAGES
@@ -62,6 +62,7 @@ def _cmd_preview(args) -> int:
     from selseg.augmentation.preview import augmented_samples, draw_grid
     from selseg.config import load_config
 
+    check_positive(args.count, "--count")
     cfg = load_config(args.config, list(args.overrides))
     out = draw_grid(augmented_samples(cfg, args.count, args.seed), Path(args.out),
                     title=f"{cfg.augmentation.name}: top row in-distribution backgrounds, bottom row OoD backgrounds"
@@ -341,6 +342,7 @@ def _cmd_experiment(args) -> int:
     from selseg.experiment.run import run_experiment
     from selseg.experiment.spec import load_experiment
 
+    check_non_negative(args.examples, "--examples")
     spec = load_experiment(args.file)
     with progress_bar(args.quiet) as progress:
         summary = run_experiment(spec, args.schedule, args.rows, train=not args.no_train,
@@ -377,6 +379,7 @@ def _cmd_data_check(args) -> int:
 
     from selseg.data.check import check_dataset, format_report, has_errors
 
+    check_non_negative(args.workers, "--workers")
     report = check_dataset(args.path, args.format, args.splits, args.class_table, args.verify, args.workers, args.images)
     print(format_report(report))
     if args.json:
@@ -429,9 +432,9 @@ def main(argv: list[str] | None = None) -> int:
     except USER_ERRORS as err:
         print(f"selseg: error: {err}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt as err:
+    except KeyboardInterrupt as err:  # a training stopped by Ctrl-C / SIGTERM says which (128 + signal)
         print(f"selseg: interrupted: {err}", file=sys.stderr)
-        return 130
+        return 128 + (getattr(err, "signum", None) or 2)
 
 
 if __name__ == "__main__":

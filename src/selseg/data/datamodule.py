@@ -44,6 +44,15 @@ def mixed_pixel_counts(counts: list[torch.Tensor], weights: list[float]) -> torc
     return total * sum(s * c.double() / c.sum() for s, c in zip(share, counts))
 
 
+def check_crop_fits(dataset, crop: tuple[int, int]) -> None:
+    """A DatasetError naming the split when one of its (scanned) frames is smaller than ``crop``."""
+    small = [size for size in getattr(dataset, "frame_sizes", {})
+             if any(c > int(v) for c, v in zip(crop, size.split("x")))]
+    if small:
+        raise DatasetError(f"{dataset.root}/{dataset.split}: frames of {', '.join(small)} are smaller than "
+                           f"data.crop_size {list(crop)} (no resize is set): lower the crop or set data.resize")
+
+
 class SelSegDataModule(L.LightningDataModule):
     """Builds and checks the datasets once, in the constructor, so a wrong path or a bad file
     fails before any training starts.
@@ -75,6 +84,9 @@ class SelSegDataModule(L.LightningDataModule):
                                f"fewer than one batch of {data_cfg.batch_size}")
         workers = data_cfg.num_workers
         self.dataset_pixel_counts = [ds.scan(data_cfg.verify_images, workers) for ds in self.train_sets]
+        for d, ds in zip(sources, self.train_sets):  # frames used at their own size: the crop must fit each
+            if (d.resize or data_cfg.resize) is None:
+                check_crop_fits(ds, tuple(data_cfg.crop_size))
         weights = [float(d.weight) for d in sources]
         # [K] class pixels as training draws them (the class weights' frequencies)
         self.class_pixel_counts: torch.Tensor = mixed_pixel_counts(self.dataset_pixel_counts, weights)

@@ -111,7 +111,7 @@ class LabelledDataset(Dataset):
         """Validates every pair and returns the [K] pixel count of each class, for the class
         weights. Reads every label map once; images are checked by header, or decoded in
         full with ``verify="full"``."""
-        raw, _ = self.scan_raw(verify, num_workers)
+        raw, self.frame_sizes = self.scan_raw(verify, num_workers)  # "HxW" -> frames, for the crop check
         train = np.bincount(self._lookup, weights=raw, minlength=256).astype(np.int64)
         return torch.from_numpy(train[: self.class_table.num_classes])
 
