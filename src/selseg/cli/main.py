@@ -226,8 +226,10 @@ def _cmd_evaluate(args) -> int:
             bootstrap=args.bootstrap, examples=args.examples, component_sizes=tuple(args.component_sizes),
             progress=progress)
     ood = result.ood or {}
-    print(f"selseg: {result.score}: OoD best IoU {_fmt(ood.get('best_iou'))}, AUROC {_fmt(ood.get('auroc'))}, "
-          f"AP {_fmt(ood.get('ap'))}, FPR95 {_fmt(ood.get('fpr95'))}; seg mIoU {_fmt(result.miou)}; "
+    detection = (f"OoD best IoU {_fmt(ood.get('best_iou'))}, AUROC {_fmt(ood.get('auroc'))}, AP {_fmt(ood.get('ap'))}, "
+                 f"FPR95 {_fmt(ood.get('fpr95'))}" if _fmt(ood.get("auroc")) != "n/a" else "no OoD pixels in the labels")
+    at60 = (result.coverage or {}).get("miou_at", {}).get("0.6")
+    print(f"selseg: {result.score}: {detection}; seg mIoU {_fmt(result.miou)}, mIoU at 60% coverage {_fmt(at60)}; "
           f"wrote {Path(args.out) / 'metrics.json'}")
     return 0
 
