@@ -6,21 +6,39 @@ The public API::
     result = selseg.evaluate_checkpoint(run.checkpoint, images=..., labels=...)
     selseg.predict(run.checkpoint, ["frame.png"], out="runs/pred", threshold=0.5)
 
-See README.md ("Python API") for every function.
+See README.md ("Python API") and docs/api.md for every function. The names are imported on
+first use, so that ``import selseg.conventions`` (or ``selseg --help``) does not load Lightning.
 """
+
+from __future__ import annotations
+
+import importlib
 
 __version__ = "0.1.0"
 
-from selseg.api import (ArgumentError, ExportResult, PredictionRun, TrainOutcome, calibrate, compare,
-                        evaluate_checkpoint, export_onnx, make_ood_testset, predict, run_demo, select_hardest, train)
-from selseg.config import ConfigError, load_config, packaged_config
-from selseg.evaluation.calibration import Calibration
-from selseg.evaluation.result import EvaluationResult
-from selseg.losses.oodcon import oodcon_loss
-from selseg.model.checkpoint import CheckpointError, CheckpointMeta, load_checkpoint
-from selseg.model.segmenter import SelectiveSegmenter, build_model
+_EXPORTS = {
+    "selseg.api": ("ArgumentError", "ExportResult", "PredictionRun", "TrainOutcome", "calibrate", "compare",
+                   "evaluate_checkpoint", "export_onnx", "make_ood_testset", "predict", "run_demo", "select_hardest",
+                   "train"),
+    "selseg.config": ("ConfigError", "load_config", "packaged_config"),
+    "selseg.evaluation.calibration": ("Calibration",),
+    "selseg.evaluation.result": ("EvaluationResult",),
+    "selseg.losses.oodcon": ("oodcon_loss",),
+    "selseg.model.checkpoint": ("CheckpointError", "CheckpointMeta", "load_checkpoint"),
+    "selseg.model.segmenter": ("SelectiveSegmenter", "build_model"),
+}
+_MODULE_OF = {name: module for module, names in _EXPORTS.items() for name in names}
 
-__all__ = ["ArgumentError", "Calibration", "CheckpointError", "CheckpointMeta", "ConfigError", "EvaluationResult",
-           "ExportResult", "PredictionRun", "SelectiveSegmenter", "TrainOutcome", "__version__", "build_model",
-           "calibrate", "compare", "evaluate_checkpoint", "export_onnx", "load_checkpoint", "load_config",
-           "make_ood_testset", "oodcon_loss", "packaged_config", "predict", "run_demo", "select_hardest", "train"]
+__all__ = ["__version__", *sorted(_MODULE_OF)]
+
+
+def __getattr__(name: str):
+    if name in _MODULE_OF:
+        value = getattr(importlib.import_module(_MODULE_OF[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'selseg' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_MODULE_OF))

@@ -13,10 +13,11 @@ from selseg.conventions import COMPONENT_SIZES, DEFAULT_SCORER, DEFAULT_TPR, IGN
 from selseg.data.errors import DatasetError
 from selseg.evaluation.result import ResultFileError
 from selseg.model.checkpoint import CheckpointError
+from selseg.model.pretrained_weights import PretrainedWeightsUnavailable
 from selseg.training.run_folder import RunFolderError
 
-USER_ERRORS = (ArgumentError, CheckpointError, ConfigError, DatasetError, ResultFileError, RunFolderError,
-               FileNotFoundError)
+USER_ERRORS = (ArgumentError, CheckpointError, ConfigError, DatasetError, PretrainedWeightsUnavailable,
+               ResultFileError, RunFolderError, FileNotFoundError)
 
 
 def _quiet(p) -> None:

@@ -77,8 +77,16 @@ def checkpoint_meta(checkpoint: dict, path: str | Path) -> CheckpointMeta:
     missing = [k for k in ("class_table", "config") if k not in meta]
     if missing or not isinstance(checkpoint.get("state_dict"), dict):
         raise CheckpointError(f"{path}: incomplete selseg checkpoint (no {missing or ['state_dict']})")
-    return CheckpointMeta(Path(path), ClassTable.from_dict(meta["class_table"]), meta["config"], meta.get("stage"),
-                          int(meta.get("selseg_checkpoint_version", 1)))
+    try:
+        return CheckpointMeta(Path(path), ClassTable.from_dict(meta["class_table"]), dict(meta["config"]),
+                              meta.get("stage"), checkpoint_version(checkpoint))
+    except (KeyError, TypeError, ValueError) as err:
+        raise CheckpointError(f"{path}: its selseg metadata is damaged ({type(err).__name__}: {err})") from None
+
+
+def checkpoint_version(checkpoint: dict) -> int:
+    """The ``selseg_checkpoint_version`` of a checkpoint dict (1: written before versions were kept)."""
+    return int((checkpoint.get("selseg") or {}).get("selseg_checkpoint_version", 1))
 
 
 def migrate_state_dict(state: dict, version: int, prefix: str = MODEL_PREFIX) -> dict:
@@ -105,8 +113,7 @@ def model_from_config(model_cfg, num_classes: int, *, pretrained: bool | None = 
 def load_weights(model: nn.Module, checkpoint: dict, path: str | Path) -> None:
     """Loads the network weights of a checkpoint dict into ``model`` (migrating old versions);
     a mismatch of keys or shapes is a :class:`CheckpointError` naming the file."""
-    version = int((checkpoint.get("selseg") or {}).get("selseg_checkpoint_version", 1))
-    state = migrate_state_dict(checkpoint["state_dict"], version)
+    state = migrate_state_dict(checkpoint["state_dict"], checkpoint_version(checkpoint))
     weights = {k[len(MODEL_PREFIX):]: v for k, v in state.items() if k.startswith(MODEL_PREFIX)}
     try:
         model.load_state_dict(weights)

@@ -13,7 +13,7 @@ from torch import nn
 from selseg.conventions import IGNORE_INDEX, IN_DIST, OOD
 from selseg.evaluation.confusion import ConfusionMatrix
 from selseg.losses.criterion import Criterion
-from selseg.model.checkpoint import MODEL_PREFIX, migrate_state_dict
+from selseg.model.checkpoint import MODEL_PREFIX, checkpoint_version, migrate_state_dict
 from selseg.training.freezing import apply_trainable, set_stage_modes
 
 
@@ -137,8 +137,8 @@ class SelSegModule(L.LightningModule):
 
     def on_load_checkpoint(self, checkpoint: dict) -> None:
         # resuming from a checkpoint of an earlier version: its state dict in today's layout
-        version = int((checkpoint.get("selseg") or {}).get("selseg_checkpoint_version", 1))
-        checkpoint["state_dict"] = migrate_state_dict(checkpoint["state_dict"], version, MODEL_PREFIX)
+        checkpoint["state_dict"] = migrate_state_dict(checkpoint["state_dict"], checkpoint_version(checkpoint),
+                                                      MODEL_PREFIX)
         if "selseg_rng" in checkpoint:
             restore_rng_states(checkpoint["selseg_rng"])
 

@@ -20,6 +20,7 @@ the newest checkpoint of the stage that loads (:meth:`RunFolder.resume_checkpoin
 
 from __future__ import annotations
 
+import fcntl
 import json
 import os
 import re
@@ -72,17 +73,24 @@ class RunFolder:
         return self.path / ".lock"
 
     def status(self) -> dict | None:
-        """The status, with a "running" state whose process is gone reported as "interrupted"
-        (``stale: true``): a run killed before it could say so."""
+        """The status, with a "running" state whose process is gone (the folder's lock is free
+        and its pid does not run here) reported as "interrupted" (``stale: true``): a run killed
+        before it could say so."""
         if not self.status_path.is_file():
             return None
         try:
             status = json.loads(self.status_path.read_text())
         except json.JSONDecodeError as err:
             raise RunFolderError(f"{self.status_path}: not valid JSON ({err}); delete it to start the folder anew") from None
-        if status.get("state") == "running" and not _alive(status.get("pid"), status.get("host")):
+        if status.get("state") == "running" and self._running_process_gone(status):
             status.update(state="interrupted", stale=True)
         return status
+
+    def _running_process_gone(self, status: dict) -> bool:
+        pid, host = status.get("pid"), status.get("host")
+        if getattr(self, "_lock_fd", None) is not None:  # we hold the folder: any other "running" process is gone
+            return not (pid == os.getpid() and host == socket.gethostname())
+        return not self.is_locked() and not _alive(pid, host)
 
     def write_status(self, **fields) -> None:
         status = self.status() or {}
@@ -91,39 +99,49 @@ class RunFolder:
         _atomic_write(self.status_path, json.dumps(status, indent=2))
 
     def acquire_lock(self) -> None:
-        """Claims the folder for this process: ``RUN/.lock`` with pid and host, created
-        atomically; a lock whose process is gone (same host) is taken over, a live one refused."""
+        """Claims the folder for this process: an exclusive ``flock`` on ``RUN/.lock``, held
+        until :meth:`release_lock` or the process's end (the kernel releases it when the process
+        dies, however it dies); the file records the holder's pid and host for the message a
+        second process gets."""
         self.path.mkdir(parents=True, exist_ok=True)
-        record = json.dumps({"pid": os.getpid(), "host": socket.gethostname()})
-        for _ in range(2):
+        fd = os.open(self.lock_path, os.O_CREAT | os.O_RDWR, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(fd)
             try:
-                fd = os.open(self.lock_path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
-            except FileExistsError:
-                try:
-                    holder = json.loads(self.lock_path.read_text() or "{}")
-                except (OSError, json.JSONDecodeError):
-                    holder = {}
-                if holder.get("pid") == os.getpid() and holder.get("host") == socket.gethostname():
-                    raise RunFolderError(f"{self.path}: this process already trains in this folder") from None
-                if _alive(holder.get("pid"), holder.get("host")):
-                    raise RunFolderError(
-                        f"{self.path}: another selseg process (pid {holder.get('pid')} on {holder.get('host')}) is "
-                        f"training in this folder; wait for it, or stop it (it saves a checkpoint on Ctrl-C / "
-                        f"SIGTERM). If it runs on another machine and is gone, delete {self.lock_path}") from None
-                self.lock_path.unlink(missing_ok=True)  # its process is gone
-                continue
-            with os.fdopen(fd, "w") as f:
-                f.write(record)
-            return
-        raise RunFolderError(f"{self.path}: could not take {self.lock_path}")
+                holder = json.loads(self.lock_path.read_text() or "{}")
+            except (OSError, json.JSONDecodeError):
+                holder = {}
+            raise RunFolderError(
+                f"{self.path}: another selseg process (pid {holder.get('pid', '?')} on {holder.get('host', '?')}) is "
+                "training in this folder; wait for it, or stop it (it saves a checkpoint on Ctrl-C / SIGTERM)") from None
+        os.ftruncate(fd, 0)
+        os.write(fd, json.dumps({"pid": os.getpid(), "host": socket.gethostname()}).encode())
+        os.fsync(fd)
+        self._lock_fd = fd
 
     def release_lock(self) -> None:
-        try:
-            holder = json.loads(self.lock_path.read_text())
-        except (OSError, json.JSONDecodeError):
-            return
-        if holder.get("pid") == os.getpid() and holder.get("host") == socket.gethostname():
+        fd = getattr(self, "_lock_fd", None)
+        if fd is not None:
             self.lock_path.unlink(missing_ok=True)
+            os.close(fd)  # closing releases the lock
+            self._lock_fd = None
+
+    def is_locked(self) -> bool:
+        """Whether a process (this one included) holds the folder's lock."""
+        if getattr(self, "_lock_fd", None) is not None:
+            return True
+        if not self.lock_path.exists():
+            return False
+        fd = os.open(self.lock_path, os.O_RDONLY)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+            return False
+        except BlockingIOError:
+            return True
+        finally:
+            os.close(fd)
 
     def stage_checkpoints(self, stage: str) -> list[tuple[int, Path]]:
         """(step, path) of the stage's rolling and interrupt checkpoints, newest first."""
@@ -156,7 +174,8 @@ class RunFolder:
             raise RunFolderError(f"{self.stage_dir(stage)}: no checkpoint of stage {stage!r} loads ({', '.join(broken)}); "
                                  "delete them to restart the stage from its first step")
         last = self.last_checkpoint(stage)
-        if chosen is not None and (last.exists() or last.is_symlink()):
+        # an interrupt checkpoint is newer than last.ckpt by design: no warning then
+        if chosen is not None and not chosen.name.startswith("interrupted-") and (last.exists() or last.is_symlink()):
             target = last.resolve() if last.is_symlink() else last
             if not target.exists() or target.resolve() != chosen.resolve():
                 warnings.warn(f"{last} points to {target.name if last.is_symlink() else 'itself'}"
@@ -208,6 +227,10 @@ def _tables_by_name(cfg: dict) -> dict:
     return cfg
 
 
+# how a run is shown, not what it computes: a resume may change them
+PRESENTATION_KEYS = {"trainer.enable_progress_bar"}
+
+
 def _differing_keys(a, b, prefix: str = "") -> list[str]:
     if isinstance(a, dict) and isinstance(b, dict):
         out: list[str] = []
@@ -216,15 +239,14 @@ def _differing_keys(a, b, prefix: str = "") -> list[str]:
         return out
     if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
         a, b = list(a), list(b)
-    return [] if a == b else [prefix.rstrip(".")]
+    key = prefix.rstrip(".")
+    return [] if a == b or key in PRESENTATION_KEYS else [key]
 
 
 def _alive(pid, host) -> bool:
-    """Whether process ``pid`` runs (on this host; a process on another host is taken to)."""
-    if not isinstance(pid, int):
+    """Whether process ``pid`` runs on this host (False for another host: the lock says)."""
+    if not isinstance(pid, int) or (host is not None and host != socket.gethostname()):
         return False
-    if host is not None and host != socket.gethostname():
-        return True
     try:
         os.kill(pid, 0)
     except ProcessLookupError:

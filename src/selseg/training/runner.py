@@ -22,7 +22,7 @@ from selseg.losses.criterion import Criterion
 from selseg.losses.weighted_ce import enet_class_weights
 from selseg.model.checkpoint import CHECKPOINT_VERSION, load_model_weights, model_from_config
 from selseg.training.checkpoint_io import AtomicCheckpointIO
-from selseg.training.graceful_stop import GracefulStop
+from selseg.training.graceful_stop import INTERRUPT_PREFIX, GracefulStop
 from selseg.training.module import SelSegModule
 from selseg.training.run_folder import RunFolder
 
@@ -154,44 +154,51 @@ def _train_stages(cfg, run: RunFolder, model, datamodule, class_weights, resume:
         if resume and stage_name in done and final.is_file():
             load_model_weights(model, final)
             continue
-        module = SelSegModule(
-            model, Criterion(dict(stage.losses), class_weights, cfg.loss.temperature, cfg.loss.rejection_ratio,
-                             cfg.loss.max_vectors, cfg.loss.implementation),
-            build_augmentation(cfg.augmentation), list(stage.trainable), lr=stage.lr,
-            weight_decay=stage.weight_decay, max_steps=stage.max_steps, lr_schedule=stage.lr_schedule,
-            void_is_ood=cfg.data.void_is_ood, num_classes=table.num_classes,
-            metadata={**metadata, "stage": stage_name}, channels_last=cfg.model.channels_last,
-            compile=cfg.trainer.compile, encoder_lr_factor=stage.encoder_lr_factor)
         stop = GracefulStop(run.stage_dir(stage_name))
-        trainer = _trainer(cfg, stage_name, stage, run, [WallTimeHeartbeat(run, stage_name, elapsed), stop, *callbacks])
-        resume_from = _resume_point(run, stage_name) if resume else None
+        trainer = None
         try:
-            with warnings.catch_warnings():
+            module = SelSegModule(
+                model, Criterion(dict(stage.losses), class_weights, cfg.loss.temperature, cfg.loss.rejection_ratio,
+                                 cfg.loss.max_vectors, cfg.loss.implementation),
+                build_augmentation(cfg.augmentation), list(stage.trainable), lr=stage.lr,
+                weight_decay=stage.weight_decay, max_steps=stage.max_steps, lr_schedule=stage.lr_schedule,
+                void_is_ood=cfg.data.void_is_ood, num_classes=table.num_classes,
+                metadata={**metadata, "stage": stage_name}, channels_last=cfg.model.channels_last,
+                compile=cfg.trainer.compile, encoder_lr_factor=stage.encoder_lr_factor)
+            trainer = _trainer(cfg, stage_name, stage, run, [WallTimeHeartbeat(run, stage_name, elapsed), stop,
+                                                             *callbacks])
+            resume_from = _resume_point(run, stage_name) if resume else None
+            with warnings.catch_warnings(), stop.handling_signals():
                 # frozen parts are in eval mode on purpose (their BatchNorm statistics stay fixed)
                 warnings.filterwarnings("ignore", message=r".*module\(s\) in eval mode at the start of training.*")
                 trainer.fit(module, datamodule=datamodule, ckpt_path=resume_from, weights_only=True)
+            finished = not trainer.interrupted and trainer.global_step >= stage.max_steps
+            if finished:
+                trainer.save_checkpoint(final, weights_only=False)  # collective: every rank calls it
         except (KeyboardInterrupt, SystemExit) as err:  # a second Ctrl-C; Lightning's own exit on SIGINT / SIGTERM
+            step = trainer.global_step if trainer is not None else 0
             if leader:
-                run.write_status(state="interrupted", stage=stage_name, step=trainer.global_step, wall_time_s=elapsed())
-            raise TrainingInterrupted(_stopped(stage_name, trainer.global_step, stage.max_steps, stop, err),
+                run.write_status(state="interrupted", stage=stage_name, step=step, wall_time_s=elapsed())
+            raise TrainingInterrupted(_stopped(stage_name, step, stage.max_steps, stop, err),
                                       stop.signal_received) from None
         except BaseException as err:
             if leader:
-                run.write_status(state="failed", stage=stage_name, step=trainer.global_step, wall_time_s=elapsed(),
-                                 error=f"{type(err).__name__}: {err}"[:500])
+                run.write_status(state="failed", stage=stage_name, step=trainer.global_step if trainer else 0,
+                                 wall_time_s=elapsed(), error=f"{type(err).__name__}: {err}"[:500])
             raise
-        if trainer.interrupted or trainer.global_step < stage.max_steps:
+        if finished:
+            done.append(stage_name)
+            if leader:
+                for _, path in run.stage_checkpoints(stage_name):  # selseg's own interrupt checkpoints
+                    if path.name.startswith(INTERRUPT_PREFIX):
+                        path.unlink()
+                run.write_status(stages_done=done)
+        if not finished or stop.signal_received is not None:  # a signal in the stage's last step stops here
             if leader:
                 run.write_status(state="interrupted", stage=stage_name, step=trainer.global_step, wall_time_s=elapsed())
-            raise TrainingInterrupted(_stopped(stage_name, trainer.global_step, stage.max_steps, stop),
-                                      stop.signal_received)
-        trainer.save_checkpoint(final, weights_only=False)  # collective: every rank calls it
-        done.append(stage_name)
-        if leader:
-            for _, path in run.stage_checkpoints(stage_name):  # selseg's own interrupt checkpoints
-                if path.name.startswith("interrupted-"):
-                    path.unlink()
-            run.write_status(stages_done=done)
+            message = (f"stopped by signal {stop.signal_received} after stage {stage_name!r} finished; continue with "
+                       "--resume" if finished else _stopped(stage_name, trainer.global_step, stage.max_steps, stop))
+            raise TrainingInterrupted(message, stop.signal_received)
     wall_time = elapsed()  # read once: the status and the result must report the same figure
     if leader:
         run.write_status(state="finished", wall_time_s=wall_time, peak_rss_mib=round(peak_rss_mib(), 1))
