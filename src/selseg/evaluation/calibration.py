@@ -16,6 +16,7 @@ from pathlib import Path
 
 from selseg.conventions import DEFAULT_TPR, REPORTED_COVERAGES
 from selseg.evaluation.result import ResultFileError, finite
+from selseg.files import atomic_write_text
 from selseg.evaluation.streaming import (coverage_aurc, rates_at, selective_at, threshold_for_coverage,
                                         threshold_for_tpr)
 
@@ -43,11 +44,8 @@ class Calibration:
         return finite(d)
 
     def write(self, path: str | Path) -> Path:
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(self.to_dict(), indent=2))
-        self.path = path
-        return path
+        self.path = atomic_write_text(path, json.dumps(self.to_dict(), indent=2))
+        return self.path
 
     @classmethod
     def read(cls, path: str | Path) -> "Calibration":

@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from selseg.conventions import DEFAULT_SCORER
+from selseg.files import atomic_write_text
 
 LAYOUT = 2
 METRICS_FILE = "metrics.json"
@@ -88,12 +89,7 @@ class EvaluationResult:
 
     def write(self, folder: str | Path) -> Path:
         """Writes ``folder/metrics.json``; returns its path."""
-        path = Path(folder) / METRICS_FILE
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(".json.tmp")
-        tmp.write_text(json.dumps(self.to_dict(), indent=2))
-        tmp.replace(path)
-        return path
+        return atomic_write_text(Path(folder) / METRICS_FILE, json.dumps(self.to_dict(), indent=2))
 
     @classmethod
     def from_dict(cls, d: dict, source: str = "metrics") -> "EvaluationResult":

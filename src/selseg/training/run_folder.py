@@ -32,7 +32,7 @@ import torch
 from omegaconf import OmegaConf
 
 from selseg.config import with_schema_defaults
-from selseg.training.checkpoint_io import TMP_MARK
+from selseg.files import TMP_MARK, atomic_write_text
 
 
 class RunFolderError(RuntimeError):
@@ -96,7 +96,7 @@ class RunFolder:
         status = self.status() or {}
         status.pop("stale", None)
         status.update(fields)
-        _atomic_write(self.status_path, json.dumps(status, indent=2))
+        atomic_write_text(self.status_path, json.dumps(status, indent=2))
 
     def acquire_lock(self) -> None:
         """Claims the folder for this process: an exclusive ``flock`` on ``RUN/.lock``, held
@@ -211,7 +211,7 @@ class RunFolder:
             raise RunFolderError(f"{self.path} already holds a run (state: {state}); pass --resume to continue "
                                  "it, or set run_dir to another folder")
         self.path.mkdir(parents=True, exist_ok=True)
-        _atomic_write(self.config_path, resolved)
+        atomic_write_text(self.config_path, resolved)
         self.write_status(state="running", pid=os.getpid(), host=socket.gethostname())
 
 
@@ -254,9 +254,3 @@ def _alive(pid, host) -> bool:
     except PermissionError:
         return True
     return True
-
-
-def _atomic_write(path: Path, text: str) -> None:
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
