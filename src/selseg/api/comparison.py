@@ -5,17 +5,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from selseg.evaluation.result import EvaluationResult
+from selseg.evaluation.result import EvaluationResult, format_number
 
 
 def load_metrics(path: str | Path) -> tuple[str, EvaluationResult]:
     """(label, result) from a run or evaluation folder or a metrics.json file."""
     path = Path(path)
     return (path.name if path.is_dir() else path.parent.name), EvaluationResult.read(path)
-
-
-def _fmt(x) -> str:
-    return "n/a" if x is None else f"{x:.3f}"
 
 
 def compare(runs: list[str | Path], *, out: str | Path, scores: tuple[str, ...] = ("ood_decoder", "max_softmax")) -> Path:
@@ -38,9 +34,9 @@ def compare(runs: list[str | Path], *, out: str | Path, scores: tuple[str, ...] 
                 continue
             ood, cov = block.get("ood") or {}, block.get("coverage") or {}
             curve = cov.get("curve") or []
-            rows.append(f"| {label} | {score} | {_fmt(ood.get('best_iou'))} | {_fmt(ood.get('auroc'))} | "
-                        f"{_fmt(ood.get('ap'))} | {_fmt(ood.get('fpr95'))} | {_fmt(curve[0]['miou'] if curve else None)} | "
-                        f"{_fmt((cov.get('miou_at') or {}).get('0.6'))} | {_fmt(cov.get('aurc'))} |")
+            rows.append(f"| {label} | {score} | {format_number(ood.get('best_iou'))} | {format_number(ood.get('auroc'))} | "
+                        f"{format_number(ood.get('ap'))} | {format_number(ood.get('fpr95'))} | {format_number(curve[0]['miou'] if curve else None)} | "
+                        f"{format_number((cov.get('miou_at') or {}).get('0.6'))} | {format_number(cov.get('aurc'))} |")
             name = f"{label}: {score}"
             if curve:
                 ax_c.plot([p["coverage"] for p in curve], [p["miou"] for p in curve], marker="o", ms=2.5, label=name)

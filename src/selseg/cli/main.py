@@ -11,7 +11,7 @@ from selseg.cli.progress import progress_bar
 from selseg.config import ConfigError
 from selseg.conventions import COMPONENT_SIZES, DEFAULT_SCORER, DEFAULT_TPR, IGNORE_INDEX, OOD_LABEL, REPORTED_COVERAGES
 from selseg.data.errors import DatasetError
-from selseg.evaluation.result import ResultFileError
+from selseg.evaluation.result import ResultFileError, format_number
 from selseg.model.checkpoint import CheckpointError
 from selseg.model.pretrained_weights import PretrainedWeightsUnavailable
 from selseg.training.run_folder import RunFolderError
@@ -212,10 +212,6 @@ def _cmd_calibrate(args) -> int:
     return 0
 
 
-def _fmt(x) -> str:
-    return "n/a" if x is None or x != x else f"{x:.3f}"
-
-
 def _cmd_evaluate(args) -> int:
     from selseg.api import evaluate_checkpoint
 
@@ -227,10 +223,10 @@ def _cmd_evaluate(args) -> int:
             bootstrap=args.bootstrap, examples=args.examples, component_sizes=tuple(args.component_sizes),
             progress=progress)
     ood = result.ood or {}
-    detection = (f"OoD best IoU {_fmt(ood.get('best_iou'))}, AUROC {_fmt(ood.get('auroc'))}, AP {_fmt(ood.get('ap'))}, "
-                 f"FPR95 {_fmt(ood.get('fpr95'))}" if _fmt(ood.get("auroc")) != "n/a" else "no OoD pixels in the labels")
+    detection = (f"OoD best IoU {format_number(ood.get('best_iou'))}, AUROC {format_number(ood.get('auroc'))}, AP {format_number(ood.get('ap'))}, "
+                 f"FPR95 {format_number(ood.get('fpr95'))}" if format_number(ood.get("auroc")) != "n/a" else "no OoD pixels in the labels")
     at60 = (result.coverage or {}).get("miou_at", {}).get("0.6")
-    print(f"selseg: {result.score}: {detection}; seg mIoU {_fmt(result.miou)}, mIoU at 60% coverage {_fmt(at60)}; "
+    print(f"selseg: {result.score}: {detection}; seg mIoU {format_number(result.miou)}, mIoU at 60% coverage {format_number(at60)}; "
           f"wrote {Path(args.out) / 'metrics.json'}")
     return 0
 

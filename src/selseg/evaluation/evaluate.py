@@ -15,7 +15,6 @@ from selseg.evaluation.streaming import (CoverageHistogram, OoDHistogram, PerIma
                                         failure_metrics)
 from selseg.progress import ProgressCallback, tracked
 
-MIOU_COVERAGES = REPORTED_COVERAGES
 
 
 class Evaluator:
@@ -79,7 +78,7 @@ class Evaluator:
         for name, hist in self.coverage.items():
             curve = hist.curve(COVERAGES)
             result["coverage"][name] = {"curve": curve, "aurc": coverage_aurc(hist),
-                                        "miou_at": {str(c): miou_at(curve, c) for c in MIOU_COVERAGES}}
+                                        "miou_at": {str(c): miou_at(curve, c) for c in REPORTED_COVERAGES}}
             result.setdefault("failure", {})[name] = failure_metrics(hist)
         return result
 

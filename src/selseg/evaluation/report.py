@@ -4,7 +4,6 @@ figures into the run folder."""
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import torch
@@ -16,13 +15,9 @@ from selseg.evaluation.evaluate import evaluate
 from selseg.evaluation.examples import example_rows, spaced_indices
 from selseg.evaluation.pasted_ood import PastedOoDDataset
 from selseg.evaluation.plots import plot_coverage, plot_examples, plot_loss_curves
-from selseg.evaluation.result import EvaluationResult
+from selseg.evaluation.result import EvaluationResult, format_number
 from selseg.progress import ProgressCallback
 from selseg.provenance import command_line, git_commit
-
-
-def _fmt(x: float) -> str:
-    return "n/a" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.3f}"
 
 
 def write_report(cfg, model: torch.nn.Module, run_dir: Path, table, wall_time_s: float, *,
@@ -72,17 +67,17 @@ def write_report(cfg, model: torch.nn.Module, run_dir: Path, table, wall_time_s:
              "## OoD detection on the pasted-OoD test set (pixels pooled, void excluded)", "",
              "| score | best IoU | at threshold | AUROC | AP | FPR95 |", "|---|---|---|---|---|---|"]
     for name, m in ood_result.items():
-        lines.append(f"| {name} | {_fmt(m['best_iou'])} | {_fmt(m['best_threshold'])} | {_fmt(m['auroc'])} | "
-                     f"{_fmt(m['ap'])} | {_fmt(m['fpr95'])} |")
-    lines += ["", f"## Segmentation on the test split: mIoU {_fmt(seg_result['seg']['miou'])}", "",
+        lines.append(f"| {name} | {format_number(m['best_iou'])} | {format_number(m['best_threshold'])} | {format_number(m['auroc'])} | "
+                     f"{format_number(m['ap'])} | {format_number(m['fpr95'])} |")
+    lines += ["", f"## Segmentation on the test split: mIoU {format_number(seg_result['seg']['miou'])}", "",
               "| class | IoU |", "|---|---|"]
-    lines += [f"| {c} | {_fmt(v)} |" for c, v in seg_result["seg"]["per_class_iou"].items()]
+    lines += [f"| {c} | {format_number(v)} |" for c, v in seg_result["seg"]["per_class_iou"].items()]
     lines += ["", "## Selective segmentation: mIoU of accepted pixels at coverage", "",
               "| score | 100% | 90% | 80% | 60% | 40% | AURC |", "|---|---|---|---|---|---|---|"]
     for name, c in seg_result["coverage"].items():
         at = c["miou_at"]
-        lines.append(f"| {name} | {_fmt(c['curve'][0]['miou'])} | {_fmt(at['0.9'])} | {_fmt(at['0.8'])} | "
-                     f"{_fmt(at['0.6'])} | {_fmt(at['0.4'])} | {_fmt(c['aurc'])} |")
+        lines.append(f"| {name} | {format_number(c['curve'][0]['miou'])} | {format_number(at['0.9'])} | {format_number(at['0.8'])} | "
+                     f"{format_number(at['0.6'])} | {format_number(at['0.4'])} | {format_number(c['aurc'])} |")
     lines += ["", "The best-IoU threshold is chosen on the test set itself (the paper's Table I convention, "
               "optimistic).", "", "## Figures", ""] + [f"![{name}]({name})" for name in figures]
     (run_dir / "report.md").write_text("\n".join(lines) + "\n")

@@ -33,6 +33,11 @@ class ResultFileError(ValueError):
     """A metrics or calibration file that cannot be read; the message names it."""
 
 
+def format_number(x) -> str:
+    """Three decimals, or "n/a" for a missing (None) or undefined (NaN) number."""
+    return "n/a" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.3f}"
+
+
 def finite(value):
     """NaN -> None, recursively, so the JSON is valid JSON."""
     if isinstance(value, float) and math.isnan(value):
