@@ -183,3 +183,12 @@ def test_schedules_scale_steps_and_keep_their_own_folder(experiment, tmp_path):
     assert cfg.stages.stage1.checkpoint_every_n_steps == 6
     with pytest.raises(ConfigError, match="schedule 'gpu'"):
         run_experiment(spec, schedule="gpu")
+
+
+def test_seeds_select_the_runs_of_those_seeds_only(experiment, tmp_path):
+    spec = load_experiment(experiment)
+    assert main(["experiment", str(experiment), "--rows", "two-stage", "--seeds", "1", "--quiet"]) == 0
+    seed0, seed1 = row_runs(spec, spec.rows[1])
+    assert seed1.folder.is_finished() and (seed1.path / "eval" / "coverage" / "metrics.json").is_file()
+    assert not seed0.path.exists()
+    assert not row_runs(spec, spec.rows[0])[0].path.exists()  # rows not named stay untouched

@@ -195,8 +195,10 @@ def evaluate_run(spec: ExperimentSpec, run: RowRun, test_sets: dict, reevaluate:
 
 def run_experiment(spec: ExperimentSpec, schedule: str | None = None, rows: list[str] | None = None,
                    train: bool = True, reevaluate: bool = False, examples: int = 0, log=print,
-                   progress: ProgressCallback | None = None) -> Path:
-    """Every (selected) row: train, evaluate; then the summary of every row that has results."""
+                   progress: ProgressCallback | None = None, seeds: list[int] | None = None) -> Path:
+    """Every (selected) row: train, evaluate; then the summary of every row that has results.
+    ``seeds``: only the runs of these seeds (of rows that list them; a row without any of them
+    runs nothing)."""
     from selseg.experiment.summary import write_summary
 
     if schedule is not None and schedule not in spec.schedules:
@@ -215,6 +217,8 @@ def run_experiment(spec: ExperimentSpec, schedule: str | None = None, rows: list
             continue
         runs = row_runs(spec, row, schedule)
         for run in runs:
+            if seeds is not None and run.seed not in seeds:
+                continue
             start = time.time()
             if train:
                 train_run(run, log)
