@@ -18,8 +18,8 @@ __version__ = "0.1.0"
 
 _EXPORTS = {
     "selseg.api": ("ArgumentError", "ExportResult", "PredictionRun", "TrainOutcome", "calibrate", "compare",
-                   "evaluate_checkpoint", "export_onnx", "make_ood_testset", "predict", "run_demo", "select_hardest",
-                   "train"),
+                   "evaluate_checkpoint", "export_onnx", "make_ood_testset", "make_shifted_testset", "predict",
+                   "preview_corruptions", "run_demo", "select_hardest", "train"),
     "selseg.config": ("ConfigError", "load_config", "packaged_config"),
     "selseg.evaluation.calibration": ("Calibration",),
     "selseg.evaluation.result": ("EvaluationResult",),

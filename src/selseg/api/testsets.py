@@ -1,15 +1,24 @@
-"""Building labelled test folders: OoD objects pasted into in-distribution frames."""
+"""Building labelled test folders: OoD objects pasted into in-distribution frames, and frames
+under distribution shifts."""
 
 from __future__ import annotations
 
 from numbers import Integral
 from pathlib import Path
 
-from selseg.api.arguments import ArgumentError, check_fraction, check_label_ids, check_non_negative, check_positive
+import numpy as np
+
+from selseg.api.arguments import (ArgumentError, check_fraction, check_label_ids, check_non_negative, check_positive,
+                                  check_resize)
 from selseg.conventions import IGNORE_INDEX, OOD_LABEL
+from selseg.data.class_table import get_class_table
 from selseg.data.formats import format_class_table, labelled_dataset
 from selseg.data.object_sources import CocoSource, ShapeSource, object_source
+from selseg.evaluation.corruptions import SEVERITIES, resolve_corruptions
 from selseg.evaluation.ood_testset import make_ood_testset as paste_into_frames
+from selseg.evaluation.shifted_testset import DatasetFrames, FolderFrames
+from selseg.evaluation.shifted_testset import make_shifted_testset as shift_frames
+from selseg.evaluation.shifted_testset import preview_corruptions as draw_preview
 from selseg.progress import ProgressCallback
 
 
@@ -51,3 +60,85 @@ def make_ood_testset(in_dist: str | Path, *, out: str | Path, format: str = "seg
     source = object_source(coco, shapes, str(cutouts) if cutouts is not None else None, seed=seed)
     return paste_into_frames(frames, source, out, seed, tuple(objects), tuple(height), ood_id, ignore_id, limit,
                              in_dist_pastes, progress=progress)
+
+
+def make_shifted_testset(*, out: str | Path, images: str | Path | None = None, labels: str | Path | None = None,
+                         in_dist: str | Path | None = None, format: str = "segnet", class_table: str | None = None,
+                         split: str = "test", corruptions: tuple[str, ...] = ("all",),
+                         severities: tuple[int, ...] = SEVERITIES, copies: int | None = None, seed: int = 0,
+                         resize: tuple[int, int] | None = None, ood_id: int | None = None,
+                         ignore_id: int | None = None, limit: int | None = None,
+                         progress: ProgressCallback | None = None) -> Path:
+    """Writes the frames of a labelled source under distribution shifts (selseg.evaluation.corruptions:
+    ImageNet-C's noise, blur, weather and digital corruptions and the colour shifts) to
+    ``out/images``, ``out/labels`` (labels unchanged) and ``out/manifest.json`` (source,
+    corruption, family and severity of every frame).
+
+    The source is a labelled folder (``images`` + ``labels``, e.g. a pasted-OoD test set, whose
+    manifest's class table and ids carry over) or the ``split`` of the dataset at ``in_dist``
+    (its ``format``; labels written as train ids, void as ``ignore_id``, default 255).
+    ``corruptions``: names or families (``noise``, ``blur``, ``weather``, ``digital``,
+    ``colour``) or ``all``; every (corruption, severity) pair for each frame, or with
+    ``copies`` that many pairs per frame, dealt evenly over the pool. ``resize`` (H, W): the
+    size frames are corrupted (and written) at: the size the model is evaluated at."""
+    if (images is None) != (labels is None) or (images is None) == (in_dist is None):
+        raise ArgumentError("give images and labels (a labelled folder) or in_dist (a dataset, with format and split)")
+    try:
+        names = resolve_corruptions(corruptions)
+    except ValueError as err:
+        raise ArgumentError(f"corruptions: {err}") from None
+    bad = [s for s in severities if isinstance(s, bool) or s not in SEVERITIES]
+    if bad or not severities or len(set(severities)) != len(severities):
+        raise ArgumentError(f"severities={list(severities)} must be distinct values of {list(SEVERITIES)}")
+    if copies is not None and not 1 <= check_positive(copies, "copies") <= len(names) * len(severities):
+        raise ArgumentError(f"copies={copies} is more than the {len(names) * len(severities)} (corruption, "
+                            "severity) pairs")
+    check_non_negative(seed, "seed")
+    resize = check_resize(resize)
+    if resize is not None and min(resize) < 32:
+        raise ArgumentError(f"resize={list(resize)}: the corruptions need frames of at least 32 x 32 pixels")
+    if limit is not None:
+        check_positive(limit, "limit")
+    table = None
+    if in_dist is not None:
+        check_label_ids(OOD_LABEL if ood_id is None else ood_id, IGNORE_INDEX if ignore_id is None else ignore_id)
+        table = format_class_table(format, class_table)
+        dataset = labelled_dataset(format, in_dist, split, table.name)
+        dataset.scan()
+        ignore = IGNORE_INDEX if ignore_id is None else ignore_id
+        ood_id = OOD_LABEL if ood_id is None else ood_id
+        frames = DatasetFrames(dataset, ignore, {"in_dist": str(in_dist), "format": format, "split": split})
+    else:
+        for path, what in ((images, "images"), (labels, "labels")):
+            if not Path(path).is_dir():
+                raise ArgumentError(f"{what}={str(path)!r} is not a folder")
+        frames = FolderFrames(images, labels)
+        if class_table is not None:
+            table = get_class_table(class_table)
+    if len(frames) == 0:
+        raise ArgumentError("the source has no frames")
+    return shift_frames(frames, out, names, tuple(severities), copies, seed, resize,
+                        table.to_dict() if table is not None else None, ood_id, ignore_id, limit, progress)
+
+
+def preview_corruptions(image: str | Path, *, out: str | Path, corruptions: tuple[str, ...] = ("all",),
+                        severities: tuple[int, ...] = (1, 3, 5), resize: tuple[int, int] | None = None,
+                        seed: int = 0) -> Path:
+    """A PNG grid of one frame under every corruption (rows) at ``severities`` (columns)."""
+    from PIL import Image
+
+    from selseg.data.image_io import read_rgb
+
+    try:
+        names = resolve_corruptions(corruptions)
+    except ValueError as err:
+        raise ArgumentError(f"corruptions: {err}") from None
+    if not severities or any(s not in SEVERITIES for s in severities):
+        raise ArgumentError(f"severities={list(severities)} must be values of {list(SEVERITIES)}")
+    resize = check_resize(resize)
+    frame = read_rgb(Path(image))
+    if resize is not None:
+        frame = np.asarray(Image.fromarray(frame).resize((resize[1], resize[0]), Image.BILINEAR))
+    if min(frame.shape[:2]) < 32:
+        raise ArgumentError(f"{image}: {frame.shape[:2]} is smaller than the corruptions' 32 x 32 pixels")
+    return draw_preview(frame, out, names, tuple(severities), seed, title=Path(image).name)

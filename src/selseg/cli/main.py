@@ -287,6 +287,63 @@ def _cmd_make_testset(args) -> int:
     return 0
 
 
+def _add_make_shifted(sub) -> None:
+    p = sub.add_parser("make-shifted-testset", help="frames of a labelled set under distribution shifts (ImageNet-C "
+                                                    "corruptions, colour shifts), labels unchanged")
+    source = p.add_argument_group("source: a labelled folder (--images, --labels) or a dataset split (--in-dist)")
+    source.add_argument("--images", help="a folder of frames, e.g. a make-ood-testset folder's images/")
+    source.add_argument("--labels", help="their label maps (same stems)")
+    source.add_argument("--in-dist", help="a dataset root instead (with --format, --split)")
+    source.add_argument("--format", default="segnet", help="its layout: segnet (CamVid), cityscapes, bdd100k, wilddash")
+    source.add_argument("--class-table", help="the class table (default: the format's, or the source manifest's)")
+    source.add_argument("--split", default="test")
+    p.add_argument("--out", help="the folder to write (images/, labels/, manifest.json)")
+    p.add_argument("--corruptions", nargs="+", default=["all"], metavar="NAME",
+                   help="corruptions or families (noise, blur, weather, digital, colour) or all (default)")
+    p.add_argument("--severities", type=int, nargs="+", default=[1, 2, 3, 4, 5], metavar="S", help="of 1-5")
+    p.add_argument("--copies", type=int, help="(corruption, severity) pairs per frame, dealt evenly over the pool "
+                                              "(default: every pair for every frame)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--resize", type=int, nargs=2, metavar=("H", "W"),
+                   help="corrupt (and write) at this size: the size the model is evaluated at")
+    p.add_argument("--ood-id", type=int, help="recorded in the manifest (default: the source's)")
+    p.add_argument("--ignore-id", type=int, help="void label value (default: the source's; 255 for --in-dist)")
+    p.add_argument("--limit", type=int, help="only the first N source frames")
+    p.add_argument("--preview", metavar="FRAME", help="instead: draw FRAME under every corruption into --preview-out")
+    p.add_argument("--preview-out", metavar="PNG", help="the preview grid to write")
+    p.add_argument("--list", action="store_true", help="instead: list the corruptions and their families")
+    _quiet(p)
+    p.set_defaults(func=_cmd_make_shifted)
+
+
+def _cmd_make_shifted(args) -> int:
+    from selseg.api import make_shifted_testset, preview_corruptions
+    from selseg.evaluation.corruptions import CORRUPTIONS
+
+    if args.list:
+        for c in CORRUPTIONS.values():
+            print(f"{c.name:18s} {c.family}")
+        return 0
+    if args.preview:
+        if not args.preview_out:
+            raise ConfigError("--preview needs --preview-out PNG")
+        out = preview_corruptions(args.preview, out=args.preview_out, corruptions=tuple(args.corruptions),
+                                  severities=tuple(args.severities), resize=args.resize, seed=args.seed)
+        print(f"selseg: wrote {out}")
+        return 0
+    if not args.out:
+        raise ConfigError("--out is required (or --preview / --list)")
+    with progress_bar(args.quiet) as progress:
+        out = make_shifted_testset(out=args.out, images=args.images, labels=args.labels, in_dist=args.in_dist,
+                                   format=args.format, class_table=args.class_table, split=args.split,
+                                   corruptions=tuple(args.corruptions), severities=tuple(args.severities),
+                                   copies=args.copies, seed=args.seed, resize=args.resize, ood_id=args.ood_id,
+                                   ignore_id=args.ignore_id, limit=args.limit, progress=progress)
+    frames = sum(1 for _ in (out / "images").glob("*.png"))
+    print(f"selseg: wrote {frames} shifted frames to {out}/images, {out}/labels and {out}/manifest.json")
+    return 0
+
+
 def _report_run(run) -> None:
     if run.metrics is not None:
         print(f"selseg: report {run.run_dir / 'report.md'}, metrics {run.run_dir / 'metrics.json'}, "
@@ -417,6 +474,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_export(sub)
     _add_evaluate(sub)
     _add_make_testset(sub)
+    _add_make_shifted(sub)
     _add_calibrate(sub)
     _add_predict(sub)
     _add_select_hardest(sub)
