@@ -4,7 +4,9 @@
 #     coco-tiny val2017) and, second, with shape cut-outs of the *held-out* OoD images (the
 #     validation sets cut from one half of them, the test sets from the other); third,
 #     "mixed": half the pasted shapes are cut from other CamVid frames (in-distribution);
-#   task b (selective segmentation): clean CamVid test, mIoU against coverage.
+#   task b (selective segmentation): clean CamVid test, mIoU against coverage;
+#   under shift: task b on the shifted pool (per corruption family too) and on its hardest
+#     quarter for the baseline (the paper's WildDash protocol), and the COCO task on shifted frames.
 # Operating points come from validation sets built the same way from CamVid val (COCO
 # train2017 objects, other seeds), never from the test sets.
 #   selseg experiment experiments/camvid_table1.yaml                 # CPU schedule (~15 min a row here)
@@ -35,11 +37,26 @@ test_sets:
   test-mixed: {split: test, shapes: {root: ../shared/data/ood-images, part: holdout, half: 1}, seed: 10, objects: [2, 3], in_dist_pastes: 0.5}
   val-clean: {images: ../shared/data/camvid/val, labels: ../shared/data/camvid/valannot, ignore_id: 11}
   test-clean: {images: ../shared/data/camvid/test, labels: ../shared/data/camvid/testannot, ignore_id: 11}
+  # under distribution shift: the frames under selseg.evaluation.corruptions (ImageNet-C's noise, blur,
+  # weather and digital corruptions and the colour shifts; 17 corruptions x severities 1-5), four
+  # (corruption, severity) pairs per frame dealt evenly over the 85, corrupted at the evaluation size
+  val-shifted: {source: val-clean, shift: {copies: 4, seed: 1}}
+  test-shifted: {source: test-clean, shift: {copies: 4, seed: 0}}
+  # the paper's protocol (WildDash's 1000 hardest of ~4300 for the baseline): the quarter of each
+  # pool the baseline's first seed segments worst by mIoU
+  val-shifted-hardest: {source: val-shifted, hardest: {row: baseline, count: 101}}
+  test-shifted-hardest: {source: test-shifted, hardest: {row: baseline, count: 233}}
+  # the OoD task under shift: the COCO pastes, then the whole frame corrupted (one pair per frame)
+  val-coco-shifted: {source: val-coco, shift: {copies: 1, seed: 3}}
+  test-coco-shifted: {source: test-coco, shift: {copies: 1, seed: 2}}
 tasks:
   coco: {test: test-coco, calibrate: val-coco, kind: ood}
   shapes: {test: test-shapes, calibrate: val-shapes, kind: ood}
   mixed: {test: test-mixed, calibrate: val-mixed, kind: ood}
   coverage: {test: test-clean, calibrate: val-clean, kind: coverage}
+  coverage-shifted: {test: test-shifted, calibrate: val-shifted, kind: coverage, group_by: family}
+  coverage-hardest: {test: test-shifted-hardest, calibrate: val-shifted-hardest, kind: coverage}
+  coco-shifted: {test: test-coco-shifted, calibrate: val-coco-shifted, kind: ood}
 schedules:
   # the paper's encoder, from scratch (no ResNet-18 ImageNet weights load offline): every table of
   # docs/results.md before the ImageNet section; pinned here, since the shipped configs now

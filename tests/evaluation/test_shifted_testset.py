@@ -181,3 +181,47 @@ def test_cli_lists_previews_and_builds(source, tmp_path, capsys):
     assert main(["make-shifted-testset", "--in-dist", str(source), "--corruptions", "rain",
                  "--out", str(tmp_path / "t")]) == 2
     assert "rain" in capsys.readouterr().err
+
+
+CHECKPOINT = __import__("pathlib").Path(__file__).parents[1] / "fixtures" / "legacy_v1" / "stage2.ckpt"
+
+
+def test_grouped_evaluation_equals_evaluating_each_group_alone(tmp_path):
+    import shutil
+
+    from selseg.api import evaluate_checkpoint, select_hardest
+
+    source = write_segnet_tree(tmp_path / "camvid", {"test": 4}, size=(40, 48))
+    pool = make_shifted_testset(out=tmp_path / "pool", in_dist=source, class_table="synthetic_streets",
+                                corruptions=("noise", "weather"), severities=(1, 4), copies=3, seed=0)
+    pooled = evaluate_checkpoint(CHECKPOINT, images=pool / "images", labels=pool / "labels", group_by="family",
+                                 score="max_softmax", out=tmp_path / "eval")
+    manifest = json.loads((pool / "manifest.json").read_text())
+    assert set(pooled.groups) == {"noise", "weather"}
+    assert sum(g["images"] for g in pooled.groups.values()) == len(manifest["frames"]) == 12
+    for family in ("noise", "weather"):
+        alone = tmp_path / family
+        for sub in ("images", "labels"):
+            (alone / sub).mkdir(parents=True)
+        for name, frame in manifest["frames"].items():
+            if frame["family"] == family:
+                for sub in ("images", "labels"):
+                    shutil.copy2(pool / sub / f"{name}.png", alone / sub / f"{name}.png")
+        single = evaluate_checkpoint(CHECKPOINT, images=alone / "images", labels=alone / "labels", score="max_softmax")
+        group = pooled.group(family)
+        assert group.miou == pytest.approx(single.miou, abs=1e-9)
+        for scorer in ("max_softmax", "ood_decoder"):
+            assert group.block(scorer)["coverage"]["miou_at"] == pytest.approx(
+                single.block(scorer)["coverage"]["miou_at"], abs=1e-9)
+            assert group.block(scorer)["coverage"]["aurc"] == pytest.approx(single.block(scorer)["coverage"]["aurc"])
+    # read back from metrics.json, and the groups of a hardest-N subset come from the pool's manifest
+    from selseg.evaluation.result import EvaluationResult
+
+    assert EvaluationResult.read(tmp_path / "eval").groups == pooled.to_dict()["groups"]
+    select_hardest(CHECKPOINT, images=pool / "images", labels=pool / "labels", count=5, out=tmp_path / "h.json",
+                   copy_to=tmp_path / "hardest")
+    hardest = evaluate_checkpoint(CHECKPOINT, images=tmp_path / "hardest" / "images",
+                                  labels=tmp_path / "hardest" / "labels", group_by="severity")
+    assert sum(g["images"] for g in hardest.groups.values()) == 5 and set(hardest.groups) <= {"1", "4"}
+    with pytest.raises(ArgumentError, match="group_by='family'.*no manifest"):
+        evaluate_checkpoint(CHECKPOINT, images=source / "test", labels=source / "testannot", group_by="family")

@@ -192,3 +192,66 @@ def test_seeds_select_the_runs_of_those_seeds_only(experiment, tmp_path):
     assert seed1.folder.is_finished() and (seed1.path / "eval" / "coverage" / "metrics.json").is_file()
     assert not seed0.path.exists()
     assert not row_runs(spec, spec.rows[0])[0].path.exists()  # rows not named stay untouched
+
+
+def test_shifted_and_hardest_test_sets_with_a_grouped_task(experiment, tmp_path):
+    raw = yaml.safe_load(experiment.read_text())
+    raw["test_sets"].update({
+        "val-shifted": {"source": "val-clean", "shift": {"corruptions": ["noise", "colour"], "severities": [2, 5],
+                                                         "copies": 3, "seed": 1}},
+        "test-shifted": {"source": "test-clean", "shift": {"corruptions": ["noise", "colour"], "severities": [2, 5],
+                                                           "copies": 3}},
+        "test-hardest": {"source": "test-shifted", "hardest": {"row": "seg-only", "count": 4}}})
+    raw["tasks"] = {"shifted": {"test": "test-shifted", "calibrate": "val-shifted", "kind": "coverage",
+                                "group_by": "family"},
+                    "hardest": {"test": "test-hardest", "calibrate": "val-shifted", "kind": "coverage"}}
+    raw["rows"] = raw["rows"][:1]
+    experiment.write_text(yaml.safe_dump(raw))
+    spec = load_experiment(experiment)
+    assert spec.test_sets["test-hardest"].ignore_id == 5  # inherited from test-clean through test-shifted
+    run_experiment(spec)
+    out = tmp_path / "exp"
+    pool = json.loads((out / "test_sets" / "test-shifted" / "manifest.json").read_text())
+    assert len(pool["frames"]) == 9 and pool["ignore_id"] == 5 and pool["class_table"]["name"] == "synthetic_streets"
+    # the hardest 4: the frames the row's checkpoint segments worst, by its own per-image mIoU
+    selection = json.loads((out / "test_sets" / "test-hardest" / "selection.json").read_text())
+    assert selection["count"] == 4 and selection["of"] == 9
+    assert sorted(p.stem for p in (out / "test_sets" / "test-hardest" / "images").iterdir()) == sorted(
+        r["name"] for r in selection["images"])
+    assert [r["miou"] for r in selection["images"]] == sorted(r["miou"] for r in selection["images"])
+    run = row_runs(spec, spec.rows[0])[0]
+    metrics = json.loads((run.path / "eval" / "shifted" / "metrics.json").read_text())
+    assert set(metrics["groups"]) == {"noise", "colour"}
+    summary = json.loads((out / "summary.json").read_text())
+    for family in ("noise", "colour"):
+        assert summary[f"shifted/{family}"]["seg-only"]["numbers"]["miou"] == pytest.approx(
+            metrics["groups"][family]["seg"]["miou"])
+        assert (out / f"coverage_shifted_{family}.png").is_file()
+    text = (out / "summary.md").read_text()
+    assert "## shifted/noise: coverage on the family 'noise' frames of test-shifted" in text
+    # built once: a second run reuses the sets; a changed recipe is refused
+    stamp = (out / "test_sets" / "test-shifted" / "manifest.json").stat().st_mtime_ns
+    run_experiment(spec, train=False)
+    assert (out / "test_sets" / "test-shifted" / "manifest.json").stat().st_mtime_ns == stamp
+    raw["test_sets"]["test-shifted"]["shift"]["seed"] = 9
+    experiment.write_text(yaml.safe_dump(raw))
+    with pytest.raises(ConfigError, match="test set 'test-shifted'.*delete the folder"):
+        run_experiment(load_experiment(experiment), train=False)
+
+
+def test_bad_derived_test_sets_are_refused(experiment):
+    raw = yaml.safe_load(experiment.read_text())
+    for change, message in (
+            (lambda r: r["test_sets"].update(x={"source": "nope", "shift": {}}), "source 'nope'"),
+            (lambda r: r["test_sets"].update(x={"source": "test-clean"}), "source \\+ one of shift / hardest"),
+            (lambda r: r["test_sets"].update(x={"source": "test-clean", "shift": {"corruptions": ["rain"]}}), "rain"),
+            (lambda r: r["test_sets"].update(x={"source": "test-clean", "hardest": {"row": "nope", "count": 2}}),
+             "hardest.row 'nope'"),
+            (lambda r: r["test_sets"].update(x={"source": "y", "shift": {}}, y={"source": "x", "shift": {}}), "cycle"),
+            (lambda r: r["tasks"]["coverage"].update(group_by="family"), "group_by 'family' needs a shifted")):
+        bad = yaml.safe_load(experiment.read_text())
+        change(bad)
+        experiment.write_text(yaml.safe_dump(bad))
+        with pytest.raises(ConfigError, match=message):
+            load_experiment(experiment)
+        experiment.write_text(yaml.safe_dump(raw))

@@ -17,6 +17,7 @@ from selseg.evaluation.evaluate import evaluate
 from selseg.evaluation.examples import write_worst_best
 from selseg.evaluation.result import EvaluationResult
 from selseg.evaluation.scores import SCORERS
+from selseg.evaluation.shifted_testset import frame_groups
 from selseg.model.checkpoint import CheckpointMeta, load_checkpoint
 from selseg.progress import ProgressCallback
 from selseg.provenance import command_line, git_commit
@@ -69,7 +70,7 @@ def evaluate_checkpoint(checkpoint: str | Path, *, images: str | Path, labels: s
                         ood_only: bool = False, resize: tuple[int, int] | None = None, score: str = DEFAULT_SCORER,
                         class_table: str | None = None, batch_size: int = 4, calibration: str | Path | None = None,
                         bootstrap: int = 0, examples: int = 0, component_sizes: tuple[int, int] = COMPONENT_SIZES,
-                        progress: ProgressCallback | None = None) -> EvaluationResult:
+                        group_by: str | None = None, progress: ProgressCallback | None = None) -> EvaluationResult:
     """Evaluates a checkpoint on a labelled folder (``images`` + ``labels`` PNGs holding class
     ids, ``ood_id`` for OoD pixels and ``ignore_id`` for void) with every scorer.
 
@@ -83,6 +84,9 @@ def evaluate_checkpoint(checkpoint: str | Path, *, images: str | Path, labels: s
         bootstrap: resamples of the images for 95% intervals (0: none).
         examples: also draw the N worst and N best images by mIoU (needs ``out``).
         component_sizes: SegmentMeIfYouCan size filters (predicted, ground truth) in pixels.
+        group_by: a key the test set's manifest records per frame (``family``, ``corruption``,
+            ``severity`` of a make-shifted-testset folder): segmentation and coverage metrics per
+            group too, in ``result.groups`` (same pass).
         progress: ``progress(what, done, total)`` after each batch.
     """
     start = time.time()
@@ -100,11 +104,21 @@ def evaluate_checkpoint(checkpoint: str | Path, *, images: str | Path, labels: s
     names = meta.class_names
     check_label_ids(ood_id, ignore_id, len(names), ood_only)
     data = LabelledOoDFolder(images, labels, len(names), ood_id, ignore_id, ood_only, resize)
+    groups = None
+    if group_by is not None:
+        try:
+            groups = frame_groups(images, group_by)
+        except ValueError as err:
+            raise ArgumentError(f"group_by={group_by!r}: {err}") from None
+        unlisted = sorted({p.image.stem for p in data.pairs} - set(groups))
+        if unlisted:
+            raise ArgumentError(f"group_by={group_by!r}: {len(unlisted)} images of {images} are not in its manifest, "
+                                f"e.g. {unlisted[0]}")
     cal = _read_matching_calibration(calibration, meta, resize) if calibration is not None else None
     # component metrics at the validation-chosen best-F1 (= best-IoU) threshold when calibrated
     val_thresholds = {n: e["iou_threshold"] for n, e in (cal.scorers if cal else {}).items() if "iou_threshold" in e}
     ev = evaluate(model, data, names, batch_size, per_image=bootstrap > 0, component_thresholds=val_thresholds,
-                  component_sizes=component_sizes, progress=progress, what="evaluating")
+                  component_sizes=component_sizes, progress=progress, what="evaluating", groups=groups)
     seg = ev.segmentation()
     ood = ev.ood()  # once: each call computes every scorer's curves over 2^20 bins
     for name in val_thresholds:
@@ -126,7 +140,8 @@ def evaluate_checkpoint(checkpoint: str | Path, *, images: str | Path, labels: s
         scorers={name: {"ood": ood[name], "coverage": seg["coverage"][name], "failure": seg["failure"][name],
                         "calibrated": calibrated.get(name)} for name in SCORERS},
         bootstrap=ev.per_image.bootstrap(bootstrap) if bootstrap > 0 else None,
-        manifest={"checkpoint": str(checkpoint), "class_table": meta.class_table.name, "config": meta.config,
+        groups=ev.group_results() if groups is not None else None,
+        manifest={"group_by": group_by, "checkpoint": str(checkpoint), "class_table": meta.class_table.name, "config": meta.config,
                   "git_commit": git_commit(), "images": str(images), "labels": str(labels),
                   "image_count": len(data), "listing_sha256": listing_checksum([p.image for p in data.pairs]
                                                                                 + [p.label for p in data.pairs]),

@@ -113,6 +113,9 @@ def _add_evaluate(sub) -> None:
                    help="SegmentMeIfYouCan size filters in pixels: predicted components below PRED are dropped, "
                         "ground-truth components below GT become void (benchmark: 500 100 AnomalyTrack, "
                         "50 10 ObstacleTrack, at its resolution)")
+    p.add_argument("--group-by", metavar="KEY", help="also per group of images by a key the test set's manifest records "
+                                                    "per frame: family, corruption or severity of a make-shifted-testset "
+                                                    "folder")
     p.add_argument("--out", required=True, help="folder for metrics.json")
     _quiet(p)
     p.set_defaults(func=_cmd_evaluate)
@@ -221,13 +224,17 @@ def _cmd_evaluate(args) -> int:
             ignore_id=args.ignore_id, ood_only=args.ood_only, resize=_size(args.resize), score=args.score,
             class_table=args.class_table, batch_size=args.batch_size, calibration=args.calibration,
             bootstrap=args.bootstrap, examples=args.examples, component_sizes=tuple(args.component_sizes),
-            progress=progress)
+            group_by=args.group_by, progress=progress)
     ood = result.ood or {}
     detection = (f"OoD best IoU {format_number(ood.get('best_iou'))}, AUROC {format_number(ood.get('auroc'))}, AP {format_number(ood.get('ap'))}, "
                  f"FPR95 {format_number(ood.get('fpr95'))}" if format_number(ood.get("auroc")) != "n/a" else "no OoD pixels in the labels")
     at60 = (result.coverage or {}).get("miou_at", {}).get("0.6")
     print(f"selseg: {result.score}: {detection}; seg mIoU {format_number(result.miou)}, mIoU at 60% coverage {format_number(at60)}; "
           f"wrote {Path(args.out) / 'metrics.json'}")
+    for name in result.groups or {}:
+        group = result.group(name)
+        print(f"selseg:   {args.group_by} {name} ({group.manifest['image_count']} images): seg mIoU "
+              f"{format_number(group.miou)}, mIoU at 60% coverage {format_number(group.coverage['miou_at']['0.6'])}")
     return 0
 
 

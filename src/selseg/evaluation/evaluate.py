@@ -27,15 +27,16 @@ class Evaluator:
 
     def __init__(self, class_names: tuple[str, ...], scorers: tuple[str, ...] = tuple(SCORERS),
                  per_image: bool = False, component_thresholds: dict[str, float] | None = None,
-                 component_sizes: tuple[int, int] = COMPONENT_SIZES) -> None:
+                 component_sizes: tuple[int, int] = COMPONENT_SIZES, ood: bool = True) -> None:
         unknown = sorted(set(scorers) - set(SCORERS))
         if unknown:
             raise KeyError(f"unknown scorers {unknown}; known: {sorted(SCORERS)}")
         self.class_names, self.scorers = tuple(class_names), tuple(scorers)
         self.confusion = ConfusionMatrix(len(class_names))
         self.coverage = {s: CoverageHistogram(len(class_names)) for s in scorers}
-        self.ood_hist = {s: OoDHistogram() for s in scorers}
+        self.ood_hist = {s: OoDHistogram() for s in scorers} if ood else {}  # 16 MiB a scorer
         self.images = 0
+        self.groups: dict[str, Evaluator] = {}  # filled by evaluate(groups=...)
         # per-image summaries for the bootstrap: memory grows with the images, so opt-in
         self.per_image = PerImageSummaries(len(class_names), tuple(scorers)) if per_image else None
         # SegmentMeIfYouCan component metrics need their threshold before the pass
@@ -56,7 +57,7 @@ class Evaluator:
         scores = {name: SCORERS[name](outputs).cpu() for name in self.scorers}
         for name, score in scores.items():
             self.coverage[name].update(score[labelled], prediction[labelled], seg[labelled])
-            if ood is not None:
+            if ood is not None and name in self.ood_hist:
                 valid = ood != IGNORE_INDEX
                 self.ood_hist[name].update(score[valid], ood[valid] == OOD)
         if ood is not None:
@@ -91,18 +92,52 @@ class Evaluator:
         return out
 
 
+    def group_results(self) -> dict:
+        """Per group of images (``evaluate(groups=...)``): its image count, segmentation and
+        coverage metrics (no OoD metrics: groups are for the coverage task's breakdown)."""
+        out = {}
+        for name, ev in sorted(self.groups.items()):
+            seg = ev.segmentation()
+            out[name] = {"images": ev.images, "seg": seg["seg"], "coverage": seg["coverage"], "failure": seg["failure"]}
+        return out
+
+
+def _rows(tree, index: torch.Tensor):
+    """The items ``index`` of a batch (tensors indexed, lists picked), recursively."""
+    if isinstance(tree, torch.Tensor):
+        return tree[index]
+    if isinstance(tree, dict):
+        return {k: _rows(v, index) for k, v in tree.items()}
+    if isinstance(tree, (list, tuple)):
+        return [tree[i] for i in index.tolist()]
+    return tree
+
+
 @torch.no_grad()
 def evaluate(model: torch.nn.Module, dataset: Dataset, class_names: tuple[str, ...], batch_size: int = 4,
              device: str = "cpu", scorers: tuple[str, ...] = tuple(SCORERS), per_image: bool = False,
              component_thresholds: dict[str, float] | None = None,
              component_sizes: tuple[int, int] = COMPONENT_SIZES, progress: ProgressCallback | None = None,
-             what: str = "evaluating") -> Evaluator:
+             what: str = "evaluating", groups: dict[str, str] | None = None) -> Evaluator:
     """Runs ``model`` (eval mode; it takes uint8 RGB) over ``dataset`` (items with uint8
-    ``image``, ``seg`` and optionally ``ood_target``) and returns the filled :class:`Evaluator`;
-    ``progress(what, images_done, images)`` after each batch."""
+    ``image``, ``seg``, ``name`` and optionally ``ood_target``) and returns the filled
+    :class:`Evaluator`; ``progress(what, images_done, images)`` after each batch. ``groups``
+    (image name -> group): also one coverage-only evaluator per group, in ``evaluator.groups``
+    (the same pass: a pooled set and its breakdown cost one evaluation)."""
     model = model.to(device).eval()
     evaluator = Evaluator(class_names, scorers, per_image, component_thresholds, component_sizes)
+    evaluator.groups = {g: Evaluator(class_names, scorers, ood=False) for g in sorted(set((groups or {}).values()))}
     batches = DataLoader(dataset, batch_size=batch_size, shuffle=False)
     for batch in tracked(batches, what, len(dataset), progress, size=lambda b: b["image"].shape[0]):
-        evaluator.update(model(batch["image"].to(device)), batch)
+        outputs = model(batch["image"].to(device))
+        evaluator.update(outputs, batch)
+        if groups:
+            names = list(batch["name"])
+            missing = [n for n in names if n not in groups]
+            if missing:
+                raise KeyError(f"images {missing[:3]} have no group (the manifest does not list them)")
+            for group, ev in evaluator.groups.items():
+                index = torch.tensor([i for i, n in enumerate(names) if groups[n] == group], dtype=torch.long)
+                if len(index):
+                    ev.update(_rows(outputs, index), _rows({k: v for k, v in batch.items() if k != "image"}, index))
     return evaluator

@@ -9,6 +9,8 @@ Layout 2 (``"layout": 2``)::
     scorers      {scorer: {ood, coverage, failure, calibrated}} for every scorer
     ood, coverage, failure, calibrated   the headline scorer's blocks (copies, for readers of one score)
     bootstrap    95% intervals over the images, or null
+    groups       with ``group_by``: {group: {images, seg, coverage, failure}} (coverage and
+                 failure keyed by scorer), e.g. per corruption family of a shifted set; or null
     manifest     what was evaluated, how, by which code
 
 ``ood`` is null for a scorer evaluated on data without OoD pixels; ``calibrated`` is null
@@ -58,6 +60,7 @@ class EvaluationResult:
     scorers: dict[str, dict]  # scorer -> {"ood", "coverage", "failure", "calibrated"}
     bootstrap: dict | None = None
     manifest: dict = field(default_factory=dict)
+    groups: dict | None = None  # {group: {"images", "seg", "coverage": {scorer: ...}, "failure": {scorer: ...}}}
 
     def __post_init__(self) -> None:
         if self.score not in self.scorers:
@@ -87,10 +90,23 @@ class EvaluationResult:
     def miou(self) -> float:
         return self.seg["miou"]
 
+    def group(self, name: str) -> "EvaluationResult":
+        """The numbers of one group of images as a result of their own (coverage and
+        segmentation only; no OoD metrics, no intervals)."""
+        if not self.groups or name not in self.groups:
+            raise KeyError(f"no group {name!r}; the evaluation has {sorted(self.groups or {})}")
+        g = self.groups[name]
+        return EvaluationResult(score=self.score, seg=g["seg"],
+                                scorers={s: {"ood": None, "coverage": g["coverage"].get(s),
+                                             "failure": (g.get("failure") or {}).get(s), "calibrated": None}
+                                         for s in self.scorers},
+                                manifest={**self.manifest, "group": name, "image_count": g["images"]})
+
     def to_dict(self) -> dict:
         return finite({"layout": LAYOUT, "score": self.score, "ood": self.ood, "seg": self.seg,
                        "coverage": self.coverage, "failure": self.failure, "calibrated": self.calibrated,
-                       "bootstrap": self.bootstrap, "scorers": self.scorers, "manifest": self.manifest})
+                       "bootstrap": self.bootstrap, "scorers": self.scorers, "groups": self.groups,
+                       "manifest": self.manifest})
 
     def write(self, folder: str | Path) -> Path:
         """Writes ``folder/metrics.json``; returns its path."""
@@ -113,7 +129,7 @@ class EvaluationResult:
                        for name in dict.fromkeys([*cov, *ood])}
             score = DEFAULT_SCORER if DEFAULT_SCORER in scorers else next(iter(scorers))
         return cls(score=score, seg=d.get("seg") or {}, scorers=scorers, bootstrap=d.get("bootstrap"),
-                   manifest=d.get("manifest") or {})
+                   manifest=d.get("manifest") or {}, groups=d.get("groups"))
 
     @classmethod
     def read(cls, path: str | Path) -> "EvaluationResult":
@@ -131,9 +147,10 @@ class EvaluationResult:
     def settings(self) -> dict:
         """What the numbers depend on besides the checkpoint: the headline scorer, the test
         images, the evaluation size, the calibration file, the bootstrap resamples and, where
-        computed, the component-metric size filters."""
+        computed, the component-metric size filters, and the grouping of the images."""
         comp = (self.ood or {}).get("components") or {}
         return {"score": self.score, "images": self.manifest.get("images"), "resize": self.manifest.get("resize"),
+                "group_by": self.manifest.get("group_by"),
                 "calibration": self.manifest.get("calibration"),
                 "bootstrap": (self.bootstrap or {}).get("resamples"),
                 "component_sizes": [comp["min_pred_size"], comp["min_gt_size"]] if "min_pred_size" in comp else None}

@@ -97,6 +97,24 @@ class DatasetFrames:
         return self.description
 
 
+def frame_groups(images: str | Path, key: str) -> dict[str, str]:
+    """Image name -> the ``key`` (e.g. ``family``, ``corruption``, ``severity``) its test set's
+    manifest records for it; a subset written by ``select-hardest`` is looked up in the set it
+    was selected from. A ValueError names the manifest that lacks it."""
+    manifest_path = Path(images).parent / "manifest.json"
+    if not manifest_path.is_file():
+        raise ValueError(f"{manifest_path}: no manifest, so no {key!r} per image (build the set with "
+                         "make-shifted-testset)")
+    manifest = json.loads(manifest_path.read_text())
+    frames = manifest.get("frames")
+    if "selected_from" in manifest and isinstance(frames, list):
+        source = frame_groups(manifest["selected_from"], key)
+        return {name: source[name] for name in frames}
+    if not isinstance(frames, dict) or not all(isinstance(f, dict) and key in f for f in frames.values()):
+        raise ValueError(f"{manifest_path}: its frames do not record {key!r}")
+    return {name: str(frame[key]) for name, frame in frames.items()}
+
+
 def _resized(image: np.ndarray, label: np.ndarray, size: tuple[int, int] | None) -> tuple[np.ndarray, np.ndarray]:
     if size is None or image.shape[:2] == tuple(size):
         return image, label

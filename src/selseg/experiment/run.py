@@ -87,33 +87,96 @@ def final_checkpoint(run: RowRun, cfg) -> Path:
     return run.folder.stage_checkpoint(list(cfg.stages)[-1])
 
 
-def build_test_set(spec: ExperimentSpec, name: str, ts: TestSetSpec, out: Path) -> tuple[Path, Path]:
-    """(images, labels) of a test set; a built one is written once under ``OUT/test_sets``."""
+def build_test_set(spec: ExperimentSpec, name: str, ts: TestSetSpec, out: Path,
+                   sets: "TestSets | None" = None) -> tuple[Path, Path]:
+    """(images, labels) of a test set; a built one is written once under ``OUT/test_sets``
+    (and refused when its recipe changed since). ``sets`` resolves a derived set's source."""
     if ts.images is not None:
         return Path(ts.images), Path(ts.labels)
-    from selseg.data.formats import labelled_dataset
-    from selseg.data.object_sources import object_source
-    from selseg.evaluation.ood_testset import make_ood_testset
-
     folder = out / "test_sets" / name
     wanted = json.loads(json.dumps(dataclasses.asdict(ts)))  # tuples as lists, as read back
+    for key in ("source", "shift", "hardest"):  # sets built before these keys existed record none of them
+        if wanted[key] is None:
+            del wanted[key]
+    if ts.source is not None:
+        wanted["built_from"] = [str(p) for p in sets[ts.source]]
+        wanted["resize"] = list(sets.resize) if sets.resize else None
+        if ts.hardest is not None:
+            wanted["selected_by"] = str(sets.hardest_checkpoint(ts.hardest))
     if (folder / "manifest.json").is_file():
         recorded = folder / "spec.json"
         built = json.loads(recorded.read_text()) if recorded.is_file() else None
         if built != wanted:
             raise ConfigError(f"test set {name!r} in {folder} was built from {built}, the experiment now says "
                               f"{wanted}: delete the folder (and the evaluations on it) to rebuild it")
+        return folder / "images", folder / "labels"
+    if folder.exists():  # a build that did not finish (no manifest yet): start it again
+        shutil.rmtree(folder)
+    if ts.shift is not None:
+        from selseg.api.testsets import make_shifted_testset
+
+        images, labels = sets[ts.source]
+        make_shifted_testset(out=folder, images=images, labels=labels, corruptions=tuple(ts.shift.corruptions),
+                             severities=tuple(ts.shift.severities), copies=ts.shift.copies, seed=ts.shift.seed,
+                             resize=sets.resize, ood_id=ts.ood_id, ignore_id=ts.ignore_id, progress=sets.progress,
+                             class_table=None if _source_manifest(images) else spec.in_dist.get("class_table"))
+    elif ts.hardest is not None:
+        from selseg.api.hardest import select_hardest
+
+        images, labels = sets[ts.source]
+        select_hardest(sets.hardest_checkpoint(ts.hardest), images=images, labels=labels, count=ts.hardest.count,
+                       out=folder / "selection.json", by=ts.hardest.by, ood_id=ts.ood_id, ignore_id=ts.ignore_id,
+                       resize=sets.resize, copy_to=folder, progress=sets.progress)
     else:
         if "root" not in spec.in_dist:
             raise ConfigError(f"test set {name!r} is built from in_dist.root, which the experiment does not set")
+        from selseg.data.formats import labelled_dataset
+        from selseg.data.object_sources import object_source
+        from selseg.evaluation.ood_testset import make_ood_testset
+
         frames = labelled_dataset(spec.in_dist.get("format", "segnet"), spec.in_dist["root"], ts.split,
                                   spec.in_dist.get("class_table"))
         frames.scan()
         objects = object_source(ts.coco, ts.shapes, seed=ts.seed)
         make_ood_testset(frames, objects, folder, ts.seed, tuple(ts.objects), tuple(ts.height), ts.ood_id, ts.ignore_id,
                          in_dist_fraction=ts.in_dist_pastes)
-        (folder / "spec.json").write_text(json.dumps(wanted, indent=2))
+    (folder / "spec.json").write_text(json.dumps(wanted, indent=2))
     return folder / "images", folder / "labels"
+
+
+def _source_manifest(images: Path) -> bool:
+    return (Path(images).parent / "manifest.json").is_file()
+
+
+class TestSets:
+    """The experiment's test sets by name, each built when first asked for (a ``hardest``
+    set needs its row trained first)."""
+
+    def __init__(self, spec: ExperimentSpec, out: Path, schedule: str | None,
+                 progress: ProgressCallback | None = None) -> None:
+        self.spec, self.out, self.schedule, self.progress = spec, out, schedule, progress
+        self.resize = evaluation_size(spec, schedule)
+        self._built: dict[str, tuple[Path, Path]] = {}
+
+    def __getitem__(self, name: str) -> tuple[Path, Path]:
+        if name not in self._built:
+            self._built[name] = build_test_set(self.spec, name, self.spec.test_sets[name], self.out, self)
+        return self._built[name]
+
+    def hardest_checkpoint(self, hardest) -> Path:
+        row = next(r for r in self.spec.rows if r.name == hardest.row)
+        run = next(r for r in row_runs(self.spec, row, self.schedule) if r.seed == hardest.seed)
+        if not run.folder.is_finished():
+            raise ConfigError(f"a test set selects the frames row {row.name!r} seed {hardest.seed} segments worst, and "
+                              f"that run ({run.path}) has not finished: run that row first")
+        return final_checkpoint(run, load_config(run.folder.config_path))
+
+
+def evaluation_size(spec: ExperimentSpec, schedule: str | None) -> tuple[int, int] | None:
+    """(H, W) the experiment evaluates at under ``schedule`` (its own ``resize`` wins)."""
+    sched = spec.schedules.get(schedule) if schedule else None
+    size = sched.resize if sched is not None and sched.resize is not None else spec.resize
+    return tuple(size) if size else None
 
 
 def stale_settings(recorded: dict, expected: dict) -> list[str]:
@@ -157,10 +220,9 @@ def evaluate_run(spec: ExperimentSpec, run: RowRun, test_sets: dict, reevaluate:
     run_cfg = load_config(run.folder.config_path)
     checkpoint = final_checkpoint(run, run_cfg)
     sched = spec.schedules.get(schedule) if schedule else None
-    size = sched.resize if sched is not None and sched.resize is not None else spec.resize
     component_sizes = tuple(sched.component_sizes if sched is not None and sched.component_sizes is not None
                             else spec.component_sizes)
-    resize = tuple(size) if size else None
+    resize = evaluation_size(spec, schedule)
     table = format_class_table(run_cfg.data.in_dist.format, run_cfg.data.in_dist.class_table).name
     out = {}
     for task_name, task in spec.tasks.items():
@@ -175,6 +237,8 @@ def evaluate_run(spec: ExperimentSpec, run: RowRun, test_sets: dict, reevaluate:
             recorded = EvaluationResult.read(metrics).settings()
             expected = {"score": run.row.score, "resize": list(resize) if resize else None, "images": str(images),
                         "calibration": str(calibration), "bootstrap": spec.bootstrap if spec.bootstrap else None}
+            if task.group_by is not None:
+                expected["group_by"] = task.group_by
             if task.kind == "ood" and recorded["component_sizes"] is not None:
                 expected["component_sizes"] = list(component_sizes)
             stale = stale_settings(recorded, expected)
@@ -188,7 +252,7 @@ def evaluate_run(spec: ExperimentSpec, run: RowRun, test_sets: dict, reevaluate:
                                 ignore_id=test_ts.ignore_id, resize=resize, score=run.row.score, class_table=table,
                                 calibration=calibration, bootstrap=spec.bootstrap,
                                 examples=examples if task.kind == "ood" else 0, component_sizes=component_sizes,
-                                progress=progress)
+                                group_by=task.group_by, progress=progress)
         out[task_name] = metrics
     return out
 
@@ -209,7 +273,7 @@ def run_experiment(spec: ExperimentSpec, schedule: str | None = None, rows: list
     unknown = sorted(set(rows or ()) - {r.name for r in spec.rows})
     if unknown:
         raise ConfigError(f"no rows named {unknown}; the experiment has {[r.name for r in spec.rows]}")
-    test_sets = {name: build_test_set(spec, name, ts, out) for name, ts in spec.test_sets.items()}
+    test_sets = TestSets(spec, out, schedule, progress)
     # a scores_of row is run by running the row it scores
     wanted = {next((r.scores_of for r in spec.rows if r.name == n and r.scores_of), n) for n in rows or ()}
     for row in spec.rows:

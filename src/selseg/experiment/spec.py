@@ -17,15 +17,43 @@ from selseg.evaluation.scores import SCORERS
 
 
 @dataclass
+class ShiftSpec:
+    """``make-shifted-testset`` on another test set: corruptions (names, families or ``all``),
+    severities, (corruption, severity) pairs per frame (null: every pair), seed. Frames are
+    corrupted at the schedule's evaluation size."""
+
+    corruptions: list[str] = field(default_factory=lambda: ["all"])
+    severities: list[int] = field(default_factory=lambda: [1, 2, 3, 4, 5])
+    copies: Optional[int] = 4
+    seed: int = 0
+
+
+@dataclass
+class HardestSpec:
+    """``select-hardest`` on another test set: the ``count`` frames that ``row``'s run of
+    ``seed`` (under the schedule being run) segments worst ``by`` mIoU or pixel accuracy: the
+    paper's protocol (WildDash's 1000 hardest for the baseline)."""
+
+    row: str = "???"
+    count: int = "???"  # type: ignore[assignment]
+    seed: int = 0
+    by: str = "miou"
+
+
+@dataclass
 class TestSetSpec:
-    """A labelled OoD folder, either given (``images`` + ``labels``) or built by
-    ``make-ood-testset`` from the in-distribution ``split`` and one object source."""
+    """A labelled OoD folder: given (``images`` + ``labels``); built by ``make-ood-testset``
+    from the in-distribution ``split`` and one object source; or derived from another test set
+    (``source``) by a ``shift`` or a ``hardest`` selection, keeping its OoD and ignore ids."""
 
     images: Optional[str] = None
     labels: Optional[str] = None
     split: Optional[str] = None
     coco: Optional[CocoSource] = None
     shapes: Optional[ShapeSource] = None
+    source: Optional[str] = None  # another test set's name
+    shift: Optional[ShiftSpec] = None
+    hardest: Optional[HardestSpec] = None
     seed: int = 0
     objects: tuple[int, int] = (1, 2)
     height: tuple[float, float] = (0.15, 0.4)
@@ -39,6 +67,7 @@ class TaskSpec:
     test: str = "???"  # a test set name
     calibrate: str = "???"  # the validation set its operating points come from
     kind: str = "ood"  # ood (OoD detection) | coverage (mIoU vs coverage on clean frames)
+    group_by: Optional[str] = None  # also per group of the test set's frames (e.g. family of a shifted set)
 
 
 @dataclass
@@ -117,7 +146,52 @@ def load_experiment(path: str | Path) -> ExperimentSpec:
         if task.kind not in ("ood", "coverage"):
             raise ConfigError(f"{path}: task {name!r}: kind must be 'ood' or 'coverage'")
     for name, ts in spec.test_sets.items():
-        given, built = ts.images is not None and ts.labels is not None, ts.split is not None
-        if given == built or (built and (ts.coco is None) == (ts.shapes is None)):
-            raise ConfigError(f"{path}: test set {name!r} needs images + labels, or split + one of coco / shapes")
+        given, built, derived = ts.images is not None and ts.labels is not None, ts.split is not None, ts.source is not None
+        if (given + built + derived != 1 or (built and (ts.coco is None) == (ts.shapes is None))
+                or (derived and (ts.shift is None) == (ts.hardest is None))):
+            raise ConfigError(f"{path}: test set {name!r} needs images + labels, split + one of coco / shapes, or "
+                              "source + one of shift / hardest")
+        if derived and ts.source not in spec.test_sets:
+            raise ConfigError(f"{path}: test set {name!r}: source {ts.source!r} is not in test_sets")
+        if ts.shift is not None:
+            from selseg.evaluation.corruptions import SEVERITIES, resolve_corruptions
+
+            try:
+                resolve_corruptions(ts.shift.corruptions)
+            except ValueError as err:
+                raise ConfigError(f"{path}: test set {name!r}: {err}") from None
+            if not ts.shift.severities or any(s not in SEVERITIES for s in ts.shift.severities):
+                raise ConfigError(f"{path}: test set {name!r}: severities {ts.shift.severities} must be of {list(SEVERITIES)}")
+        if ts.hardest is not None:
+            if ts.hardest.row not in trained:
+                raise ConfigError(f"{path}: test set {name!r}: hardest.row {ts.hardest.row!r} is not a trained row")
+            row = next(r for r in spec.rows if r.name == ts.hardest.row)
+            if ts.hardest.seed not in row.seeds:
+                raise ConfigError(f"{path}: test set {name!r}: row {row.name!r} has no seed {ts.hardest.seed}")
+            if ts.hardest.by not in ("miou", "pixel_accuracy") or ts.hardest.count < 1:
+                raise ConfigError(f"{path}: test set {name!r}: hardest needs count >= 1 and by miou | pixel_accuracy")
+    _inherit_ids(spec, path)
+    for name, task in spec.tasks.items():
+        if task.group_by is None:
+            continue
+        chain, ts = [], spec.test_sets[task.test]
+        while ts is not None:
+            chain.append(ts)
+            ts = spec.test_sets[ts.source] if ts.source is not None else None
+        if task.group_by not in ("family", "corruption", "severity") or not any(t.shift is not None for t in chain):
+            raise ConfigError(f"{path}: task {name!r}: group_by {task.group_by!r} needs a shifted test set and one of "
+                              "family, corruption, severity")
     return spec
+
+
+def _inherit_ids(spec: ExperimentSpec, path: Path) -> None:
+    """A derived test set labels OoD and void as its source does (its own ids are ignored)."""
+    def root(name: str, seen: tuple[str, ...] = ()) -> TestSetSpec:
+        if name in seen:
+            raise ConfigError(f"{path}: test sets {' -> '.join((*seen, name))} derive from each other in a cycle")
+        ts = spec.test_sets[name]
+        return root(ts.source, (*seen, name)) if ts.source is not None else ts
+
+    for name, ts in spec.test_sets.items():
+        origin = root(name)
+        ts.ood_id, ts.ignore_id = origin.ood_id, origin.ignore_id

@@ -65,34 +65,56 @@ def _interval(metrics: EvaluationResult, score: str, key: str, kind: str):
     return (((boot.get("coverage") or {}).get(score) or {}).get(key)) if key != "miou" else boot.get("seg.miou")
 
 
+def _groups(spec, row_runs: dict, task_name: str) -> list[str]:
+    """The groups the evaluations of a grouped task report, in order."""
+    found: dict[str, None] = {}
+    for row in spec.rows:
+        for run in row_runs[row.name]:
+            path = run.path / "eval" / task_name / "metrics.json"
+            if path.is_file():
+                found.update(dict.fromkeys(EvaluationResult.read(path).groups or {}))
+    return list(found)
+
+
 def collect(spec, row_runs: dict) -> dict:
     """{task: {row: {"numbers": {key: mean}, "seeds": {key: [per seed]}, "interval": {...},
-    "wall_time_s": [...], "score": ...}}} over the runs that have been evaluated."""
+    "wall_time_s": [...], "score": ...}}} over the runs that have been evaluated; a task with
+    ``group_by`` also gives one table per group, as ``TASK/GROUP``."""
     out: dict = {}
     for task_name, task in spec.tasks.items():
-        keys = OOD_KEYS if task.kind == "ood" else COVERAGE_KEYS
-        table = {}
-        for row in spec.rows:
-            evaluated = [(run, EvaluationResult.read(run.path / "eval" / task_name / "metrics.json"))
-                         for run in row_runs[row.name] if (run.path / "eval" / task_name / "metrics.json").is_file()]
-            if not evaluated:
-                continue
-            per_seed = [row_numbers(m, row.score, task.kind, _read_calibration(run.path / "eval" / task_name))
-                        for run, m in evaluated]
-            first = evaluated[0][1]
-            table[row.name] = {
-                "score": row.score, "group": row.group, "seeds": [run.seed for run, _ in evaluated],
-                # a validation number missing for one seed leaves no mean: rows are chosen by them
-                "numbers": {k: None if k.startswith("validation.") and any(p[k] is None for p in per_seed)
-                            else _mean([p[k] for p in per_seed]) for k in keys},
-                "per_seed": {k: [p[k] for p in per_seed] for k in keys},
-                "interval_seed0": {k: _interval(first, row.score, k, task.kind) for k in keys},
-                "wall_time_s": [(run.folder.status() or {}).get("wall_time_s") for run, _ in evaluated],
-                "curve": first.block(row.score)["coverage"].get("curve") if task.kind == "coverage" else None,
-                "metrics": [str(run.path / "eval" / task_name / "metrics.json") for run, _ in evaluated],
-            }
-        out[task_name] = table
+        out[task_name] = _table(spec, row_runs, task_name, task, None)
+        if task.group_by is not None:
+            for group in _groups(spec, row_runs, task_name):
+                out[f"{task_name}/{group}"] = _table(spec, row_runs, task_name, task, group)
     return out
+
+
+def _table(spec, row_runs: dict, task_name: str, task, group: str | None) -> dict:
+    keys = OOD_KEYS if task.kind == "ood" else COVERAGE_KEYS
+    table = {}
+    for row in spec.rows:
+        evaluated = [(run, EvaluationResult.read(run.path / "eval" / task_name / "metrics.json"))
+                     for run in row_runs[row.name] if (run.path / "eval" / task_name / "metrics.json").is_file()]
+        if group is not None:  # the group's numbers (no validation numbers, no intervals: the set is pooled)
+            evaluated = [(run, m.group(group)) for run, m in evaluated if group in (m.groups or {})]
+        if not evaluated:
+            continue
+        per_seed = [row_numbers(m, row.score, task.kind,
+                                _read_calibration(run.path / "eval" / task_name) if group is None else None)
+                    for run, m in evaluated]
+        first = evaluated[0][1]
+        table[row.name] = {
+            "score": row.score, "group": row.group, "seeds": [run.seed for run, _ in evaluated],
+            # a validation number missing for one seed leaves no mean: rows are chosen by them
+            "numbers": {k: None if k.startswith("validation.") and any(p[k] is None for p in per_seed)
+                        else _mean([p[k] for p in per_seed]) for k in keys},
+            "per_seed": {k: [p[k] for p in per_seed] for k in keys},
+            "interval_seed0": {k: _interval(first, row.score, k, task.kind) for k in keys},
+            "wall_time_s": [(run.folder.status() or {}).get("wall_time_s") for run, _ in evaluated],
+            "curve": first.block(row.score)["coverage"].get("curve") if task.kind == "coverage" else None,
+            "metrics": [str(run.path / "eval" / task_name / "metrics.json") for run, _ in evaluated],
+        }
+    return table
 
 
 HEADERS = {"best_iou": "best IoU (test-chosen)", "val_iou": "IoU (val-chosen thr.)", "auroc": "AUROC", "ap": "AP",
@@ -102,19 +124,62 @@ HEADERS = {"best_iou": "best IoU (test-chosen)", "val_iou": "IoU (val-chosen thr
            "validation.miou": "validation set: mIoU", "validation.aurc": "validation set: AURC"}
 
 
-def write_summary(spec, out: Path, row_runs: dict) -> Path:
+def _band(entry: dict) -> tuple[list[float], list[float], list[float]] | None:
+    """(coverages, lower, upper) of the first seed's 95% intervals at 100% and the reported
+    coverages, where the evaluation has them."""
+    intervals = entry["interval_seed0"]
+    points = [(1.0, intervals.get("miou"))] + [(float(k.split("@")[1]), intervals.get(k))
+                                               for k in ("miou@0.9", "miou@0.8", "miou@0.6", "miou@0.4")]
+    points = [(c, i) for c, i in points if i]
+    if len(points) < 2:
+        return None
+    return [c for c, _ in points], [i[0] for _, i in points], [i[1] for _, i in points]
+
+
+def plot_coverage_panels(table: dict, path: Path, title: str) -> Path:
+    """mIoU against coverage: the main rows (Table I and the combined scores) in one panel, the
+    ablations in another, legends outside the axes, the first seed's 95% intervals as bands."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    panels = [(g, {n: e for n, e in table.items() if e["group"] == g and e["curve"]}) for g in ("main", "ablation")]
+    panels = [(g, rows) for g, rows in panels if rows]
+    fig, axes = plt.subplots(1, len(panels), figsize=(7.2 * len(panels), 4.4), squeeze=False)
+    cycle = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for ax, (group, rows) in zip(axes[0], panels):
+        for i, (name, entry) in enumerate(rows.items()):
+            colour, style = cycle[i % len(cycle)], ("-", "--", "-.", ":")[i // len(cycle) % 4]
+            curve = entry["curve"]
+            ax.plot([p["coverage"] for p in curve], [p["miou"] for p in curve], style, color=colour, lw=1.3,
+                    label=f"{name} ({entry['score']}, {len(entry['seeds'])} seed{'s' * (len(entry['seeds']) > 1)})")
+            band = _band(entry)
+            if band:
+                ax.fill_between(band[0], band[1], band[2], color=colour, alpha=0.12, lw=0)
+        ax.set(xlabel="coverage (fraction of labelled pixels accepted)", ylabel="mIoU of accepted pixels",
+               title="Table-I rows and combined scores" if group == "main" else "ablations")
+        ax.set_xlim(1.02, 0.08)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0, frameon=False)
+    fig.suptitle(title + " (curves and bands: the first seed; bands: its 95% bootstrap interval)", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=150, bbox_inches="tight")
+    plt.close(fig)
+    return path
+
+
+def write_summary(spec, out: Path, row_runs: dict) -> Path:
     data = collect(spec, row_runs)
     lines = [f"# {spec.name}", "", "Cells: mean over seeds (each seed's value) [95% bootstrap interval over the "
              "test images, first seed]. Lower is better for FPR95 and AURC.", ""]
     for task_name, table in data.items():
-        task = spec.tasks[task_name]
+        task = spec.tasks[task_name.split("/")[0]]
         keys = OOD_KEYS if task.kind == "ood" else COVERAGE_KEYS
-        lines += [f"## {task_name}: {task.kind} on {task.test} (thresholds calibrated on {task.calibrate})", "",
+        title = (f"## {task_name}: {task.kind} on {task.test} (thresholds calibrated on {task.calibrate})"
+                 if "/" not in task_name else
+                 f"## {task_name}: {task.kind} on the {task.group_by} {task_name.split('/', 1)[1]!r} frames of {task.test}")
+        lines += [title, "",
                   "| row | score | seeds | " + " | ".join(HEADERS[k] for k in keys) + " | train wall time |",
                   "|---" * (len(keys) + 4) + "|"]
         for name, entry in table.items():
@@ -124,21 +189,9 @@ def write_summary(spec, out: Path, row_runs: dict) -> Path:
             lines.append(f"| {name} | {entry['score']} | {len(entry['seeds'])} | " + " | ".join(cells) + f" | {wall} |")
         lines.append("")
         if task.kind == "coverage" and table:
-            fig, ax = plt.subplots(figsize=(6, 4.2))
-            for name, entry in table.items():
-                if entry["curve"]:
-                    style = "-" if entry["group"] == "main" else ":"
-                    ax.plot([p["coverage"] for p in entry["curve"]], [p["miou"] for p in entry["curve"]], style,
-                            marker="o", ms=2, label=f"{name} ({entry['score']})")
-            ax.set(xlabel="coverage (fraction of labelled pixels accepted)", ylabel="mIoU of accepted pixels",
-                   title=f"{spec.name}: {task.test}")
-            ax.invert_xaxis()
-            ax.grid(alpha=0.3)
-            ax.legend(fontsize=6.5)
-            fig.tight_layout()
-            fig.savefig(out / f"coverage_{task_name}.png", dpi=150)
-            plt.close(fig)
-            lines += [f"![coverage](coverage_{task_name}.png)", ""]
+            figure = f"coverage_{task_name.replace('/', '_')}.png"
+            plot_coverage_panels(table, out / figure, f"{spec.name}: {task_name} ({task.test})")
+            lines += [f"![coverage]({figure})", ""]
     (out / "summary.md").write_text("\n".join(lines))
     (out / "summary.json").write_text(json.dumps(data, indent=2))
     return out / "summary.md"
