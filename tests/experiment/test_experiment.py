@@ -149,22 +149,27 @@ def test_experiment_trains_evaluates_resumes_and_summarises(experiment, tmp_path
         run_experiment(load_experiment(experiment))
 
 
-def test_bad_experiment_files_name_the_problem(experiment):
+def _assert_refused(experiment, cases) -> None:
+    """Each (change of the file's YAML, message) is refused by load_experiment with that message."""
     raw = yaml.safe_load(experiment.read_text())
-    for change, message in (
-            (lambda r: r["rows"].append({"name": "x", "scores_of": "nope"}), "scores_of 'nope'"),
-            (lambda r: r["rows"].append({"name": "seg-only", "config": DEMO}), "unique names"),
-            (lambda r: r["tasks"]["shapes"].update(test="missing"), "test set 'missing'"),
-            (lambda r: r["rows"][0].update(score="softmaxx"), "score 'softmaxx'"),
-            (lambda r: r["rows"][0]["set"].append("loss.temprature=1"), "temprature"),
-            (lambda r: r["test_sets"]["test-shapes"]["shapes"].update(part="train"), "may train on"),
-            (lambda r: r["rows"][2].update(seeds=[3]), "takes no set or seeds")):
+    for change, message in cases:
         bad = yaml.safe_load(experiment.read_text())
         change(bad)
         experiment.write_text(yaml.safe_dump(bad))
         with pytest.raises(ConfigError, match=message):
             load_experiment(experiment)
         experiment.write_text(yaml.safe_dump(raw))
+
+
+def test_bad_experiment_files_name_the_problem(experiment):
+    _assert_refused(experiment, (
+            (lambda r: r["rows"].append({"name": "x", "scores_of": "nope"}), "scores_of 'nope'"),
+            (lambda r: r["rows"].append({"name": "seg-only", "config": DEMO}), "unique names"),
+            (lambda r: r["tasks"]["shapes"].update(test="missing"), "test set 'missing'"),
+            (lambda r: r["rows"][0].update(score="softmaxx"), "score 'softmaxx'"),
+            (lambda r: r["rows"][0]["set"].append("loss.temprature=1"), "temprature"),
+            (lambda r: r["test_sets"]["test-shapes"]["shapes"].update(part="train"), "may train on"),
+            (lambda r: r["rows"][2].update(seeds=[3]), "takes no set or seeds")))
 
 
 def test_schedules_scale_steps_and_keep_their_own_folder(experiment, tmp_path):
@@ -240,18 +245,11 @@ def test_shifted_and_hardest_test_sets_with_a_grouped_task(experiment, tmp_path)
 
 
 def test_bad_derived_test_sets_are_refused(experiment):
-    raw = yaml.safe_load(experiment.read_text())
-    for change, message in (
+    _assert_refused(experiment, (
             (lambda r: r["test_sets"].update(x={"source": "nope", "shift": {}}), "source 'nope'"),
             (lambda r: r["test_sets"].update(x={"source": "test-clean"}), "source \\+ one of shift / hardest"),
             (lambda r: r["test_sets"].update(x={"source": "test-clean", "shift": {"corruptions": ["rain"]}}), "rain"),
             (lambda r: r["test_sets"].update(x={"source": "test-clean", "hardest": {"row": "nope", "count": 2}}),
              "hardest.row 'nope'"),
             (lambda r: r["test_sets"].update(x={"source": "y", "shift": {}}, y={"source": "x", "shift": {}}), "cycle"),
-            (lambda r: r["tasks"]["coverage"].update(group_by="family"), "group_by 'family' needs a shifted")):
-        bad = yaml.safe_load(experiment.read_text())
-        change(bad)
-        experiment.write_text(yaml.safe_dump(bad))
-        with pytest.raises(ConfigError, match=message):
-            load_experiment(experiment)
-        experiment.write_text(yaml.safe_dump(raw))
+            (lambda r: r["tasks"]["coverage"].update(group_by="family"), "group_by 'family' needs a shifted")))
