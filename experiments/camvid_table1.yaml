@@ -88,6 +88,11 @@ rows:
   # beyond the paper: the OoD decoder combined with the segmenter's confidence (no new training)
   - {name: oodcon-domainmix+combined, scores_of: oodcon-domainmix, score: combined}
   - {name: oodcon-cutmix+combined, scores_of: oodcon-cutmix, score: combined}
+  # ours, for the coverage task: stage 2 also learns where the frozen segmenter is wrong (failure
+  # prediction on the OoD decoder; configs/camvid/*_failure.yaml); stage 1 is the named row's, reused
+  - {name: oodcon-domainmix-failure, config: configs/camvid/oodcon_domainmix_failure.yaml, score: ood_decoder, stages_of: {stage1: oodcon-domainmix}, seeds: [0, 1]}
+  - {name: oodcon-cutmix-failure, config: configs/camvid/oodcon_cutmix_failure.yaml, score: ood_decoder, stages_of: {stage1: oodcon-cutmix}}
+  - {name: oodcon-domainmix-failure+combined, scores_of: oodcon-domainmix-failure, score: combined}
   # ablations of OoDCon + DomainMix
   - {name: abl-r0, config: configs/camvid/oodcon_domainmix.yaml, set: [loss.rejection_ratio=0.0], group: ablation}
   - {name: abl-supcon, config: configs/camvid/oodcon_domainmix.yaml, set: [stages.stage1.losses.oodcon=0.0, stages.stage1.losses.supcon=1.0], group: ablation}

@@ -143,6 +143,9 @@ class StageConfig:
     lr_schedule: str = "poly"  # poly | constant
     val_every_n_steps: Optional[int] = None  # null: once per epoch
     checkpoint_every_n_steps: int = 100
+    # another run's finished checkpoint of this stage, loaded instead of training it (the runs must
+    # agree on seed, model, data, augmentation, loss and every stage so far; selseg.training.stage_reuse)
+    weights_from: Optional[str] = None
 
 
 @dataclass

@@ -253,3 +253,22 @@ def test_bad_derived_test_sets_are_refused(experiment):
              "hardest.row 'nope'"),
             (lambda r: r["test_sets"].update(x={"source": "y", "shift": {}}, y={"source": "x", "shift": {}}), "cycle"),
             (lambda r: r["tasks"]["coverage"].update(group_by="family"), "group_by 'family' needs a shifted")))
+
+
+def test_a_row_takes_its_stage1_from_another_row(experiment, tmp_path):
+    raw = yaml.safe_load(experiment.read_text())
+    two_stage = raw["rows"][1]
+    raw["rows"].append({"name": "failure", "config": two_stage["config"], "seeds": [0], "stages_of": {"stage1": "two-stage"},
+                        "set": two_stage["set"] + ["stages.stage2.losses.failure=1.0"]})
+    experiment.write_text(yaml.safe_dump(raw))
+    spec = load_experiment(experiment)
+    with pytest.raises(ConfigError, match="takes its stage1 from row 'two-stage' seed 0.*run that row first"):
+        run_experiment(spec, rows=["failure"])
+    run_experiment(spec, rows=["two-stage", "failure"], seeds=[0])
+    run = row_runs(spec, spec.rows[-1])[0]
+    source = row_runs(spec, spec.rows[1])[0]
+    assert run.folder.is_finished() and not run.folder.stage_dir("stage1").exists()
+    assert f"stages.stage1.weights_from={source.folder.stage_checkpoint('stage1')}" in run.overrides
+    assert (run.path / "eval" / "coverage" / "metrics.json").is_file()
+    _assert_refused(experiment, ((lambda r: r["rows"][-1].update(stages_of={"stage1": "nope"}), "not another trained row"),
+                                 (lambda r: r["rows"][-1].update(seeds=[0, 5]), "no seeds \\[5\\]")))

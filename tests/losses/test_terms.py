@@ -46,6 +46,35 @@ def test_bce_ignores_unlabelled_pixels():
     assert ood_bce(logits, target).item() == pytest.approx(manual.item(), rel=1e-5)
 
 
+def test_failure_bce_targets_ood_and_wrongly_segmented_pixels():
+    from selseg.losses.failure_bce import failure_bce
+
+    ood_logits = torch.randn(1, 1, 2, 3, requires_grad=True)
+    seg_logits = torch.tensor([[[[2.0, 0.0, 0.0], [0.0, 0.0, 0.0]],
+                                [[0.0, 3.0, 0.0], [1.0, 1.0, 0.0]]]], requires_grad=True)  # argmax [[0,1,0],[1,1,0]]
+    seg = torch.tensor([[[0, 0, IGNORE_INDEX], [1, IGNORE_INDEX, 0]]], dtype=torch.uint8)
+    ood = torch.tensor([[[0, 0, 1], [0, IGNORE_INDEX, 0]]], dtype=torch.uint8)
+    # right, wrong, OoD / right, void, right
+    x = ood_logits[0, 0].flatten()[[0, 1, 2, 3, 5]]
+    y = torch.tensor([0.0, 1.0, 1.0, 0.0, 0.0])
+    manual = -(y * torch.log(torch.sigmoid(x)) + (1 - y) * torch.log(1 - torch.sigmoid(x))).mean()
+    loss = failure_bce(ood_logits, seg_logits, seg.long(), ood)
+    assert loss.item() == pytest.approx(manual.item(), rel=1e-5)
+    loss.backward()
+    assert seg_logits.grad is None and ood_logits.grad[0, 0, 1, 1] == 0  # no gradient into the segmenter or void
+    # beside the OoD BCE with weight w, a wrong pixel's optimum is w / (1 + w)
+    crit = Criterion({"bce": 1.0, "failure": 3.0})
+    logit = torch.zeros(1, 1, 1, 1, requires_grad=True)
+    optimiser = torch.optim.SGD([logit], lr=2.0)
+    for _ in range(300):
+        optimiser.zero_grad()
+        out = crit({"ood_logits": logit, "seg_logits": torch.tensor([[[[0.0]], [[1.0]]]])},
+                   torch.zeros(1, 1, 1, dtype=torch.long), torch.zeros(1, 1, 1, dtype=torch.uint8))
+        out["loss"].backward()
+        optimiser.step()
+    assert torch.sigmoid(logit).item() == pytest.approx(0.75, abs=1e-3)
+
+
 def test_kl_uniform_is_zero_for_flat_and_positive_otherwise():
     target = torch.ones(1, 2, 2, dtype=torch.uint8)
     assert kl_to_uniform(torch.zeros(1, 4, 2, 2), target).item() == pytest.approx(0.0, abs=1e-7)

@@ -65,6 +65,9 @@ def row_runs(spec: ExperimentSpec, row: RowSpec, schedule: str | None = None) ->
     for seed in trained.seeds:
         path = output_folder(spec, schedule) / trained.name / f"seed{seed}"
         overrides = [*base, f"run_dir={path}", f"seed={seed}"]
+        for stage, other in trained.stages_of.items():
+            source = RunFolder(output_folder(spec, schedule) / other / f"seed{seed}")
+            overrides.append(f"stages.{stage}.weights_from={source.stage_checkpoint(stage)}")
         overrides += _scaled_steps(trained.config, overrides, sched.step_factor if sched else 1.0)
         runs.append(RowRun(row, seed, path, overrides))
     return runs
@@ -76,6 +79,11 @@ def train_run(run: RowRun, log=print) -> None:
     if folder.is_finished():
         folder.check_config(load_config(config, run.overrides))
         return
+    for stage, other in run.row.stages_of.items():
+        source = RunFolder(run.path.parent.parent / other / f"seed{run.seed}")
+        if not source.stage_checkpoint(stage).is_file():
+            raise ConfigError(f"row {run.row.name!r} takes its {stage} from row {other!r} seed {run.seed}, which has "
+                              f"not finished it ({source.stage_checkpoint(stage)}): run that row first")
     resume = folder.config_path.is_file()
     log(f"selseg experiment: {'resuming' if resume else 'training'} {run.row.name} seed {run.seed} -> {run.path}")
     train_config(config, overrides=run.overrides, resume=resume, evaluate=False)

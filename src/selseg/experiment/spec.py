@@ -79,6 +79,9 @@ class RowSpec:
     set: list[str] = field(default_factory=list)  # config overrides
     seeds: list[int] = field(default_factory=lambda: [0])
     group: str = "main"  # main | ablation
+    # stage -> another row whose run of the same seed trained it: its weights are loaded instead of
+    # training the stage again (the rows must agree on everything up to it; see training/stage_reuse.py)
+    stages_of: dict[str, str] = field(default_factory=dict)
 
 
 @dataclass
@@ -126,6 +129,13 @@ def load_experiment(path: str | Path) -> ExperimentSpec:
             raise ConfigError(f"{path}: row {row.name!r}: scores_of {row.scores_of!r} is not a trained row")
         if row.scores_of and (row.set or row.seeds != [0]):
             raise ConfigError(f"{path}: row {row.name!r} reuses {row.scores_of!r}'s runs: it takes no set or seeds")
+        for stage, other in row.stages_of.items():
+            source = next((r for r in spec.rows if r.name == other and r.config), None)
+            if source is None or other == row.name:
+                raise ConfigError(f"{path}: row {row.name!r}: stages_of.{stage} names {other!r}, not another trained row")
+            if set(row.seeds) - set(source.seeds):
+                raise ConfigError(f"{path}: row {row.name!r} takes {stage} from {other!r}, which has no seeds "
+                                  f"{sorted(set(row.seeds) - set(source.seeds))}")
         if row.score not in SCORERS:
             raise ConfigError(f"{path}: row {row.name!r}: score {row.score!r} is not one of {sorted(SCORERS)}")
         if row.config:

@@ -7,6 +7,7 @@ from torch import nn
 
 from selseg.conventions import OOD
 from selseg.losses.bce import ood_bce
+from selseg.losses.failure_bce import failure_bce
 from selseg.losses.feature_labels import majority_downsample, sample_balanced
 from selseg.losses.kl_uniform import kl_to_uniform
 from selseg.losses.oodcon import oodcon_loss
@@ -14,7 +15,7 @@ from selseg.losses.oodcon_streamed import streamed_oodcon_loss
 from selseg.losses.supcon_two_class import supcon_two_class_loss
 from selseg.losses.weighted_ce import weighted_cross_entropy
 
-LOSS_TERMS = ("ce", "oodcon", "supcon", "bce", "kl_uniform")
+LOSS_TERMS = ("ce", "oodcon", "supcon", "bce", "failure", "kl_uniform")
 
 
 class Criterion(nn.Module):
@@ -64,6 +65,9 @@ class Criterion(nn.Module):
 
     def _bce(self, outputs, seg_target, ood_target) -> torch.Tensor:
         return ood_bce(outputs["ood_logits"], ood_target)
+
+    def _failure(self, outputs, seg_target, ood_target) -> torch.Tensor:
+        return failure_bce(outputs["ood_logits"], outputs["seg_logits"], seg_target, ood_target)
 
     def _kl_uniform(self, outputs, seg_target, ood_target) -> torch.Tensor:
         return kl_to_uniform(outputs["seg_logits"], ood_target)

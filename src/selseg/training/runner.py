@@ -24,6 +24,7 @@ from selseg.model.checkpoint import CHECKPOINT_VERSION, load_model_weights, mode
 from selseg.training.checkpoint_io import AtomicCheckpointIO
 from selseg.training.graceful_stop import INTERRUPT_PREFIX, GracefulStop
 from selseg.training.module import SelSegModule
+from selseg.training.stage_reuse import check_reusable
 from selseg.training.run_folder import RunFolder
 
 
@@ -120,6 +121,9 @@ def train(cfg, resume: bool = False, callbacks: list | None = None) -> TrainResu
     table = datamodule.class_table
     class_weights = enet_class_weights(datamodule.class_pixel_counts)
     L.seed_everything(cfg.seed, workers=True, verbose=False)  # the initial weights follow the seed
+    for name, stage in cfg.stages.items():
+        if stage.weights_from:
+            check_reusable(to_dict(cfg), name, stage.weights_from)
     model = model_from_config(cfg.model, table.num_classes)
     if cfg.model.channels_last:
         model = model.to(memory_format=torch.channels_last)
@@ -151,6 +155,13 @@ def _train_stages(cfg, run: RunFolder, model, datamodule, class_weights, resume:
 
     for stage_name, stage in cfg.stages.items():
         final = run.stage_checkpoint(stage_name)
+        if stage.weights_from:  # trained by another run with the same settings (checked in train)
+            load_model_weights(model, stage.weights_from)
+            if stage_name not in done:
+                done.append(stage_name)
+                if leader:
+                    run.write_status(stages_done=done)
+            continue
         if resume and stage_name in done and final.is_file():
             load_model_weights(model, final)
             continue
