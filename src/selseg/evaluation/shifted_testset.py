@@ -200,6 +200,6 @@ def preview_corruptions(image: np.ndarray, out: str | Path, corruptions: list[st
     fig.tight_layout(rect=(0, 0, 1, 0.985 if title else 1))
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
+    fig.savefig(out, dpi=90)  # .jpg keeps a 17-row grid of noisy frames small enough for docs/
     plt.close(fig)
     return out
