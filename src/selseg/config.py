@@ -129,6 +129,8 @@ class LossConfig:
     rejection_ratio: float = 0.2
     max_vectors: Optional[int] = 4096  # per batch, balanced in-dist / OoD; null = all
     implementation: str = "streamed"  # streamed (exact, memory linear in N, faster) | dense (N x N reference)
+    # OoDCon over every DDP rank's vectors (max_vectors then per global batch); null: on under DDP
+    gather_across_ranks: Optional[bool] = None
 
 
 @dataclass

@@ -1,4 +1,6 @@
+import csv
 import json
+import math
 from importlib import resources
 
 import pytest
@@ -71,3 +73,8 @@ def test_ddp_on_two_cpu_processes(tmp_path, overrides):
     status = json.loads((tmp_path / "run" / "status.json").read_text())
     assert status["state"] == "finished" and status["stages_done"] == ["stage1", "stage2"]
     assert (tmp_path / "run" / "metrics.json").is_file()
+    # rank 0 recorded its dataset scans for rank 1; OoDCon ran over both ranks' vectors
+    assert len(json.loads((tmp_path / "run" / "dataset_scans.json").read_text())) == 2
+    logged = [float(v) for f in (tmp_path / "run" / "logs" / "stage1").rglob("metrics.csv")
+              for row in csv.DictReader(f.open()) for k, v in row.items() if k == "train/oodcon" and v]
+    assert logged and all(math.isfinite(v) for v in logged)

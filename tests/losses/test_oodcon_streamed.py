@@ -11,7 +11,7 @@ from selseg.losses.pair_masks import label_noise_keep
 def both(z, is_ood, tau, ratio, budget):
     z1 = z.detach().clone().requires_grad_()
     z2 = z.detach().clone().requires_grad_()
-    a, b = oodcon_loss(z1, is_ood, tau, ratio), streamed_oodcon_loss(z2, is_ood, tau, ratio, budget)
+    a, b = oodcon_loss(z1, is_ood, tau, ratio), streamed_oodcon_loss(z2, is_ood, tau, ratio, budget_bytes=budget)
     a.backward()
     b.backward()
     return a, b, z1.grad, z2.grad

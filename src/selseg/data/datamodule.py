@@ -3,6 +3,8 @@ with sampling weights) paired with OoD images, and the in-distribution validatio
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import lightning as L
 import torch
 from torch.utils.data import ConcatDataset, DataLoader, WeightedRandomSampler
@@ -12,6 +14,7 @@ from selseg.data.errors import DatasetError
 from selseg.data.formats import format_class_table, labelled_dataset
 from selseg.data.image_folder import UnlabelledImageFolder
 from selseg.data.paired_with_ood import WithOoDImage
+from selseg.data.scan_cache import ScanRecords
 from selseg.data.transforms import OoDImageTransform, PairedTransform
 
 
@@ -59,11 +62,15 @@ class SelSegDataModule(L.LightningDataModule):
 
     Args:
         data_cfg: a :class:`~selseg.config.DataConfig`.
+        scans_from: a run folder's ``dataset_scans.json``: splits whose files are unchanged
+            since it was written are not read again (DDP ranks > 0, resumed runs); what was
+            used is in :attr:`scans`, for :meth:`~selseg.data.scan_cache.ScanRecords.write`.
     """
 
-    def __init__(self, data_cfg) -> None:
+    def __init__(self, data_cfg, scans_from: str | Path | None = None) -> None:
         super().__init__()
         self.cfg = data_cfg
+        self.scans = ScanRecords(scans_from)
         self.class_table: ClassTable = format_class_table(data_cfg.in_dist.format, data_cfg.in_dist.class_table)
         sources = [data_cfg.in_dist, *data_cfg.extra_in_dist]
         self.train_sets = [labelled_dataset(d.format, d.root, d.train_split, d.class_table, PairedTransform(
@@ -83,14 +90,14 @@ class SelSegDataModule(L.LightningDataModule):
             raise DatasetError(f"{self.train_set.root}/{self.train_set.split}: {n_train} images, "
                                f"fewer than one batch of {data_cfg.batch_size}")
         workers = data_cfg.num_workers
-        self.dataset_pixel_counts = [ds.scan(data_cfg.verify_images, workers) for ds in self.train_sets]
+        self.dataset_pixel_counts = [ds.scan(data_cfg.verify_images, workers, self.scans) for ds in self.train_sets]
         for d, ds in zip(sources, self.train_sets):  # frames used at their own size: the crop must fit each
             if (d.resize or data_cfg.resize) is None:
                 check_crop_fits(ds, tuple(data_cfg.crop_size))
         weights = [float(d.weight) for d in sources]
         # [K] class pixels as training draws them (the class weights' frequencies)
         self.class_pixel_counts: torch.Tensor = mixed_pixel_counts(self.dataset_pixel_counts, weights)
-        self.val_set.scan(data_cfg.verify_images, workers)
+        self.val_set.scan(data_cfg.verify_images, workers, self.scans)
         if self.ood_set is not None:
             self.ood_set.verify(data_cfg.verify_images)
         self.sample_weights = None if len(self.train_sets) == 1 else mixing_weights(

@@ -107,11 +107,13 @@ class LabelledDataset(Dataset):
             sizes.append(size)
         return counts, size_histogram(sizes)
 
-    def scan(self, verify: str = "header", num_workers: int = 0) -> torch.Tensor:
+    def scan(self, verify: str = "header", num_workers: int = 0, records=None) -> torch.Tensor:
         """Validates every pair and returns the [K] pixel count of each class, for the class
         weights. Reads every label map once; images are checked by header, or decoded in
-        full with ``verify="full"``."""
-        raw, self.frame_sizes = self.scan_raw(verify, num_workers)  # "HxW" -> frames, for the crop check
+        full with ``verify="full"``. ``records`` (:class:`~selseg.data.scan_cache.ScanRecords`):
+        a scan of the same files recorded earlier is used instead."""
+        raw, self.frame_sizes = (self.scan_raw(verify, num_workers) if records is None
+                                 else records.scan(self, verify, num_workers))  # "HxW" -> frames, for the crop check
         train = np.bincount(self._lookup, weights=raw, minlength=256).astype(np.int64)
         return torch.from_numpy(train[: self.class_table.num_classes])
 

@@ -11,6 +11,7 @@ from selseg.losses.failure_bce import failure_bce
 from selseg.losses.feature_labels import majority_downsample, sample_balanced
 from selseg.losses.kl_uniform import kl_to_uniform
 from selseg.losses.oodcon import oodcon_loss
+from selseg.losses.oodcon_gathered import cross_rank_oodcon, distributed_world
 from selseg.losses.oodcon_streamed import streamed_oodcon_loss
 from selseg.losses.supcon_two_class import supcon_two_class_loss
 from selseg.losses.weighted_ce import weighted_cross_entropy
@@ -29,13 +30,17 @@ class Criterion(nn.Module):
             between in-distribution and OoD (None: all).
         oodcon_implementation: ``dense`` (the N x N similarity matrix) or ``streamed``
             (same values and gradients, memory linear in N; see ``oodcon_streamed.py``).
+        gather_across_ranks: OoDCon over every DDP rank's vectors (``oodcon_gathered.py``),
+            ``max_vectors`` then being the global batch's budget; None: whenever a process
+            group of more than one rank is running.
 
     ``forward(outputs, seg_target, ood_target)`` returns ``{term: value, ..., "loss": total}``.
     """
 
     def __init__(self, weights: dict[str, float], class_weights: torch.Tensor | None = None,
                  temperature: float = 0.1, rejection_ratio: float = 0.2,
-                 max_vectors: int | None = 4096, oodcon_implementation: str = "streamed") -> None:
+                 max_vectors: int | None = 4096, oodcon_implementation: str = "streamed",
+                 gather_across_ranks: bool | None = None) -> None:
         super().__init__()
         unknown = sorted(set(weights) - set(LOSS_TERMS))
         if unknown or not any(weights.values()):
@@ -49,6 +54,11 @@ class Criterion(nn.Module):
         if oodcon_implementation not in ("dense", "streamed"):
             raise ValueError(f"oodcon_implementation must be 'dense' or 'streamed', got {oodcon_implementation!r}")
         self._oodcon_fn = oodcon_loss if oodcon_implementation == "dense" else streamed_oodcon_loss
+        self.gather_across_ranks = gather_across_ranks
+
+    def gathers(self) -> bool:
+        """Whether OoDCon runs over every rank's vectors in this process now."""
+        return distributed_world() > 1 and self.gather_across_ranks is not False
 
     @property
     def needs_embeddings(self) -> bool:
@@ -72,18 +82,25 @@ class Criterion(nn.Module):
     def _kl_uniform(self, outputs, seg_target, ood_target) -> torch.Tensor:
         return kl_to_uniform(outputs["seg_logits"], ood_target)
 
-    def _contrastive_inputs(self, outputs, ood_target) -> tuple[torch.Tensor, torch.Tensor]:
-        """(z [N, D], is_ood [N]): projections at feature resolution with majority OoD labels,
-        balanced-sampled to ``max_vectors``."""
+    def _vectors(self, outputs, ood_target) -> tuple[torch.Tensor, torch.Tensor]:
+        """(z [N, D], labels [N]): every projection at feature resolution and its majority label."""
         if "projections" not in outputs:
             raise KeyError("contrastive terms need the model's projections (forward with return_embeddings=True)")
         proj = outputs["projections"]
         labels = majority_downsample(ood_target, tuple(proj.shape[-2:])).reshape(-1)
-        z = proj.permute(0, 2, 3, 1).reshape(-1, proj.shape[1])
+        return proj.permute(0, 2, 3, 1).reshape(-1, proj.shape[1]), labels
+
+    def _contrastive_inputs(self, outputs, ood_target) -> tuple[torch.Tensor, torch.Tensor]:
+        """(z [N, D], is_ood [N]): projections at feature resolution with majority OoD labels,
+        balanced-sampled to ``max_vectors``."""
+        z, labels = self._vectors(outputs, ood_target)
         idx = sample_balanced(labels, self.max_vectors)
         return z[idx], labels[idx] == OOD
 
     def _oodcon(self, outputs, seg_target, ood_target) -> torch.Tensor:
+        if self.gathers():
+            return cross_rank_oodcon(*self._vectors(outputs, ood_target), self._oodcon_fn, self.temperature,
+                                     self.rejection_ratio, self.max_vectors)
         return self._oodcon_fn(*self._contrastive_inputs(outputs, ood_target), self.temperature, self.rejection_ratio)
 
     def _supcon(self, outputs, seg_target, ood_target) -> torch.Tensor:

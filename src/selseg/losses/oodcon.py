@@ -10,7 +10,8 @@ from selseg.losses.pair_masks import anchor_masks, label_noise_keep
 
 
 def oodcon_loss(z: torch.Tensor, is_ood: torch.Tensor, temperature: float = 0.1,
-                rejection_ratio: float = 0.2) -> torch.Tensor:
+                rejection_ratio: float = 0.2, anchor_rows: torch.Tensor | None = None,
+                num_anchors: int | None = None) -> torch.Tensor:
     """The OoDCon loss.
 
     .. math::
@@ -27,6 +28,10 @@ def oodcon_loss(z: torch.Tensor, is_ood: torch.Tensor, temperature: float = 0.1,
         is_ood: [N] bool, True for OoD vectors.
         temperature: tau > 0.
         rejection_ratio: R, the fraction of OoD vectors the label-noise mask drops.
+        anchor_rows: [N] bool, only the in-distribution vectors among these are anchors
+            (positives and negatives are still every vector); None: all of them.
+        num_anchors: divide the anchors' sum by this instead of by their number (the
+            cross-rank loss: each rank's anchors, over the anchors of every rank).
 
     Returns:
         A scalar. With fewer than two in-distribution vectors: a zero that keeps the graph.
@@ -42,11 +47,15 @@ def oodcon_loss(z: torch.Tensor, is_ood: torch.Tensor, temperature: float = 0.1,
         z = F.normalize(z.to(torch.promote_types(z.dtype, torch.float32)), dim=1)
         keep = label_noise_keep(z, is_ood, rejection_ratio)
         anchors, positives, denominator = anchor_masks(is_ood, keep)
+        if anchor_rows is not None:
+            chosen = anchor_rows.to(z.device)[anchors]
+            anchors, positives, denominator = anchors[chosen], positives[chosen], denominator[chosen]
+        count = num_anchors if num_anchors is not None else anchors.numel()
         logits = z[anchors] @ z.T / temperature
         log_denominator = torch.logsumexp(logits.masked_fill(~denominator, float("-inf")), dim=1)
         log_prob = torch.where(positives, logits - log_denominator[:, None], 0.0)
         per_anchor = -log_prob.sum(dim=1) / positives.sum(dim=1)
-        return per_anchor.mean()
+        return per_anchor.sum() / count + z.sum() * 0.0  # the graph is kept without anchors too
 
 
 class OoDConLoss(nn.Module):

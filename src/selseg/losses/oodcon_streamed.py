@@ -97,14 +97,15 @@ class _StreamedLogSumExp(torch.autograd.Function):
 
 
 def streamed_oodcon_loss(z: torch.Tensor, is_ood: torch.Tensor, temperature: float = 0.1,
-                         rejection_ratio: float = 0.2, budget_bytes: int = DEFAULT_BUDGET_BYTES) -> torch.Tensor:
+                         rejection_ratio: float = 0.2, anchor_rows: torch.Tensor | None = None,
+                         num_anchors: int | None = None, budget_bytes: int = DEFAULT_BUDGET_BYTES) -> torch.Tensor:
     """OoDCon with the same value and gradients as :func:`~selseg.losses.oodcon.oodcon_loss`,
     holding at most about ``budget_bytes`` of similarity blocks at a time.
 
     Args:
         z: [N, D] projections (any float dtype; computed in float32, float64 kept).
         is_ood: [N] bool.
-        temperature, rejection_ratio: as in ``oodcon_loss``.
+        temperature, rejection_ratio, anchor_rows, num_anchors: as in ``oodcon_loss``.
         budget_bytes: memory for one block of similarities (sets the block size).
     """
     if z.ndim != 2 or is_ood.shape != z.shape[:1]:
@@ -118,11 +119,15 @@ def streamed_oodcon_loss(z: torch.Tensor, is_ood: torch.Tensor, temperature: flo
     with torch.autocast(device_type=z.device.type, enabled=False):
         u = F.normalize(z.to(torch.promote_types(z.dtype, torch.float32)), dim=1)
         keep = streamed_label_noise_keep(u.detach(), is_ood, rejection_ratio, budget_bytes)
-        anchors = (~is_ood).nonzero().squeeze(1)
+        in_dist = (~is_ood).nonzero().squeeze(1)
+        total = u[in_dist].sum(dim=0, keepdim=True)  # S: every in-distribution vector, anchor or not
+        anchors = in_dist if anchor_rows is None else in_dist[anchor_rows.to(u.device)[in_dist]]
         ind = u[anchors]
-        positive = (ind * (ind.sum(dim=0, keepdim=True) - ind)).sum() / (temperature * (n_id - 1))
-        lse_sum = _StreamedLogSumExp.apply(u, anchors, keep, temperature, budget_bytes)
-        return (lse_sum - positive) / n_id
+        positive = (ind * (total - ind)).sum() / (temperature * (n_id - 1))
+        lse_sum = (_StreamedLogSumExp.apply(u, anchors, keep, temperature, budget_bytes) if anchors.numel()
+                   else u.sum() * 0.0)
+        count = num_anchors if num_anchors is not None else anchors.numel()
+        return (lse_sum - positive) / count + u.sum() * 0.0
 
 
 def matmul_flops(num_vectors: int, num_anchors: int, dim: int) -> float:

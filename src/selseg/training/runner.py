@@ -18,6 +18,7 @@ from lightning.pytorch.utilities import rank_zero_only
 from selseg.augmentation import build_augmentation
 from selseg.config import to_dict
 from selseg.data.datamodule import SelSegDataModule
+from selseg.data.scan_cache import SCANS_FILE
 from selseg.losses.criterion import Criterion
 from selseg.losses.weighted_ce import enet_class_weights
 from selseg.model.checkpoint import CHECKPOINT_VERSION, load_model_weights, model_from_config
@@ -117,7 +118,8 @@ def train(cfg, resume: bool = False, callbacks: list | None = None) -> TrainResu
     start = time.time()
     run = RunFolder(cfg.run_dir)
     # Everything that can fail on user input fails here, before the run folder is claimed.
-    datamodule = SelSegDataModule(cfg.data)
+    # Rank 0 scans the datasets; DDP's later ranks (and a resumed run) read its record of them.
+    datamodule = SelSegDataModule(cfg.data, scans_from=run.path / SCANS_FILE)
     table = datamodule.class_table
     class_weights = enet_class_weights(datamodule.class_pixel_counts)
     L.seed_everything(cfg.seed, workers=True, verbose=False)  # the initial weights follow the seed
@@ -133,6 +135,7 @@ def train(cfg, resume: bool = False, callbacks: list | None = None) -> TrainResu
     try:
         if leader:
             run.start(cfg, resume)
+            datamodule.scans.write(run.path)
             (run.path / "class_stats.json").write_text(json.dumps(
                 {"class_names": list(table.class_names), "pixel_counts": datamodule.class_pixel_counts.tolist(),
                  "enet_weights": class_weights.tolist()}, indent=2))
@@ -170,7 +173,7 @@ def _train_stages(cfg, run: RunFolder, model, datamodule, class_weights, resume:
         try:
             module = SelSegModule(
                 model, Criterion(dict(stage.losses), class_weights, cfg.loss.temperature, cfg.loss.rejection_ratio,
-                                 cfg.loss.max_vectors, cfg.loss.implementation),
+                                 cfg.loss.max_vectors, cfg.loss.implementation, cfg.loss.gather_across_ranks),
                 build_augmentation(cfg.augmentation), list(stage.trainable), lr=stage.lr,
                 weight_decay=stage.weight_decay, max_steps=stage.max_steps, lr_schedule=stage.lr_schedule,
                 void_is_ood=cfg.data.void_is_ood, num_classes=table.num_classes,
