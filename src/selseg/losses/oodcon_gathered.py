@@ -3,8 +3,8 @@ positives and negatives of all of them, as on one GPU holding the global batch.
 
 Per step: the vector labels of every rank are gathered; the ``max_vectors`` budget is drawn
 over the global batch with a generator seeded alike on every rank; the chosen projections are
-gathered with ``torch.distributed.nn.functional.all_gather`` (its backward sums the gradients
-of each rank's rows back into that rank); the label-noise mask is computed over the gathered
+gathered by an all-gather whose backward sums every rank's gradients of each rank's rows back
+into that rank (an all-reduce: every backend has one); the label-noise mask is computed over the gathered
 set (identical on every rank); each rank's loss is its own anchors' terms against all vectors,
 over the global anchor count, times the world size W:
 
@@ -21,7 +21,6 @@ from typing import Callable
 
 import torch
 import torch.distributed as dist
-from torch.distributed.nn.functional import all_gather as all_gather_with_grad
 
 from selseg.conventions import IGNORE_INDEX, IN_DIST, OOD
 from selseg.losses.feature_labels import sample_balanced
@@ -55,12 +54,29 @@ def gather_labels(labels: torch.Tensor) -> tuple[torch.Tensor, list[int]]:
     return torch.cat([t[:n] for t, n in zip(out, sizes)]), sizes
 
 
+class _AllGatherWithGrad(torch.autograd.Function):
+    """[W, M, D] from each rank's [M, D]; backward: the sum over ranks of the gradient of this
+    rank's slot (every rank's loss may depend on every rank's rows)."""
+
+    @staticmethod
+    def forward(ctx, x):
+        parts = [torch.empty_like(x) for _ in range(dist.get_world_size())]
+        dist.all_gather(parts, x.contiguous())
+        return torch.stack(parts)
+
+    @staticmethod
+    def backward(ctx, grad):
+        grad = grad.contiguous()
+        dist.all_reduce(grad, op=dist.ReduceOp.SUM)
+        return grad[dist.get_rank()]
+
+
 def gather_rows(z: torch.Tensor) -> tuple[torch.Tensor, list[int]]:
     """Every rank's rows [N_r, D] concatenated in rank order (gradients flow back to each
     rank's own rows), and the N_r."""
     sizes = _gather_sizes(z.shape[0], z.device)
-    parts = all_gather_with_grad(_padded(z, max(max(sizes), 1), 0.0))
-    return torch.cat([t[:n] for t, n in zip(parts, sizes)]), sizes
+    parts = _AllGatherWithGrad.apply(_padded(z, max(max(sizes), 1), 0.0))
+    return torch.cat([parts[r, :n] for r, n in enumerate(sizes)]), sizes
 
 
 def shared_seed(device) -> int:
