@@ -59,6 +59,7 @@ BAD = [
     ("stages.stage2.checkpoint_every_n_steps=0", "stages.stage2.checkpoint_every_n_steps"),
     ("stages.stage1.losses.ce=-1", "stages.stage1.losses"), ("stages.stage1.losses.ce=nan", "stages.stage1.losses"),
     ("trainer.log_every_n_steps=0", "trainer.log_every_n_steps"),
+    ("trainer.num_nodes=0", "trainer.num_nodes"),
     ("trainer.devices=0", "trainer.devices"), ("trainer.devices=[]", "trainer.devices"),
     ("trainer.devices=many", "trainer.devices"),
     ("trainer.limit_val_batches=1.5", "trainer.limit_val_batches"), ("trainer.limit_val_batches=-2", "trainer.limit_val_batches"),

@@ -154,7 +154,9 @@ class StageConfig:
 class TrainerConfig:
     accelerator: str = "auto"
     devices: Any = 1
+    num_nodes: int = 1  # machines (Lightning's num_nodes; each with ``devices`` processes)
     strategy: str = "auto"
+    sync_batchnorm: bool = False  # BatchNorm statistics over every rank's batch (small batches per GPU)
     precision: str = "32-true"
     log_every_n_steps: int = 10
     limit_val_batches: Any = 1.0
@@ -487,6 +489,7 @@ def _validate_loss(loss: DictConfig, check: _Checks) -> None:
 
 def _validate_trainer(t: DictConfig, check: _Checks) -> None:
     check.number("trainer.log_every_n_steps", t.log_every_n_steps, AT_LEAST_1, integer=True)
+    check.number("trainer.num_nodes", t.num_nodes, AT_LEAST_1, integer=True)
     # Lightning's meanings: a float is a fraction of the batches, an int a number of them
     limit = t.limit_val_batches
     check.require(_is_number(limit, integer=True) and limit >= 0 or _is_number(limit) and 0 <= limit <= 1,

@@ -272,3 +272,28 @@ def test_a_row_takes_its_stage1_from_another_row(experiment, tmp_path):
     assert (run.path / "eval" / "coverage" / "metrics.json").is_file()
     _assert_refused(experiment, ((lambda r: r["rows"][-1].update(stages_of={"stage1": "nope"}), "not another trained row"),
                                  (lambda r: r["rows"][-1].update(seeds=[0, 5]), "no seeds \\[5\\]")))
+
+
+@pytest.mark.slow
+def test_experiment_under_ddp_trains_on_two_ranks_and_evaluates_on_rank_zero(experiment, tmp_path):
+    """Lightning re-runs `selseg experiment` for rank 1: it trains in step with rank 0, then
+    leaves the evaluation (and the test sets, the summary) to rank 0."""
+    import subprocess
+    import sys
+
+    raw = yaml.safe_load(experiment.read_text())
+    raw["rows"] = raw["rows"][:2]
+    raw["rows"][1]["seeds"] = [0]
+    raw["rows"][1]["set"] = [o for o in raw["rows"][1]["set"] if not o.startswith("data.batch_size")] + [
+        "data.batch_size=2", "trainer.devices=2", "trainer.strategy=ddp", "trainer.accelerator=cpu"]
+    experiment.write_text(yaml.safe_dump(raw))
+    done = subprocess.run([sys.executable, "-m", "selseg.cli.main", "experiment", str(experiment), "--quiet"],
+                          capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert "Starting with 2 processes" in done.stderr + done.stdout
+    spec = load_experiment(experiment)
+    for row in spec.rows:
+        run = row_runs(spec, row)[0]
+        assert run.folder.is_finished() and (run.path / "eval" / "coverage" / "metrics.json").is_file()
+    assert done.stdout.count("two-stage seed 0 evaluated") == 1  # rank 0 alone evaluated
+    assert (tmp_path / "exp" / "summary.md").is_file()

@@ -21,6 +21,7 @@ from selseg.evaluation.result import EvaluationResult
 from selseg.experiment.spec import ExperimentSpec, RowSpec, TestSetSpec
 from selseg.progress import ProgressCallback
 from selseg.training.run_folder import RunFolder
+from selseg.training.runner import is_global_zero
 
 
 @dataclass
@@ -71,6 +72,12 @@ def row_runs(spec: ExperimentSpec, row: RowSpec, schedule: str | None = None) ->
         overrides += _scaled_steps(trained.config, overrides, sched.step_factor if sched else 1.0)
         runs.append(RowRun(row, seed, path, overrides))
     return runs
+
+
+def _spawns_ranks(run: RowRun) -> bool:
+    """Whether the run's training starts more than one process (DDP over several devices or nodes)."""
+    trainer = load_config(run.row.config, run.overrides).trainer
+    return str(trainer.devices) not in ("1", "[0]") or trainer.num_nodes > 1
 
 
 def train_run(run: RowRun, log=print) -> None:
@@ -284,20 +291,33 @@ def run_experiment(spec: ExperimentSpec, schedule: str | None = None, rows: list
     test_sets = TestSets(spec, out, schedule, progress)
     # a scores_of row is run by running the row it scores
     wanted = {next((r.scores_of for r in spec.rows if r.name == n and r.scores_of), n) for n in rows or ()}
-    for row in spec.rows:
-        if (rows and row.name not in wanted) or not row.config:  # scores_of rows reuse their row's evaluation
-            continue
-        runs = row_runs(spec, row, schedule)
-        for run in runs:
-            if seeds is not None and run.seed not in seeds:
-                continue
-            start = time.time()
-            if train:
-                train_run(run, log)
-            elif run.folder.is_finished():
-                run.folder.check_config(load_config(row.config, run.overrides))
+    selected = [(row, run) for row in spec.rows if row.config and (not rows or row.name in wanted)
+                for run in row_runs(spec, row, schedule) if seeds is None or run.seed in seeds]
+    leader = is_global_zero()
+    # Under DDP Lightning re-runs this command for every other rank, which then trains the same
+    # runs in step with rank 0: so every run is trained first, and rank 0 alone evaluates after
+    # (a rank waiting in a collective while rank 0 evaluated would time out).
+    distributed = not leader or any(_spawns_ranks(run) for _, run in selected)
+    for row, run in selected:
+        if not leader and not _spawns_ranks(run):
+            continue  # a one-process run is rank 0's alone
+        start = time.time()
+        if train:
+            train_run(run, log if leader else (lambda *a: None))
+        elif run.folder.is_finished():
+            run.folder.check_config(load_config(row.config, run.overrides))
+        if not distributed and run.folder.is_finished():
+            evaluate_run(spec, run, test_sets, reevaluate, examples if run is row_runs(spec, row, schedule)[0] else 0,
+                         schedule, progress)
+            log(f"selseg experiment: {row.name} seed {run.seed} evaluated ({time.time() - start:.0f} s)")
+    if not leader:
+        return out / "summary.md"
+    if distributed:
+        for row, run in selected:
             if run.folder.is_finished():
-                evaluate_run(spec, run, test_sets, reevaluate, examples if run is runs[0] else 0, schedule, progress)
+                start = time.time()
+                evaluate_run(spec, run, test_sets, reevaluate,
+                             examples if run.path == row_runs(spec, row, schedule)[0].path else 0, schedule, progress)
                 log(f"selseg experiment: {row.name} seed {run.seed} evaluated ({time.time() - start:.0f} s)")
     summary = write_summary(spec, out, {r.name: row_runs(spec, r, schedule) for r in spec.rows})
     (out / "experiment.json").write_text(json.dumps({"schedule": schedule, "rows": [r.name for r in spec.rows]}, indent=2))

@@ -72,7 +72,8 @@ def _trainer(cfg, stage_name: str, stage, run: RunFolder, callbacks: list) -> L.
                TensorBoardLogger(run.log_dir(), name=stage_name, version="", default_hp_metric=False)]
     val = ({"val_check_interval": stage.val_every_n_steps, "check_val_every_n_epoch": None}
            if stage.val_every_n_steps else {})
-    return L.Trainer(accelerator=t.accelerator, devices=t.devices, strategy=t.strategy, precision=t.precision,
+    return L.Trainer(accelerator=t.accelerator, devices=t.devices, num_nodes=t.num_nodes, strategy=t.strategy,
+                     sync_batchnorm=t.sync_batchnorm, precision=t.precision,
                      max_steps=stage.max_steps, max_epochs=-1, log_every_n_steps=t.log_every_n_steps,
                      limit_val_batches=t.limit_val_batches, deterministic=t.deterministic,
                      enable_progress_bar=t.enable_progress_bar, num_sanity_val_steps=1,
