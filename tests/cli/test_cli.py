@@ -78,3 +78,28 @@ def test_ddp_on_two_cpu_processes(tmp_path, overrides):
     logged = [float(v) for f in (tmp_path / "run" / "logs" / "stage1").rglob("metrics.csv")
               for row in csv.DictReader(f.open()) for k, v in row.items() if k == "train/oodcon" and v]
     assert logged and all(math.isfinite(v) for v in logged)
+
+
+@pytest.mark.slow
+def test_ddp_trains_the_shipped_cityscapes_bdd100k_config(tmp_path):
+    """The shipped Cityscapes + BDD100K config (two datasets mixed, OoDCon + DomainMix) under DDP
+    on 2 CPU processes, on fixtures in the official layouts: unchanged but for sizes and steps."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from omegaconf import OmegaConf
+
+    from tests.fakedata import tiny_shipped_config
+
+    config = Path(__file__).parents[2] / "configs" / "cityscapes_bdd100k" / "oodcon_domainmix.yaml"
+    cfg = tiny_shipped_config(config, tmp_path, write_segnet_tree(tmp_path / "id"), write_ood_folder(tmp_path / "ood"))
+    cfg.data.batch_size, cfg.trainer.devices, cfg.trainer.strategy = 2, 2, "ddp"
+    OmegaConf.save(cfg, tmp_path / "resolved.yaml")
+    done = subprocess.run([sys.executable, "-m", "selseg.cli.main", "train", "--config", str(tmp_path / "resolved.yaml"),
+                           "--no-eval"], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert "Starting with 2 processes" in done.stderr + done.stdout
+    status = json.loads((Path(cfg.run_dir) / "status.json").read_text())
+    assert status["state"] == "finished" and status["stages_done"] == list(cfg.stages)
+    assert len(json.loads((Path(cfg.run_dir) / "dataset_scans.json").read_text())) == 3  # cityscapes, bdd100k, val
