@@ -103,3 +103,39 @@ def test_ddp_trains_the_shipped_cityscapes_bdd100k_config(tmp_path):
     status = json.loads((Path(cfg.run_dir) / "status.json").read_text())
     assert status["state"] == "finished" and status["stages_done"] == list(cfg.stages)
     assert len(json.loads((Path(cfg.run_dir) / "dataset_scans.json").read_text())) == 3  # cityscapes, bdd100k, val
+
+
+@pytest.mark.slow
+def test_ddp_validation_miou_is_the_whole_validation_set(tmp_path):
+    """The validation confusion matrix is summed over the 2 ranks: the logged val/miou equals
+    one process's mIoU of the same weights on the whole validation split (4 frames, so the
+    DistributedSampler pads nothing)."""
+    import subprocess
+    import sys
+
+    import torch
+
+    from selseg.data.class_table import get_class_table
+    from selseg.data.segnet_layout import SegNetLayoutDataset
+    from selseg.evaluation.confusion import ConfusionMatrix
+    from selseg.model.checkpoint import load_checkpoint
+
+    id_root = write_segnet_tree(tmp_path / "id", {"train": 8, "val": 4, "test": 2})
+    items = [i for i in tiny_overrides(tmp_path, id_root, write_ood_folder(tmp_path / "ood"), (2, 1))
+             if not i.startswith("data.batch_size")] + [
+        "data.batch_size=2", "data.val_batch_size=1", "trainer.devices=2", "trainer.strategy=ddp",
+        "trainer.accelerator=cpu", "data.in_dist.class_table=synthetic_streets"]
+    done = subprocess.run([sys.executable, "-m", "selseg.cli.main", "train", "--config", DEMO, *sets(items), "--no-eval"],
+                          capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    logged = [float(row["val/miou"]) for f in sorted((tmp_path / "run" / "logs" / "stage1").rglob("metrics.csv"))
+              for row in csv.DictReader(f.open()) if row.get("val/miou")]
+    assert logged  # validated at the end of the stage's only epoch: the stage's final weights
+    model, meta = load_checkpoint(tmp_path / "run" / "checkpoints" / "stage1.ckpt")
+    val = SegNetLayoutDataset(id_root, "val", get_class_table("synthetic_streets"))
+    confusion = ConfusionMatrix(meta.num_classes)
+    with torch.no_grad():
+        for i in range(len(val)):
+            item = val[i]
+            confusion.update(model(item["image"][None])["seg_logits"].argmax(1), item["seg"][None])
+    assert logged[-1] == pytest.approx(confusion.miou(), abs=1e-6)
