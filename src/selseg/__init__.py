@@ -21,6 +21,7 @@ _EXPORTS = {
                    "evaluate_checkpoint", "export_onnx", "make_ood_testset", "make_shifted_testset", "predict",
                    "preview_corruptions", "run_demo", "select_hardest", "train"),
     "selseg.config": ("ConfigError", "load_config", "packaged_config"),
+    "selseg.deployment.predictor": ("FramePrediction", "Predictor"),
     "selseg.evaluation.calibration": ("Calibration",),
     "selseg.evaluation.result": ("EvaluationResult",),
     "selseg.losses.oodcon": ("oodcon_loss",),

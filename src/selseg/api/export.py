@@ -7,7 +7,7 @@ from pathlib import Path
 
 import torch
 
-from selseg.api.arguments import check_positive
+from selseg.api.arguments import ArgumentError, check_positive
 from selseg.model.checkpoint import load_checkpoint
 from selseg.model.deployed import DeployedSegmenter
 
@@ -16,15 +16,38 @@ from selseg.model.deployed import DeployedSegmenter
 class ExportResult:
     path: Path
     max_abs_difference: float | None  # onnxruntime vs PyTorch on a probe input; None without onnxruntime
+    int8_path: Path | None = None  # the int8 graph, with int8=True
+
+
+def int8_path(out: str | Path) -> Path:
+    """Where the int8 graph of the fp32 graph ``out`` goes: ``NAME.int8.onnx`` beside it."""
+    out = Path(out)
+    return out.with_name(f"{out.stem}.int8{out.suffix or '.onnx'}")
 
 
 def export_onnx(checkpoint: str | Path, *, out: str | Path, height: int = 360, width: int = 480,
-                opset: int = 17) -> ExportResult:
+                opset: int = 17, int8: bool = False, calibration_images: str | Path | None = None,
+                calibration_count: int = 200, calibration_method: str = "minmax") -> ExportResult:
     """Writes ``out``: RGB in [0, 1] ``images`` [B, 3, H, W] -> ``seg_logits``, ``ood_logits``,
     with dynamic batch, height and width (the example size only traces the graph); checks it
-    with onnxruntime on another size."""
+    with onnxruntime on another size. With ``int8``, also ``NAME.int8.onnx``: onnxruntime's
+    static int8 quantisation (QDQ, per-channel weights), activation ranges calibrated on
+    ``calibration_count`` frames of the folder ``calibration_images`` (evenly spaced over its
+    sorted files, e.g. training frames) at ``height`` x ``width``."""
     check_positive(height, "height")
     check_positive(width, "width")
+    frames = None
+    if int8:
+        from selseg.data.image_io import list_images
+
+        check_positive(calibration_count, "calibration_count")
+        if calibration_images is None or not Path(calibration_images).is_dir():
+            raise ArgumentError(f"int8 needs calibration_images, a folder of frames (got {calibration_images})")
+        files = list_images(Path(calibration_images))
+        if not files:
+            raise ArgumentError(f"calibration_images={str(calibration_images)!r} holds no images")
+        step = max(1, len(files) // calibration_count)
+        frames = files[::step][:calibration_count]
     model, _ = load_checkpoint(checkpoint)
     deployed = DeployedSegmenter(model).eval()
     example = torch.rand(1, 3, height, width)
@@ -42,4 +65,12 @@ def export_onnx(checkpoint: str | Path, *, out: str | Path, height: int = 360, w
     got = session.run(None, {"images": probe.numpy()})
     with torch.no_grad():
         ref = deployed(probe)
-    return ExportResult(Path(out), max(float((torch.from_numpy(g) - r).abs().max()) for g, r in zip(got, ref)))
+    result = ExportResult(Path(out), max(float((torch.from_numpy(g) - r).abs().max()) for g, r in zip(got, ref)))
+    if frames is not None:
+        from selseg.deployment.quantization import quantize_int8
+
+        try:
+            result.int8_path = quantize_int8(out, int8_path(out), frames, (height, width), calibration_method)
+        except ValueError as err:
+            raise ArgumentError(str(err)) from None
+    return result

@@ -78,15 +78,25 @@ def _add_export(sub) -> None:
     p.add_argument("--out", required=True, help="the .onnx file to write")
     p.add_argument("--height", type=int, default=360, help="example input height (the axes stay dynamic)")
     p.add_argument("--width", type=int, default=480)
+    p.add_argument("--int8", action="store_true", help="also NAME.int8.onnx: onnxruntime's static int8 quantisation")
+    p.add_argument("--calibration-images", metavar="DIR", help="frames for the int8 activation ranges (e.g. training "
+                                                               "frames), used at --height x --width")
+    p.add_argument("--calibration-count", type=int, default=200, metavar="N", help="frames of DIR used (evenly spaced)")
+    p.add_argument("--calibration-method", default="minmax", choices=("minmax", "entropy", "percentile"))
     p.set_defaults(func=_cmd_export)
 
 
 def _cmd_export(args) -> int:
     from selseg.api import export_onnx
 
-    diff = export_onnx(args.checkpoint, out=args.out, height=args.height, width=args.width).max_abs_difference
+    result = export_onnx(args.checkpoint, out=args.out, height=args.height, width=args.width, int8=args.int8,
+                         calibration_images=args.calibration_images, calibration_count=args.calibration_count,
+                         calibration_method=args.calibration_method)
+    diff = result.max_abs_difference
     check = "onnxruntime not installed: not checked" if diff is None else f"max |onnxruntime - torch| = {diff:.2e}"
     print(f"selseg: wrote {args.out} ({check})")
+    if result.int8_path is not None:
+        print(f"selseg: wrote {result.int8_path} (int8, calibrated on {args.calibration_images})")
     return 0
 
 

@@ -1,0 +1,65 @@
+"""The deployed paths (PyTorch checkpoint, fp32 ONNX, int8 ONNX) through one Predictor: the
+same rejected mask on a frame within stated tolerances, and frames checked at the door."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+import selseg
+from selseg.api import ArgumentError
+from selseg.deployment.predictor import Predictor
+from tests.fakedata import write_segnet_tree
+
+CHECKPOINT = Path(__file__).parents[1] / "fixtures" / "legacy_v1" / "stage2.ckpt"
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("export")
+    frames = write_segnet_tree(tmp / "frames", {"train": 12}, size=(64, 80))
+    result = selseg.export_onnx(CHECKPOINT, out=tmp / "model.onnx", height=64, width=80, int8=True,
+                                calibration_images=frames / "train", calibration_count=8)
+    frame = np.asarray(Image.open(sorted((frames / "train").iterdir())[0]).convert("RGB"))
+    return result, frame
+
+
+def test_fp32_and_int8_graphs_reject_what_pytorch_rejects(exported):
+    result, frame = exported
+    assert result.int8_path == result.path.with_name("model.int8.onnx") and result.int8_path.is_file()
+    assert result.int8_path.stat().st_size < 0.5 * result.path.stat().st_size  # int8 weights
+    reference = Predictor(CHECKPOINT, score="ood_decoder")(frame)
+    threshold = float(np.quantile(reference.score, 0.6))  # reject 40%: many pixels near the threshold
+    torch_mask = Predictor(CHECKPOINT, score="ood_decoder", threshold=threshold)(frame).rejected
+    assert 0.3 < torch_mask.mean() < 0.5
+    fp32 = Predictor(result.path, score="ood_decoder", threshold=threshold)(frame)
+    int8 = Predictor(result.int8_path, score="ood_decoder", threshold=threshold, threads=1)(frame)
+    # stated tolerances: fp32 ONNX agrees on >= 99.9% of pixels, int8 on >= 90% (92.0% measured on these
+    # synthetic frames with this small fixture network; 98.0% on a CamVid test frame)
+    assert (fp32.rejected == torch_mask).mean() >= 0.999
+    assert (int8.rejected == torch_mask).mean() >= 0.90
+    assert np.abs(fp32.score - reference.score).max() < 1e-5
+    assert (fp32.seg_ids == reference.seg_ids).mean() >= 0.999 and (int8.seg_ids == reference.seg_ids).mean() >= 0.95
+    assert not np.array_equal(int8.score, fp32.score)  # it is a different (quantised) graph
+    assert fp32.ood_probability.dtype == np.float32 and fp32.seg_ids.dtype == np.uint8
+
+
+def test_the_predictor_resizes_and_checks_frames(exported):
+    result, frame = exported
+    big = np.asarray(Image.fromarray(frame).resize((160, 128)))
+    out = Predictor(result.path, score="max_softmax", threshold=0.5, size=(64, 80))(big)
+    assert out.seg_ids.shape == out.score.shape == out.rejected.shape == (128, 160)
+    with pytest.raises(ValueError, match="uint8 RGB"):
+        Predictor(result.path)(big.astype(np.float32))
+    with pytest.raises(ValueError, match="score 'nope'"):
+        Predictor(result.path, score="nope")
+
+
+def test_int8_needs_calibration_frames(tmp_path):
+    with pytest.raises(ArgumentError, match="int8 needs calibration_images"):
+        selseg.export_onnx(CHECKPOINT, out=tmp_path / "m.onnx", height=64, width=80, int8=True)
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(ArgumentError, match="holds no images"):
+        selseg.export_onnx(CHECKPOINT, out=tmp_path / "m.onnx", height=64, width=80, int8=True,
+                           calibration_images=tmp_path / "empty")
