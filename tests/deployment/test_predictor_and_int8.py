@@ -63,3 +63,19 @@ def test_int8_needs_calibration_frames(tmp_path):
     with pytest.raises(ArgumentError, match="holds no images"):
         selseg.export_onnx(CHECKPOINT, out=tmp_path / "m.onnx", height=64, width=80, int8=True,
                            calibration_images=tmp_path / "empty")
+
+
+def test_parity_measures_each_graph_against_pytorch(exported, tmp_path):
+    from selseg.deployment.parity import parity
+
+    result, _ = exported
+    frames = write_segnet_tree(tmp_path / "camvid", {"test": 3}, size=(64, 80))
+    report = parity(CHECKPOINT, {"fp32": result.path, "int8": result.int8_path}, images=frames / "test",
+                    labels=frames / "testannot", ignore_id=5, score="ood_decoder", out=tmp_path / "parity.json")
+    rows = report["paths"]
+    assert rows["pytorch"]["rejected_agreement"] == 1.0
+    assert abs(rows["fp32"]["delta_miou"]) < 1e-6 and rows["fp32"]["rejected_agreement"] >= 0.999
+    assert rows["int8"]["rejected_agreement"] >= 0.9 and abs(rows["int8"]["delta_miou"]) < 0.1
+    direct = selseg.evaluate_checkpoint(CHECKPOINT, images=frames / "test", labels=frames / "testannot", ignore_id=5)
+    assert rows["pytorch"]["miou"] == pytest.approx(direct.miou)  # the same evaluation code as evaluate
+    assert (tmp_path / "parity.json").is_file()

@@ -83,6 +83,13 @@ def _add_export(sub) -> None:
                                                                "frames), used at --height x --width")
     p.add_argument("--calibration-count", type=int, default=200, metavar="N", help="frames of DIR used (evenly spaced)")
     p.add_argument("--calibration-method", default="minmax", choices=("minmax", "entropy", "percentile"))
+    p.add_argument("--parity-images", metavar="DIR", help="then measure each graph against PyTorch on this labelled "
+                                                          "folder (with --parity-labels): NAME.parity.json")
+    p.add_argument("--parity-labels", metavar="DIR")
+    p.add_argument("--parity-ood-images", metavar="DIR", help="and OoD AUROC / AP on this pasted-OoD folder")
+    p.add_argument("--parity-ood-labels", metavar="DIR")
+    p.add_argument("--parity-resize", type=int, nargs=2, metavar=("H", "W"))
+    p.add_argument("--parity-score", default=DEFAULT_SCORER)
     p.set_defaults(func=_cmd_export)
 
 
@@ -97,6 +104,20 @@ def _cmd_export(args) -> int:
     print(f"selseg: wrote {args.out} ({check})")
     if result.int8_path is not None:
         print(f"selseg: wrote {result.int8_path} (int8, calibrated on {args.calibration_images})")
+    if args.parity_images:
+        from selseg.deployment.parity import parity
+
+        if not args.parity_labels or bool(args.parity_ood_images) != bool(args.parity_ood_labels):
+            raise ConfigError("--parity-images needs --parity-labels (and --parity-ood-images --parity-ood-labels together)")
+        graphs = {"onnx_fp32": result.path, **({"onnx_int8": result.int8_path} if result.int8_path else {})}
+        out = Path(result.path).with_suffix(".parity.json")
+        report = parity(args.checkpoint, graphs, images=args.parity_images, labels=args.parity_labels,
+                        ood_images=args.parity_ood_images, ood_labels=args.parity_ood_labels, score=args.parity_score,
+                        resize=_size(args.parity_resize), out=out)
+        for name, row in report["paths"].items():
+            cells = ", ".join(f"{k} {format_number(v)}" for k, v in row.items())
+            print(f"selseg:   {name}: {cells}")
+        print(f"selseg: wrote {out}")
     return 0
 
 

@@ -85,3 +85,17 @@ class Predictor:
             score = np.asarray(Image.fromarray(score).resize((w, h), Image.BILINEAR))
         rejected = None if self.threshold is None else score >= self.threshold
         return FramePrediction(ids, ood.astype(np.float32), score, rejected)
+
+
+class GraphNetwork(torch.nn.Module):
+    """A Predictor's network as the evaluation loop expects one: uint8 (or [0, 1] float) RGB
+    [B, 3, H, W] -> {"seg_logits", "ood_logits"}, so ``selseg.evaluation.evaluate`` measures
+    an exported graph exactly as it measures the checkpoint."""
+
+    def __init__(self, predictor: Predictor) -> None:
+        super().__init__()
+        self.predictor = predictor
+
+    def forward(self, images: torch.Tensor, return_embeddings: bool = False) -> dict[str, torch.Tensor]:
+        x = images.float() / 255.0 if images.dtype == torch.uint8 else images.float()
+        return self.predictor.logits(x.contiguous().numpy())
