@@ -90,6 +90,8 @@ def _add_export(sub) -> None:
     p.add_argument("--parity-ood-labels", metavar="DIR")
     p.add_argument("--parity-resize", type=int, nargs=2, metavar=("H", "W"))
     p.add_argument("--parity-score", default=DEFAULT_SCORER)
+    p.add_argument("--parity-ignore-id", type=int, default=IGNORE_INDEX,
+                   help="void label value of --parity-labels (CamVid's raw annotations: 11)")
     p.set_defaults(func=_cmd_export)
 
 
@@ -113,7 +115,7 @@ def _cmd_export(args) -> int:
         out = Path(result.path).with_suffix(".parity.json")
         report = parity(args.checkpoint, graphs, images=args.parity_images, labels=args.parity_labels,
                         ood_images=args.parity_ood_images, ood_labels=args.parity_ood_labels, score=args.parity_score,
-                        resize=_size(args.parity_resize), out=out)
+                        resize=_size(args.parity_resize), ignore_id=args.parity_ignore_id, out=out)
         for name, row in report["paths"].items():
             cells = ", ".join(f"{k} {format_number(v)}" for k, v in row.items())
             print(f"selseg:   {name}: {cells}")

@@ -32,13 +32,14 @@ def _scores(network, data, score: str) -> list[np.ndarray]:
 def parity(checkpoint: str | Path, graphs: dict[str, str | Path], *, images: str | Path, labels: str | Path,
            ood_images: str | Path | None = None, ood_labels: str | Path | None = None, score: str = DEFAULT_SCORER,
            coverage: float = 0.6, resize: tuple[int, int] | None = None, ood_id: int = OOD_LABEL,
-           ignore_id: int = IGNORE_INDEX, out: str | Path | None = None) -> dict:
+           ignore_id: int = IGNORE_INDEX, ood_ignore_id: int = IGNORE_INDEX, out: str | Path | None = None) -> dict:
     """{"pytorch": numbers, NAME: numbers and deltas, ...} for each graph of ``graphs``
-    (name -> .onnx); written to ``out`` as JSON when given."""
+    (name -> .onnx); written to ``out`` as JSON when given. ``ignore_id``: void in ``labels``,
+    ``ood_ignore_id`` in ``ood_labels``."""
     model, meta = load_checkpoint(checkpoint)
     k, names = meta.num_classes, meta.class_names
     clean = LabelledOoDFolder(images, labels, k, ood_id, ignore_id, False, resize)
-    pasted = (LabelledOoDFolder(ood_images, ood_labels, k, ood_id, ignore_id, False, resize)
+    pasted = (LabelledOoDFolder(ood_images, ood_labels, k, ood_id, ood_ignore_id, False, resize)
               if ood_images is not None else None)
     networks = {"pytorch": model, **{name: GraphNetwork(Predictor(path, score=score)) for name, path in graphs.items()}}
     reference = _scores(model, clean, score)
