@@ -146,6 +146,8 @@ def plot_coverage_panels(table: dict, path: Path, title: str) -> Path:
 
     panels = [(g, {n: e for n, e in table.items() if e["group"] == g and e["curve"]}) for g in ("main", "ablation")]
     panels = [(g, rows) for g, rows in panels if rows]
+    if not panels:
+        return path  # no curve to draw
     fig, axes = plt.subplots(1, len(panels), figsize=(7.2 * len(panels), 4.4), squeeze=False)
     cycle = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for ax, (group, rows) in zip(axes[0], panels):
@@ -190,8 +192,8 @@ def write_summary(spec, out: Path, row_runs: dict) -> Path:
         lines.append("")
         if task.kind == "coverage" and table:
             figure = f"coverage_{task_name.replace('/', '_')}.png"
-            plot_coverage_panels(table, out / figure, f"{spec.name}: {task_name} ({task.test})")
-            lines += [f"![coverage]({figure})", ""]
+            if plot_coverage_panels(table, out / figure, f"{spec.name}: {task_name} ({task.test})").is_file():
+                lines += [f"![coverage]({figure})", ""]
     (out / "summary.md").write_text("\n".join(lines))
     (out / "summary.json").write_text(json.dumps(data, indent=2))
     return out / "summary.md"
