@@ -197,6 +197,10 @@ def test_seeds_select_the_runs_of_those_seeds_only(experiment, tmp_path):
     assert seed1.folder.is_finished() and (seed1.path / "eval" / "coverage" / "metrics.json").is_file()
     assert not seed0.path.exists()
     assert not row_runs(spec, spec.rows[0])[0].path.exists()  # rows not named stay untouched
+    assert not list((seed1.path / "eval").rglob("examples_*.png"))  # example figures: the first seed's only
+    assert main(["experiment", str(experiment), "--rows", "two-stage", "--seeds", "0", "--examples", "1", "--quiet"]) == 0
+    assert list((seed0.path / "eval" / "shapes").glob("examples_*.png"))
+    assert main(["experiment", str(experiment), "--seeds", "7", "--quiet"]) == 2  # no run has seed 7
 
 
 def test_shifted_and_hardest_test_sets_with_a_grouped_task(experiment, tmp_path):

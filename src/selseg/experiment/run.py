@@ -9,7 +9,7 @@ import dataclasses
 import json
 import shutil
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from selseg.api.evaluation import calibrate, evaluate_checkpoint
@@ -30,6 +30,7 @@ class RowRun:
     seed: int
     path: Path
     overrides: list[str]
+    reused: dict[str, Path] = field(default_factory=dict)  # stage -> the other row's checkpoint it loads
 
     @property
     def folder(self) -> RunFolder:
@@ -66,11 +67,11 @@ def row_runs(spec: ExperimentSpec, row: RowSpec, schedule: str | None = None) ->
     for seed in trained.seeds:
         path = output_folder(spec, schedule) / trained.name / f"seed{seed}"
         overrides = [*base, f"run_dir={path}", f"seed={seed}"]
-        for stage, other in trained.stages_of.items():
-            source = RunFolder(output_folder(spec, schedule) / other / f"seed{seed}")
-            overrides.append(f"stages.{stage}.weights_from={source.stage_checkpoint(stage)}")
+        reused = {stage: RunFolder(output_folder(spec, schedule) / other / f"seed{seed}").stage_checkpoint(stage)
+                  for stage, other in trained.stages_of.items()}
+        overrides += [f"stages.{stage}.weights_from={ckpt}" for stage, ckpt in reused.items()]
         overrides += _scaled_steps(trained.config, overrides, sched.step_factor if sched else 1.0)
-        runs.append(RowRun(row, seed, path, overrides))
+        runs.append(RowRun(row, seed, path, overrides, reused))
     return runs
 
 
@@ -86,11 +87,10 @@ def train_run(run: RowRun, log=print) -> None:
     if folder.is_finished():
         folder.check_config(load_config(config, run.overrides))
         return
-    for stage, other in run.row.stages_of.items():
-        source = RunFolder(run.path.parent.parent / other / f"seed{run.seed}")
-        if not source.stage_checkpoint(stage).is_file():
-            raise ConfigError(f"row {run.row.name!r} takes its {stage} from row {other!r} seed {run.seed}, which has "
-                              f"not finished it ({source.stage_checkpoint(stage)}): run that row first")
+    for stage, checkpoint in run.reused.items():
+        if not checkpoint.is_file():
+            raise ConfigError(f"row {run.row.name!r} takes its {stage} from row {run.row.stages_of[stage]!r} seed "
+                              f"{run.seed}, which has not finished it ({checkpoint}): run that row first")
     resume = folder.config_path.is_file()
     log(f"selseg experiment: {'resuming' if resume else 'training'} {run.row.name} seed {run.seed} -> {run.path}")
     train_config(config, overrides=run.overrides, resume=resume, evaluate=False)
@@ -277,7 +277,7 @@ def run_experiment(spec: ExperimentSpec, schedule: str | None = None, rows: list
                    progress: ProgressCallback | None = None, seeds: list[int] | None = None) -> Path:
     """Every (selected) row: train, evaluate; then the summary of every row that has results.
     ``seeds``: only the runs of these seeds (of rows that list them; a row without any of them
-    runs nothing)."""
+    runs nothing, and none at all is an error)."""
     from selseg.experiment.summary import write_summary
 
     if schedule is not None and schedule not in spec.schedules:
@@ -293,32 +293,36 @@ def run_experiment(spec: ExperimentSpec, schedule: str | None = None, rows: list
     wanted = {next((r.scores_of for r in spec.rows if r.name == n and r.scores_of), n) for n in rows or ()}
     selected = [(row, run) for row in spec.rows if row.config and (not rows or row.name in wanted)
                 for run in row_runs(spec, row, schedule) if seeds is None or run.seed in seeds]
+    if seeds is not None and not selected:
+        raise ConfigError(f"no selected row has a run of seeds {sorted(seeds)}")
     leader = is_global_zero()
+    spawns = {run.path: _spawns_ranks(run) for _, run in selected}
     # Under DDP Lightning re-runs this command for every other rank, which then trains the same
     # runs in step with rank 0: so every run is trained first, and rank 0 alone evaluates after
     # (a rank waiting in a collective while rank 0 evaluated would time out).
-    distributed = not leader or any(_spawns_ranks(run) for _, run in selected)
-    for row, run in selected:
-        if not leader and not _spawns_ranks(run):
-            continue  # a one-process run is rank 0's alone
+    distributed = not leader or any(spawns.values())
+
+    def evaluate(row, run) -> None:
         start = time.time()
+        # the example figures of a row come from its first seed
+        evaluate_run(spec, run, test_sets, reevaluate, examples if run.seed == row.seeds[0] else 0, schedule, progress)
+        log(f"selseg experiment: {row.name} seed {run.seed} evaluated ({time.time() - start:.0f} s)")
+
+    for row, run in selected:
+        if not leader and not spawns[run.path]:
+            continue  # a one-process run is rank 0's alone
         if train:
             train_run(run, log if leader else (lambda *a: None))
         elif run.folder.is_finished():
             run.folder.check_config(load_config(row.config, run.overrides))
         if not distributed and run.folder.is_finished():
-            evaluate_run(spec, run, test_sets, reevaluate, examples if run is row_runs(spec, row, schedule)[0] else 0,
-                         schedule, progress)
-            log(f"selseg experiment: {row.name} seed {run.seed} evaluated ({time.time() - start:.0f} s)")
+            evaluate(row, run)
     if not leader:
         return out / "summary.md"
     if distributed:
         for row, run in selected:
             if run.folder.is_finished():
-                start = time.time()
-                evaluate_run(spec, run, test_sets, reevaluate,
-                             examples if run.path == row_runs(spec, row, schedule)[0].path else 0, schedule, progress)
-                log(f"selseg experiment: {row.name} seed {run.seed} evaluated ({time.time() - start:.0f} s)")
+                evaluate(row, run)
     summary = write_summary(spec, out, {r.name: row_runs(spec, r, schedule) for r in spec.rows})
     (out / "experiment.json").write_text(json.dumps({"schedule": schedule, "rows": [r.name for r in spec.rows]}, indent=2))
     return summary
