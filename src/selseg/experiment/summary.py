@@ -65,14 +65,32 @@ def _interval(metrics: EvaluationResult, score: str, key: str, kind: str):
     return (((boot.get("coverage") or {}).get(score) or {}).get(key)) if key != "miou" else boot.get("seg.miou")
 
 
-def _groups(spec, row_runs: dict, task_name: str) -> list[str]:
+class _Evaluations:
+    """Each run's metrics.json of a task, read once per summary (a grouped task is read for its
+    pooled table and for every group's)."""
+
+    def __init__(self, row_runs: dict) -> None:
+        self.row_runs = row_runs
+        self._read: dict[Path, EvaluationResult] = {}
+
+    def of(self, row, task_name: str) -> list:
+        """(run, EvaluationResult) of the row's evaluated runs."""
+        out = []
+        for run in self.row_runs[row.name]:
+            path = run.path / "eval" / task_name / "metrics.json"
+            if path not in self._read and path.is_file():
+                self._read[path] = EvaluationResult.read(path)
+            if path in self._read:
+                out.append((run, self._read[path]))
+        return out
+
+
+def _groups(spec, evaluations: _Evaluations, task_name: str) -> list[str]:
     """The groups the evaluations of a grouped task report, in order."""
     found: dict[str, None] = {}
     for row in spec.rows:
-        for run in row_runs[row.name]:
-            path = run.path / "eval" / task_name / "metrics.json"
-            if path.is_file():
-                found.update(dict.fromkeys(EvaluationResult.read(path).groups or {}))
+        for _, metrics in evaluations.of(row, task_name):
+            found.update(dict.fromkeys(metrics.groups or {}))
     return list(found)
 
 
@@ -81,20 +99,20 @@ def collect(spec, row_runs: dict) -> dict:
     "wall_time_s": [...], "score": ...}}} over the runs that have been evaluated; a task with
     ``group_by`` also gives one table per group, as ``TASK/GROUP``."""
     out: dict = {}
+    evaluations = _Evaluations(row_runs)
     for task_name, task in spec.tasks.items():
-        out[task_name] = _table(spec, row_runs, task_name, task, None)
+        out[task_name] = _table(spec, evaluations, task_name, task, None)
         if task.group_by is not None:
-            for group in _groups(spec, row_runs, task_name):
-                out[f"{task_name}/{group}"] = _table(spec, row_runs, task_name, task, group)
+            for group in _groups(spec, evaluations, task_name):
+                out[f"{task_name}/{group}"] = _table(spec, evaluations, task_name, task, group)
     return out
 
 
-def _table(spec, row_runs: dict, task_name: str, task, group: str | None) -> dict:
+def _table(spec, evaluations: _Evaluations, task_name: str, task, group: str | None) -> dict:
     keys = OOD_KEYS if task.kind == "ood" else COVERAGE_KEYS
     table = {}
     for row in spec.rows:
-        evaluated = [(run, EvaluationResult.read(run.path / "eval" / task_name / "metrics.json"))
-                     for run in row_runs[row.name] if (run.path / "eval" / task_name / "metrics.json").is_file()]
+        evaluated = evaluations.of(row, task_name)
         if group is not None:  # the group's numbers (no validation numbers, no intervals: the set is pooled)
             evaluated = [(run, m.group(group)) for run, m in evaluated if group in (m.groups or {})]
         if not evaluated:
