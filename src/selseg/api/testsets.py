@@ -6,8 +6,6 @@ from __future__ import annotations
 from numbers import Integral
 from pathlib import Path
 
-import numpy as np
-
 from selseg.api.arguments import (ArgumentError, check_fraction, check_label_ids, check_non_negative, check_positive,
                                   check_resize)
 from selseg.conventions import IGNORE_INDEX, OOD_LABEL
@@ -125,9 +123,7 @@ def preview_corruptions(image: str | Path, *, out: str | Path, corruptions: tupl
                         severities: tuple[int, ...] = (1, 3, 5), resize: tuple[int, int] | None = None,
                         seed: int = 0) -> Path:
     """A PNG grid of one frame under every corruption (rows) at ``severities`` (columns)."""
-    from PIL import Image
-
-    from selseg.data.image_io import read_rgb
+    from selseg.data.image_io import read_rgb, resized
 
     try:
         names = resolve_corruptions(corruptions)
@@ -138,7 +134,7 @@ def preview_corruptions(image: str | Path, *, out: str | Path, corruptions: tupl
     resize = check_resize(resize)
     frame = read_rgb(Path(image))
     if resize is not None:
-        frame = np.asarray(Image.fromarray(frame).resize((resize[1], resize[0]), Image.BILINEAR))
+        frame = resized(frame, resize)
     if min(frame.shape[:2]) < 32:
         raise ArgumentError(f"{image}: {frame.shape[:2]} is smaller than the corruptions' 32 x 32 pixels")
     return draw_preview(frame, out, names, tuple(severities), seed, title=Path(image).name)

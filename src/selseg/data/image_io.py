@@ -69,3 +69,12 @@ def list_images(root: Path, recursive: bool = False, extensions: tuple[str, ...]
         raise DatasetError(f"{root}: folder not found")
     pattern = "**/*" if recursive else "*"
     return sorted(p for p in root.glob(pattern) if p.is_file() and p.suffix.lower() in extensions)
+
+
+def resized(array: np.ndarray, size: tuple[int, int], nearest: bool = False) -> np.ndarray:
+    """``array`` (an H x W x 3 uint8 frame, or an H x W uint8 / float32 map) at ``size`` (H, W):
+    bilinear, or nearest neighbour for label maps; the array itself when it has that size."""
+    h, w = size
+    if array.shape[:2] == (h, w):
+        return array
+    return np.asarray(Image.fromarray(array).resize((w, h), Image.NEAREST if nearest else Image.BILINEAR))

@@ -12,7 +12,7 @@ from PIL import Image, ImageDraw
 
 from selseg.data.errors import DatasetError
 from selseg.data.image_folder import UnlabelledImageFolder
-from selseg.data.image_io import list_images, open_image, read_rgb
+from selseg.data.image_io import list_images, open_image, read_rgb, resized
 
 # COCO categories that are (parts of) the driving datasets' classes: never pasted as OoD
 DRIVING_CATEGORIES = ("person", "bicycle", "car", "motorcycle", "bus", "train", "truck", "traffic light",
@@ -191,15 +191,13 @@ class FrameShapeCutouts:
 
 def resize_labels(labels: np.ndarray, height: int, width: int) -> np.ndarray:
     """Label map resized with nearest neighbours."""
-    return np.asarray(Image.fromarray(labels.astype(np.uint8)).resize((width, height), Image.NEAREST))
+    return resized(labels.astype(np.uint8), (height, width), nearest=True)
 
 
 def resize_object(rgb: np.ndarray, mask: np.ndarray, height: int) -> tuple[np.ndarray, np.ndarray]:
     """Object and mask scaled to ``height`` pixels (aspect kept)."""
     width = max(1, round(rgb.shape[1] * height / rgb.shape[0]))
-    rgb_r = np.asarray(Image.fromarray(rgb).resize((width, height), Image.BILINEAR))
-    mask_r = np.asarray(Image.fromarray(mask.astype(np.uint8) * 255).resize((width, height), Image.BILINEAR)) > 127
-    return rgb_r, mask_r
+    return resized(rgb, (height, width)), resized(mask.astype(np.uint8) * 255, (height, width)) > 127
 
 
 @dataclass

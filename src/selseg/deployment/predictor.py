@@ -9,9 +9,8 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from PIL import Image
-
 from selseg.conventions import DEFAULT_SCORER
+from selseg.data.image_io import resized
 from selseg.evaluation.scores import SCORERS
 
 
@@ -71,18 +70,14 @@ class Predictor:
         if frame.dtype != np.uint8 or frame.ndim != 3 or frame.shape[2] != 3:
             raise ValueError(f"a frame is uint8 RGB (H, W, 3), got {frame.dtype} {frame.shape}")
         h, w = frame.shape[:2]
-        small = frame
-        if self.size is not None and (h, w) != tuple(self.size):
-            small = np.asarray(Image.fromarray(frame).resize((self.size[1], self.size[0]), Image.BILINEAR))
+        small = frame if self.size is None else resized(frame, self.size)
         images = (small.astype(np.float32) / 255.0).transpose(2, 0, 1)[None].copy()
         outputs = self.logits(images)
         ids = outputs["seg_logits"].argmax(1)[0].numpy().astype(np.uint8)
         ood = torch.sigmoid(outputs["ood_logits"][:, 0].float())[0].numpy()
         score = SCORERS[self.score_name](outputs)[0].numpy().astype(np.float32)
-        if small is not frame:
-            ids = np.asarray(Image.fromarray(ids).resize((w, h), Image.NEAREST))
-            ood = np.asarray(Image.fromarray(ood).resize((w, h), Image.BILINEAR))
-            score = np.asarray(Image.fromarray(score).resize((w, h), Image.BILINEAR))
+        if small is not frame:  # back to the frame's size
+            ids, ood, score = resized(ids, (h, w), nearest=True), resized(ood, (h, w)), resized(score, (h, w))
         rejected = None if self.threshold is None else score >= self.threshold
         return FramePrediction(ids, ood.astype(np.float32), score, rejected)
 

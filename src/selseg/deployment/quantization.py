@@ -7,9 +7,7 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
-from PIL import Image
-
-from selseg.data.image_io import read_rgb
+from selseg.data.image_io import read_rgb, resized
 
 
 class FrameReader:
@@ -25,9 +23,7 @@ class FrameReader:
             return None
         frame = read_rgb(self.files[self._next])
         self._next += 1
-        h, w = self.size
-        if frame.shape[:2] != (h, w):
-            frame = np.asarray(Image.fromarray(frame).resize((w, h), Image.BILINEAR))
+        frame = resized(frame, self.size)
         return {"images": (frame.astype(np.float32) / 255.0).transpose(2, 0, 1)[None].copy()}
 
     def rewind(self) -> None:

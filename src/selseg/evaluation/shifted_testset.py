@@ -14,7 +14,7 @@ import numpy as np
 from PIL import Image
 
 from selseg.conventions import IGNORE_INDEX
-from selseg.data.image_io import read_label, read_rgb
+from selseg.data.image_io import read_label, read_rgb, resized
 from selseg.data.segnet_layout import find_pairs
 from selseg.evaluation.corruptions import CORRUPTIONS, SEVERITIES, corrupt
 from selseg.files import atomic_write_text
@@ -116,11 +116,7 @@ def frame_groups(images: str | Path, key: str) -> dict[str, str]:
 
 
 def _resized(image: np.ndarray, label: np.ndarray, size: tuple[int, int] | None) -> tuple[np.ndarray, np.ndarray]:
-    if size is None or image.shape[:2] == tuple(size):
-        return image, label
-    h, w = size
-    return (np.asarray(Image.fromarray(image).resize((w, h), Image.BILINEAR)),
-            np.asarray(Image.fromarray(label).resize((w, h), Image.NEAREST)))
+    return (image, label) if size is None else (resized(image, size), resized(label, size, nearest=True))
 
 
 def make_shifted_testset(frames, out: str | Path, corruptions: list[str], severities: tuple[int, ...] = SEVERITIES,
