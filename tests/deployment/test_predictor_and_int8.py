@@ -79,3 +79,18 @@ def test_parity_measures_each_graph_against_pytorch(exported, tmp_path):
     direct = selseg.evaluate_checkpoint(CHECKPOINT, images=frames / "test", labels=frames / "testannot", ignore_id=5)
     assert rows["pytorch"]["miou"] == pytest.approx(direct.miou)  # the same evaluation code as evaluate
     assert (tmp_path / "parity.json").is_file()
+
+
+def test_export_refuses_bad_parity_options_before_it_exports(tmp_path, capsys):
+    from selseg.cli.main import main
+
+    frames = write_segnet_tree(tmp_path / "camvid", {"test": 2}, size=(64, 80))
+    base = ["export", "--checkpoint", str(CHECKPOINT), "--out", str(tmp_path / "m.onnx"), "--height", "64", "--width", "80"]
+    for extra, message in ((["--parity-images", str(frames / "test")], "parity needs images and labels"),
+                           (["--parity-images", str(frames / "test"), "--parity-labels", str(frames / "testannot"),
+                             "--parity-score", "nope"], "score='nope' is not a scorer"),
+                           (["--parity-images", str(tmp_path / "nowhere"), "--parity-labels", str(frames / "testannot")],
+                            "is not a folder")):
+        assert main(base + extra) == 2
+        assert message in capsys.readouterr().err
+        assert not (tmp_path / "m.onnx").exists()

@@ -7,7 +7,8 @@ from pathlib import Path
 
 import torch
 
-from selseg.api.arguments import ArgumentError, check_positive
+from selseg.api.arguments import ArgumentError, check_label_ids, check_positive, check_resize, check_scorer
+from selseg.conventions import DEFAULT_SCORER, IGNORE_INDEX, OOD_LABEL
 from selseg.model.checkpoint import load_checkpoint
 from selseg.model.deployed import DeployedSegmenter
 
@@ -74,3 +75,34 @@ def export_onnx(checkpoint: str | Path, *, out: str | Path, height: int = 360, w
         except ValueError as err:
             raise ArgumentError(str(err)) from None
     return result
+
+
+def measure_parity(checkpoint: str | Path, graphs: dict[str, str | Path], *, images: str | Path | None,
+                   labels: str | Path | None, ood_images: str | Path | None = None, ood_labels: str | Path | None = None,
+                   score: str = DEFAULT_SCORER, resize: tuple[int, int] | None = None, ignore_id: int = IGNORE_INDEX,
+                   out: str | Path | None = None) -> dict:
+    """Each exported graph of ``graphs`` (name -> .onnx) against the checkpoint on the same
+    frames (selseg.deployment.parity): mIoU on ``images`` + ``labels`` (void ``ignore_id``),
+    OoD AUROC / AP on ``ood_images`` + ``ood_labels``, the rejected mask's agreement; the
+    report, written to ``out`` as JSON when given."""
+    from selseg.deployment.parity import parity
+
+    check_parity_inputs(images=images, labels=labels, ood_images=ood_images, ood_labels=ood_labels, score=score,
+                        resize=resize, ignore_id=ignore_id)
+    return parity(checkpoint, graphs, images=images, labels=labels, ood_images=ood_images, ood_labels=ood_labels,
+                  score=score, resize=check_resize(resize), ignore_id=ignore_id, out=out)
+
+
+def check_parity_inputs(*, images, labels, ood_images=None, ood_labels=None, score: str = DEFAULT_SCORER,
+                        resize=None, ignore_id: int = IGNORE_INDEX) -> None:
+    """:func:`measure_parity`'s arguments checked, so a command can refuse them before it exports."""
+    if images is None or labels is None:
+        raise ArgumentError("parity needs images and labels (a labelled folder)")
+    if (ood_images is None) != (ood_labels is None):
+        raise ArgumentError("parity needs ood_images and ood_labels together")
+    for path, what in ((images, "images"), (labels, "labels"), (ood_images, "ood_images"), (ood_labels, "ood_labels")):
+        if path is not None and not Path(path).is_dir():
+            raise ArgumentError(f"{what}={str(path)!r} is not a folder")
+    check_scorer(score)
+    check_resize(resize)
+    check_label_ids(OOD_LABEL, ignore_id)

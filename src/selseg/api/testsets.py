@@ -60,6 +60,20 @@ def make_ood_testset(in_dist: str | Path, *, out: str | Path, format: str = "seg
                              in_dist_pastes, progress=progress)
 
 
+def _checked_shifts(corruptions, severities, distinct: bool) -> list[str]:
+    """The corruption names ``corruptions`` (names, families, ``all``) stand for, after checking
+    them and ``severities`` (values of 1-5; ``distinct``: each once)."""
+    try:
+        names = resolve_corruptions(corruptions)
+    except ValueError as err:
+        raise ArgumentError(f"corruptions: {err}") from None
+    bad = [s for s in severities if isinstance(s, bool) or s not in SEVERITIES]
+    if bad or not severities or (distinct and len(set(severities)) != len(severities)):
+        raise ArgumentError(f"severities={list(severities)} must be {'distinct ' if distinct else ''}values of "
+                            f"{list(SEVERITIES)}")
+    return names
+
+
 def make_shifted_testset(*, out: str | Path, images: str | Path | None = None, labels: str | Path | None = None,
                          in_dist: str | Path | None = None, format: str = "segnet", class_table: str | None = None,
                          split: str = "test", corruptions: tuple[str, ...] = ("all",),
@@ -81,13 +95,7 @@ def make_shifted_testset(*, out: str | Path, images: str | Path | None = None, l
     size frames are corrupted (and written) at: the size the model is evaluated at."""
     if (images is None) != (labels is None) or (images is None) == (in_dist is None):
         raise ArgumentError("give images and labels (a labelled folder) or in_dist (a dataset, with format and split)")
-    try:
-        names = resolve_corruptions(corruptions)
-    except ValueError as err:
-        raise ArgumentError(f"corruptions: {err}") from None
-    bad = [s for s in severities if isinstance(s, bool) or s not in SEVERITIES]
-    if bad or not severities or len(set(severities)) != len(severities):
-        raise ArgumentError(f"severities={list(severities)} must be distinct values of {list(SEVERITIES)}")
+    names = _checked_shifts(corruptions, severities, distinct=True)
     if copies is not None and not 1 <= check_positive(copies, "copies") <= len(names) * len(severities):
         raise ArgumentError(f"copies={copies} is more than the {len(names) * len(severities)} (corruption, "
                             "severity) pairs")
@@ -125,12 +133,7 @@ def preview_corruptions(image: str | Path, *, out: str | Path, corruptions: tupl
     """A PNG grid of one frame under every corruption (rows) at ``severities`` (columns)."""
     from selseg.data.image_io import read_rgb, resized
 
-    try:
-        names = resolve_corruptions(corruptions)
-    except ValueError as err:
-        raise ArgumentError(f"corruptions: {err}") from None
-    if not severities or any(s not in SEVERITIES for s in severities):
-        raise ArgumentError(f"severities={list(severities)} must be values of {list(SEVERITIES)}")
+    names = _checked_shifts(corruptions, severities, distinct=False)
     resize = check_resize(resize)
     frame = read_rgb(Path(image))
     if resize is not None:

@@ -97,7 +97,14 @@ def _add_export(sub) -> None:
 
 def _cmd_export(args) -> int:
     from selseg.api import export_onnx
+    from selseg.api.export import check_parity_inputs, measure_parity
 
+    parity_sets = dict(images=args.parity_images, labels=args.parity_labels, ood_images=args.parity_ood_images,
+                       ood_labels=args.parity_ood_labels, score=args.parity_score, resize=_size(args.parity_resize),
+                       ignore_id=args.parity_ignore_id)
+    measure = args.parity_images or args.parity_labels or args.parity_ood_images or args.parity_ood_labels
+    if measure:
+        check_parity_inputs(**parity_sets)  # before anything is exported
     result = export_onnx(args.checkpoint, out=args.out, height=args.height, width=args.width, int8=args.int8,
                          calibration_images=args.calibration_images, calibration_count=args.calibration_count,
                          calibration_method=args.calibration_method)
@@ -106,16 +113,10 @@ def _cmd_export(args) -> int:
     print(f"selseg: wrote {args.out} ({check})")
     if result.int8_path is not None:
         print(f"selseg: wrote {result.int8_path} (int8, calibrated on {args.calibration_images})")
-    if args.parity_images:
-        from selseg.deployment.parity import parity
-
-        if not args.parity_labels or bool(args.parity_ood_images) != bool(args.parity_ood_labels):
-            raise ConfigError("--parity-images needs --parity-labels (and --parity-ood-images --parity-ood-labels together)")
+    if measure:
         graphs = {"onnx_fp32": result.path, **({"onnx_int8": result.int8_path} if result.int8_path else {})}
         out = Path(result.path).with_suffix(".parity.json")
-        report = parity(args.checkpoint, graphs, images=args.parity_images, labels=args.parity_labels,
-                        ood_images=args.parity_ood_images, ood_labels=args.parity_ood_labels, score=args.parity_score,
-                        resize=_size(args.parity_resize), ignore_id=args.parity_ignore_id, out=out)
+        report = measure_parity(args.checkpoint, graphs, out=out, **parity_sets)
         for name, row in report["paths"].items():
             cells = ", ".join(f"{k} {format_number(v)}" for k, v in row.items())
             print(f"selseg:   {name}: {cells}")
