@@ -134,7 +134,7 @@ def build_test_set(spec: ExperimentSpec, name: str, ts: TestSetSpec, out: Path,
         make_shifted_testset(out=folder, images=images, labels=labels, corruptions=tuple(ts.shift.corruptions),
                              severities=tuple(ts.shift.severities), copies=ts.shift.copies, seed=ts.shift.seed,
                              resize=sets.resize, ood_id=ts.ood_id, ignore_id=ts.ignore_id, progress=sets.progress,
-                             class_table=None if _source_manifest(images) else spec.in_dist.get("class_table"))
+                             class_table=spec.in_dist.get("class_table"))  # None: the source manifest's
     elif ts.hardest is not None:
         from selseg.api.hardest import select_hardest
 
@@ -157,10 +157,6 @@ def build_test_set(spec: ExperimentSpec, name: str, ts: TestSetSpec, out: Path,
                          in_dist_fraction=ts.in_dist_pastes)
     (folder / "spec.json").write_text(json.dumps(wanted, indent=2))
     return folder / "images", folder / "labels"
-
-
-def _source_manifest(images: Path) -> bool:
-    return (Path(images).parent / "manifest.json").is_file()
 
 
 class TestSets:
