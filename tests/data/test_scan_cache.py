@@ -57,3 +57,6 @@ def test_recorded_scans_are_used_until_a_file_changes(tmp_path, trees, monkeypat
     ids[0, 0] = 0
     Image.fromarray(ids).save(label)
     assert SelSegDataModule(data, scans_from=tmp_path / SCANS_FILE).scans.hits == 0
+    for damaged in ("[1, 2]", json.dumps({k: {"raw": [1]} for k in record})):  # valid JSON, not a record
+        (tmp_path / SCANS_FILE).write_text(damaged)
+        assert SelSegDataModule(data, scans_from=tmp_path / SCANS_FILE).scans.hits == 0

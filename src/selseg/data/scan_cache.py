@@ -39,9 +39,12 @@ class ScanRecords:
         self.hits = 0
         if path is not None and Path(path).is_file():
             try:
-                self.known = json.loads(Path(path).read_text())
+                known = json.loads(Path(path).read_text())
             except json.JSONDecodeError:
-                self.known = {}  # a damaged record is not trusted: every split is scanned again
+                known = None
+            # a damaged record is not trusted: every split it lacks in good form is scanned again
+            self.known = {k: v for k, v in known.items() if isinstance(v, dict) and {"raw", "frame_sizes"} <= set(v)
+                          and isinstance(v["raw"], list) and len(v["raw"]) == 256} if isinstance(known, dict) else {}
 
     def scan(self, dataset, verify: str, num_workers: int) -> tuple[np.ndarray, dict[str, int]]:
         """(raw counts [256], frame sizes) of ``dataset``: recorded, or scanned now."""
