@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import shutil
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import torch
 
 from selseg.api.arguments import ArgumentError, check_label_ids, check_positive, check_resize, check_scorer
 from selseg.conventions import DEFAULT_SCORER, IGNORE_INDEX, OOD_LABEL
+from selseg.deployment.graph_metadata import write_graph_metadata
+from selseg.evaluation.calibration import calibration_path
 from selseg.model.checkpoint import load_checkpoint
 from selseg.model.deployed import DeployedSegmenter
 
@@ -18,6 +21,7 @@ class ExportResult:
     path: Path
     max_abs_difference: float | None  # onnxruntime vs PyTorch on a probe input; None without onnxruntime
     int8_path: Path | None = None  # the int8 graph, with int8=True
+    calibrations: list[Path] = field(default_factory=list)  # the checkpoint's calibration, copied beside each graph
 
 
 def int8_path(out: str | Path) -> Path:
@@ -34,7 +38,14 @@ def export_onnx(checkpoint: str | Path, *, out: str | Path, height: int = 360, w
     with onnxruntime on another size. With ``int8``, also ``NAME.int8.onnx``: onnxruntime's
     static int8 quantisation (QDQ, per-channel weights), activation ranges calibrated on
     ``calibration_count`` frames of the folder ``calibration_images`` (evenly spaced over its
-    sorted files, e.g. training frames) at ``height`` x ``width``."""
+    sorted files, e.g. training frames) at ``height`` x ``width``.
+
+    Each graph carries the checkpoint's class table in its metadata
+    (selseg.deployment.graph_metadata); a calibration the checkpoint has
+    (``CHECKPOINT.calibration.json``, from ``selseg calibrate``) is copied beside each graph as
+    ``GRAPH.calibration.json``, so ``predict --coverage`` works from the graph alone (its
+    thresholds are the PyTorch network's: the parity report says how far the int8 graph's
+    rejected mask moves at them)."""
     check_positive(height, "height")
     check_positive(width, "width")
     frames = None
@@ -49,7 +60,7 @@ def export_onnx(checkpoint: str | Path, *, out: str | Path, height: int = 360, w
             raise ArgumentError(f"calibration_images={str(calibration_images)!r} holds no images")
         step = max(1, len(files) // calibration_count)
         frames = files[::step][:calibration_count]
-    model, _ = load_checkpoint(checkpoint)
+    model, meta = load_checkpoint(checkpoint)
     deployed = DeployedSegmenter(model).eval()
     example = torch.rand(1, 3, height, width)
     torch.onnx.export(deployed, (example,), str(out), input_names=["images"], output_names=["seg_logits", "ood_logits"],
@@ -57,10 +68,11 @@ def export_onnx(checkpoint: str | Path, *, out: str | Path, height: int = 360, w
                                     "seg_logits": {0: "batch", 2: "height", 3: "width"},
                                     "ood_logits": {0: "batch", 2: "height", 3: "width"}},
                       opset_version=opset, dynamo=False)
+    write_graph_metadata(out, meta.class_table, checkpoint)
     try:
         import onnxruntime
     except ImportError:
-        return ExportResult(Path(out), None)
+        return _with_calibrations(ExportResult(Path(out), None), checkpoint)
     session = onnxruntime.InferenceSession(str(out), providers=["CPUExecutionProvider"])
     probe = torch.rand(2, 3, height // 2 + 8, width // 2 + 8)  # another size: the axes are dynamic
     got = session.run(None, {"images": probe.numpy()})
@@ -74,6 +86,17 @@ def export_onnx(checkpoint: str | Path, *, out: str | Path, height: int = 360, w
             result.int8_path = quantize_int8(out, int8_path(out), frames, (height, width), calibration_method)
         except ValueError as err:
             raise ArgumentError(str(err)) from None
+        write_graph_metadata(result.int8_path, meta.class_table, checkpoint)
+    return _with_calibrations(result, checkpoint)
+
+
+def _with_calibrations(result: ExportResult, checkpoint: str | Path) -> ExportResult:
+    source = calibration_path(checkpoint)
+    if source.is_file():
+        for graph in (result.path, result.int8_path):
+            if graph is not None:
+                shutil.copyfile(source, calibration_path(graph))
+                result.calibrations.append(calibration_path(graph))
     return result
 
 

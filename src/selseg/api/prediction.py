@@ -1,23 +1,27 @@
-"""Segmenting images: segmentation, OoD score and the rejected region, written per image."""
+"""Segmenting images and videos: segmentation, OoD score and the rejected region, written per
+image, or as an overlay video with a per-frame record. Both run through one
+:class:`selseg.deployment.predictor.Predictor`, from a checkpoint or an exported ONNX graph."""
 
 from __future__ import annotations
 
 import json
+import time
 from collections import defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import torch
 from PIL import Image
 
-from selseg.api.arguments import ArgumentError, check_fraction, check_resize, check_scorer
+from selseg.api.arguments import ArgumentError, check_fraction, check_positive, check_resize, check_scorer
 from selseg.conventions import DEFAULT_SCORER
 from selseg.data.errors import DatasetError
 from selseg.data.image_io import IMAGE_EXTENSIONS, list_images, read_rgb
+from selseg.deployment.overlay import heat, overlay, panel
+from selseg.deployment.predictor import Predictor
+from selseg.deployment.video import VIDEO_EXTENSIONS, FrameSource, VideoWriter, is_video
 from selseg.evaluation.calibration import Calibration, calibration_path
-from selseg.evaluation.scores import SCORERS
-from selseg.model.checkpoint import load_checkpoint
+from selseg.files import atomic_write_text
 from selseg.progress import ProgressCallback, tracked
 
 
@@ -110,59 +114,139 @@ def resolve_threshold(checkpoint: str | Path, threshold: float | None, coverage:
         raise ArgumentError(err.args[0]) from None
 
 
-def heat(score: np.ndarray) -> np.ndarray:
-    import matplotlib
-
-    return (matplotlib.colormaps["magma"](np.clip(score, 0, 1))[..., :3] * 255).astype(np.uint8)
-
-
-@torch.no_grad()
 def predict(checkpoint: str | Path, inputs: list[str | Path], *, out: str | Path, threshold: float | None = None,
             coverage: float | None = None, score: str = DEFAULT_SCORER, resize: tuple[int, int] | None = None,
-            progress: ProgressCallback | None = None) -> PredictionRun:
+            threads: int | None = None, progress: ProgressCallback | None = None) -> PredictionRun:
     """Segments image files and folders; per image ``NAME_seg_ids.png`` (train ids),
     ``NAME_seg.png`` (palette), ``NAME_ood.npy`` / ``NAME_ood.png`` (the score), with a
     threshold (or a calibrated ``coverage``) ``NAME_rejected.png``, and ``NAME_overlay.png``;
     NAME is the image's stem, or where stems collide (two folders holding ``frame.png``,
     ``frame.png`` beside ``frame.jpg``) the names :func:`output_names` gives. ``predict.json``
-    lists what was done: every image and the files written for it."""
-    check_scorer(score)
-    resize = check_resize(resize)
-    if threshold is not None:
-        check_fraction(threshold, "threshold")  # every scorer's values lie in [0, 1]
-    if coverage is not None:
-        check_fraction(coverage, "coverage", zero=False)
-    t = resolve_threshold(checkpoint, threshold, coverage, score)
+    lists what was done: every image and the files written for it. ``checkpoint`` is a
+    ``.ckpt`` or a graph of ``selseg export`` (``.onnx``, fp32 or int8); with ``resize`` the
+    outputs are at that size."""
+    t, predictor = _predictor(checkpoint, threshold=threshold, coverage=coverage, score=score, resize=resize,
+                              threads=threads)
     files = gather_inputs(inputs)
     names = output_names(files)  # before anything is written
-    model, meta = load_checkpoint(checkpoint)
-    table = meta.class_table
+    table = predictor.class_table
     out_dir = Path(out)
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []
     for path, stem in tracked(list(zip(files, names)), "predicting", len(files), progress):
-        rgb = read_rgb(path)
-        x = torch.from_numpy(rgb).permute(2, 0, 1)[None]
-        if resize:
-            x = torch.nn.functional.interpolate(x.float(), size=tuple(resize), mode="bilinear", antialias=True,
-                                                align_corners=False).round().clamp(0, 255).to(torch.uint8)
-        outputs = model(x)
-        ids = outputs["seg_logits"][0].argmax(0).numpy().astype(np.uint8)
-        s = SCORERS[score](outputs)[0].numpy().astype(np.float32)
-        Image.fromarray(ids).save(out_dir / f"{stem}_seg_ids.png")
-        Image.fromarray(table.colorize(ids)).save(out_dir / f"{stem}_seg.png")
-        np.save(out_dir / f"{stem}_ood.npy", s)
-        Image.fromarray(heat(s)).save(out_dir / f"{stem}_ood.png")
-        image = x[0].permute(1, 2, 0).numpy()
-        overlay = (0.5 * image + 0.5 * table.colorize(ids)).astype(np.uint8)
-        if t is not None:
-            rejected = s >= t
-            Image.fromarray(rejected.astype(np.uint8) * 255).save(out_dir / f"{stem}_rejected.png")
-            overlay[rejected] = (0.4 * image[rejected] + 0.6 * np.array([255, 0, 255])).astype(np.uint8)
-        Image.fromarray(overlay).save(out_dir / f"{stem}_overlay.png")
+        image = predictor.network_frame(read_rgb(path))
+        p = predictor(image)
+        Image.fromarray(p.seg_ids).save(out_dir / f"{stem}_seg_ids.png")
+        Image.fromarray(table.colorize(p.seg_ids)).save(out_dir / f"{stem}_seg.png")
+        np.save(out_dir / f"{stem}_ood.npy", p.score)
+        Image.fromarray(heat(p.score)).save(out_dir / f"{stem}_ood.png")
+        if p.rejected is not None:
+            Image.fromarray(p.rejected.astype(np.uint8) * 255).save(out_dir / f"{stem}_rejected.png")
+        Image.fromarray(overlay(image, p.seg_ids, table, p.rejected)).save(out_dir / f"{stem}_overlay.png")
         written.append({"image": str(path), "name": stem, "outputs": [
             f"{stem}{suffix}" for suffix in OUTPUT_SUFFIXES if t is not None or suffix != "_rejected.png"]})
     (out_dir / "predict.json").write_text(json.dumps({"checkpoint": str(checkpoint), "score": score, "threshold": t,
                                                       "coverage": coverage, "images": [str(p) for p in files],
                                                       "outputs": written}, indent=2))
     return PredictionRun(files, t, out_dir, names)
+
+
+@dataclass
+class VideoRun:
+    """What :func:`predict_video` wrote and how fast it went. ``network_seconds`` holds each
+    frame's time in the Predictor (resize, network, scores: what a perception node pays);
+    ``seconds`` the whole run, decoding and encoding included."""
+
+    source: Path
+    video: Path
+    record: Path
+    frames: int
+    threshold: float | None
+    seconds: float
+    network_seconds: list[float]
+    rejected_fractions: list[float | None]
+
+    @property
+    def frames_per_second(self) -> float:
+        return self.frames / self.seconds if self.seconds else float("nan")
+
+    @property
+    def network_frames_per_second(self) -> float:
+        total = sum(self.network_seconds)
+        return len(self.network_seconds) / total if total else float("nan")
+
+    def network_seconds_quantile(self, q: float) -> float:
+        """The ``q`` quantile of the per-frame network time (0.5: the median)."""
+        return float(np.quantile(np.asarray(self.network_seconds), q))
+
+
+def predict_video(checkpoint: str | Path, source: str | Path, *, out: str | Path, threshold: float | None = None,
+                  coverage: float | None = None, score: str = DEFAULT_SCORER, resize: tuple[int, int] | None = None,
+                  fps: float | None = None, max_frames: int | None = None, threads: int | None = None,
+                  progress: ProgressCallback | None = None) -> VideoRun:
+    """Segments a video file, or a folder of frames taken as a sequence (file names in natural
+    order: ``frame_2`` before ``frame_10``), one frame at a time through a Predictor, and writes
+    ``OUT/NAME_overlay.mp4`` (H.264): each frame's segmentation blended in with the rejected
+    region in magenta, beside the score as a heat map (:func:`selseg.deployment.overlay.panel`),
+    at the frame's size (or ``resize``'s) and the source's rate (a folder's: ``fps``, default
+    10). ``OUT/NAME_video.json`` records the run: per frame the network time and the rejected
+    fraction, and the frames per second. ``max_frames`` stops early."""
+    if fps is not None:
+        check_positive(fps, "fps")
+    if max_frames is not None:
+        check_positive(max_frames, "max_frames")
+    source = Path(source)
+    if source.is_file() and not is_video(source):
+        raise ArgumentError(f"source={str(source)!r} is not a video file ({', '.join(VIDEO_EXTENSIONS)}) or a "
+                            f"folder of frames")
+    t, predictor = _predictor(checkpoint, threshold=threshold, coverage=coverage, score=score, resize=resize,
+                              threads=threads)
+    frames = FrameSource.open(source, fps=fps if source.is_dir() else None)
+    table = predictor.class_table
+    out_dir = Path(out)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    name = source.stem if source.is_file() else source.name
+    video, record = out_dir / f"{name}_overlay.mp4", out_dir / f"{name}_video.json"
+    total = min(frames.count or 0, max_frames or frames.count or 0)
+    network_seconds: list[float] = []
+    rejected: list[float | None] = []
+    start = time.perf_counter()
+    with VideoWriter(video, frames.fps) as writer:
+        for i, frame in enumerate(frames.frames()):
+            if max_frames is not None and i >= max_frames:
+                break
+            tick = time.perf_counter()
+            image = predictor.network_frame(frame)
+            p = predictor(image)
+            network_seconds.append(time.perf_counter() - tick)
+            rejected.append(None if p.rejected is None else float(p.rejected.mean()))
+            writer.write(panel(image, p.seg_ids, p.score, table, p.rejected))
+            if progress is not None:
+                progress("predicting", i + 1, max(total, i + 1))
+    run = VideoRun(source, video, record, writer.frames, t, time.perf_counter() - start, network_seconds, rejected)
+    if not run.frames:
+        raise DatasetError(f"{source}: no frames could be read")
+    atomic_write_text(record, json.dumps({
+        "checkpoint": str(checkpoint), "source": str(source), "video": str(video), "score": score, "threshold": t,
+        "coverage": coverage, "resize": list(resize) if resize else None, "fps": frames.fps, "frames": run.frames,
+        "seconds": run.seconds, "frames_per_second": run.frames_per_second,
+        "network_frames_per_second": run.network_frames_per_second,
+        "network_seconds_median": run.network_seconds_quantile(0.5),
+        "network_seconds_p95": run.network_seconds_quantile(0.95),
+        "per_frame": [{"frame": i, "network_seconds": s, "rejected_fraction": r}
+                      for i, (s, r) in enumerate(zip(network_seconds, rejected))]}, indent=2))
+    return run
+
+
+def _predictor(checkpoint, *, threshold, coverage, score, resize, threads) -> tuple[float | None, Predictor]:
+    """The arguments :func:`predict` and :func:`predict_video` share, checked, and their Predictor."""
+    check_scorer(score)
+    resize = check_resize(resize)
+    if threshold is not None:
+        check_fraction(threshold, "threshold")  # every scorer's values lie in [0, 1]
+    if coverage is not None:
+        check_fraction(coverage, "coverage", zero=False)
+    if threads is not None:
+        check_positive(threads, "threads")
+    t = resolve_threshold(checkpoint, threshold, coverage, score)
+    return t, Predictor(checkpoint, score=score, threshold=t, size=tuple(resize) if resize else None, threads=threads)

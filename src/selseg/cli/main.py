@@ -113,6 +113,8 @@ def _cmd_export(args) -> int:
     print(f"selseg: wrote {args.out} ({check})")
     if result.int8_path is not None:
         print(f"selseg: wrote {result.int8_path} (int8, calibrated on {args.calibration_images})")
+    for path in result.calibrations:
+        print(f"selseg: wrote {path} (the checkpoint's coverage thresholds)")
     if measure:
         graphs = {"onnx_fp32": result.path, **({"onnx_int8": result.int8_path} if result.int8_path else {})}
         out = Path(result.path).with_suffix(".parity.json")
@@ -172,26 +174,52 @@ def _add_calibrate(sub) -> None:
 
 
 def _add_predict(sub) -> None:
-    p = sub.add_parser("predict", help="segment images: palette + raw ids, OoD score (.npy, PNG), rejected mask, overlay")
-    p.add_argument("--checkpoint", required=True)
-    p.add_argument("inputs", nargs="+", metavar="INPUT", help="image files or folders")
+    p = sub.add_parser("predict", help="segment images (palette + raw ids, OoD score, rejected mask, overlay) or "
+                                       "videos (an overlay video), from a checkpoint or an exported ONNX graph")
+    p.add_argument("--checkpoint", required=True, help="a .ckpt, or a graph of selseg export (.onnx, fp32 or int8)")
+    p.add_argument("inputs", nargs="+", metavar="INPUT",
+                   help="image files or folders; video files (.mp4, .avi, .mov, .mkv, ...) are streamed into "
+                        "OUT/NAME_overlay.mp4")
     p.add_argument("--out", required=True)
     p.add_argument("--threshold", type=float, help="reject pixels with score >= this")
     p.add_argument("--coverage", type=float, help="reject to reach this coverage, with the threshold calibrated "
                                                   "by selseg calibrate (CHECKPOINT.calibration.json)")
     p.add_argument("--score", default=DEFAULT_SCORER)
     p.add_argument("--resize", type=int, nargs=2, metavar=("H", "W"))
+    p.add_argument("--video", action="store_true",
+                   help="folders are frame sequences: each becomes OUT/FOLDER_overlay.mp4 (frames in natural order)")
+    p.add_argument("--fps", type=float, help="frame rate of a frame sequence's video (default 10; a video file "
+                                             "keeps its own)")
+    p.add_argument("--max-frames", type=int, help="stop each video after this many frames")
+    p.add_argument("--threads", type=int, help="onnxruntime / torch threads (default: theirs)")
     _quiet(p)
     p.set_defaults(func=_cmd_predict)
 
 
 def _cmd_predict(args) -> int:
-    from selseg.api import predict
+    from selseg.api import predict, predict_video
+    from selseg.deployment.video import is_video
 
+    videos = [i for i in args.inputs if is_video(i) or (args.video and Path(i).is_dir())]
+    if videos and len(videos) != len(args.inputs):
+        others = [i for i in args.inputs if i not in videos]
+        raise ArgumentError(f"predict videos and images in separate runs: {others[0]} is not a video"
+                            + ("" if args.video else " (a folder is a frame sequence with --video)"))
+    if not videos and (args.fps is not None or args.max_frames is not None):
+        raise ArgumentError("--fps and --max-frames are for videos (video files, or folders with --video)")
+    options = dict(out=args.out, threshold=args.threshold, coverage=args.coverage, score=args.score,
+                   resize=_size(args.resize), threads=args.threads)
     with progress_bar(args.quiet) as progress:
-        run = predict(args.checkpoint, args.inputs, out=args.out, threshold=args.threshold, coverage=args.coverage,
-                      score=args.score, resize=_size(args.resize), progress=progress)
-    print(f"selseg: {len(run.images)} images -> {run.out}")
+        if not videos:
+            run = predict(args.checkpoint, args.inputs, progress=progress, **options)
+            print(f"selseg: {len(run.images)} images -> {run.out}")
+            return 0
+        for source in videos:
+            run = predict_video(args.checkpoint, source, fps=args.fps, max_frames=args.max_frames,
+                                progress=progress, **options)
+            print(f"selseg: {source}: {run.frames} frames -> {run.video} ({run.frames_per_second:.1f} frames/s "
+                  f"overall; network {run.network_frames_per_second:.1f} frames/s, median "
+                  f"{1000 * run.network_seconds_quantile(0.5):.0f} ms, p95 {1000 * run.network_seconds_quantile(0.95):.0f} ms)")
     return 0
 
 

@@ -1,6 +1,7 @@
 """One frame at a time, for a robot's perception node: uint8 RGB (H, W, 3) in, the segmentation,
 the OoD probability, the rejection score and the rejected mask out, from an exported ONNX graph
-(onnxruntime, graph optimisations on) or a checkpoint (PyTorch)."""
+(onnxruntime, graph optimisations on) or a checkpoint (PyTorch). ``selseg predict`` segments
+image files and videos through it."""
 
 from __future__ import annotations
 
@@ -9,8 +10,12 @@ from pathlib import Path
 
 import numpy as np
 import torch
+import torch.nn.functional as F
+
 from selseg.conventions import DEFAULT_SCORER
+from selseg.data.class_table import ClassTable
 from selseg.data.image_io import resized
+from selseg.deployment.graph_metadata import GraphError, graph_class_table
 from selseg.evaluation.scores import SCORERS
 
 
@@ -29,9 +34,13 @@ class Predictor:
         model: an ``.onnx`` graph written by ``selseg export`` (fp32 or int8) or a ``.ckpt``.
         score: the rejection scorer (any of selseg.evaluation.scores.SCORERS).
         threshold: reject pixels whose score is >= this (None: no rejected mask).
-        size: (H, W) the network runs at (the outputs are resized back to the frame's size,
-            nearest for the ids); None: the frame's own size.
+        size: (H, W) the network runs at: the frame is resized to it (bilinear, as
+            :func:`selseg.data.image_io.resized`) and the logits are resized back to the frame's
+            size (bilinear) before the ids and scores are taken; None: the frame's own size.
         threads: onnxruntime / torch intra-op threads (None: their default).
+
+    ``class_table`` names and colours the ids: the checkpoint's, or the one ``selseg export``
+    writes into the graph's metadata.
     """
 
     def __init__(self, model: str | Path, *, score: str = DEFAULT_SCORER, threshold: float | None = None,
@@ -46,16 +55,39 @@ class Predictor:
             options.graph_optimization_level = onnxruntime.GraphOptimizationLevel.ORT_ENABLE_ALL
             if threads:
                 options.intra_op_num_threads = threads
-            self._session = onnxruntime.InferenceSession(str(self.path), options, providers=["CPUExecutionProvider"])
+            if not self.path.is_file():
+                raise FileNotFoundError(f"{self.path}: ONNX graph not found")
+            try:
+                self._session = onnxruntime.InferenceSession(str(self.path), options,
+                                                             providers=["CPUExecutionProvider"])
+            except Exception as err:  # onnxruntime's own exception types: a truncated or foreign file
+                reason = (str(err).strip().splitlines() or [type(err).__name__])[0]
+                raise GraphError(f"{self.path}: not a readable ONNX graph ({reason[:200]})") from None
             self._network = None
+            self._metadata = dict(self._session.get_modelmeta().custom_metadata_map)
+            self._class_table: ClassTable | None = None
         else:
             from selseg.model.checkpoint import load_checkpoint
             from selseg.model.deployed import DeployedSegmenter
 
             if threads:
                 torch.set_num_threads(threads)
-            network, _ = load_checkpoint(self.path)
+            network, meta = load_checkpoint(self.path)
             self._network, self._session = DeployedSegmenter(network).eval(), None
+            self._class_table = meta.class_table
+
+    @property
+    def class_table(self) -> ClassTable:
+        if self._class_table is None:
+            self._class_table = graph_class_table(self.path, self._metadata)
+        return self._class_table
+
+    def network_frame(self, frame: np.ndarray) -> np.ndarray:
+        """``frame`` as the network sees it: resized to ``size`` (itself when no size is set)."""
+        _check_frame(frame)
+        if self.size is None or tuple(frame.shape[:2]) == tuple(self.size):
+            return frame
+        return resized(frame, self.size)
 
     def logits(self, images: np.ndarray) -> dict[str, torch.Tensor]:
         """``images`` float32 [B, 3, H, W] RGB in [0, 1] -> {"seg_logits", "ood_logits"} tensors."""
@@ -67,19 +99,23 @@ class Predictor:
         return {"seg_logits": seg, "ood_logits": ood}
 
     def __call__(self, frame: np.ndarray) -> FramePrediction:
-        if frame.dtype != np.uint8 or frame.ndim != 3 or frame.shape[2] != 3:
-            raise ValueError(f"a frame is uint8 RGB (H, W, 3), got {frame.dtype} {frame.shape}")
-        h, w = frame.shape[:2]
-        small = frame if self.size is None else resized(frame, self.size)
+        small = self.network_frame(frame)
         images = (small.astype(np.float32) / 255.0).transpose(2, 0, 1)[None].copy()
         outputs = self.logits(images)
+        if small is not frame:  # the logits back at the frame's size
+            outputs = {k: F.interpolate(v.float(), size=frame.shape[:2], mode="bilinear", align_corners=False)
+                       for k, v in outputs.items()}
         ids = outputs["seg_logits"].argmax(1)[0].numpy().astype(np.uint8)
-        ood = torch.sigmoid(outputs["ood_logits"][:, 0].float())[0].numpy()
+        ood = torch.sigmoid(outputs["ood_logits"][:, 0].float())[0].numpy().astype(np.float32)
         score = SCORERS[self.score_name](outputs)[0].numpy().astype(np.float32)
-        if small is not frame:  # back to the frame's size
-            ids, ood, score = resized(ids, (h, w), nearest=True), resized(ood, (h, w)), resized(score, (h, w))
         rejected = None if self.threshold is None else score >= self.threshold
-        return FramePrediction(ids, ood.astype(np.float32), score, rejected)
+        return FramePrediction(ids, ood, score, rejected)
+
+
+def _check_frame(frame: np.ndarray) -> None:
+    if not isinstance(frame, np.ndarray) or frame.dtype != np.uint8 or frame.ndim != 3 or frame.shape[2] != 3:
+        got = f"{frame.dtype} {frame.shape}" if isinstance(frame, np.ndarray) else type(frame).__name__
+        raise ValueError(f"a frame is uint8 RGB (H, W, 3), got {got}")
 
 
 class GraphNetwork(torch.nn.Module):
