@@ -94,3 +94,16 @@ def test_export_refuses_bad_parity_options_before_it_exports(tmp_path, capsys):
         assert main(base + extra) == 2
         assert message in capsys.readouterr().err
         assert not (tmp_path / "m.onnx").exists()
+
+
+def test_the_exported_graph_has_its_batchnorms_folded_into_the_convolutions(exported):
+    import onnx
+    import torch
+
+    from selseg.model.checkpoint import load_checkpoint
+
+    result, _ = exported
+    network, _ = load_checkpoint(CHECKPOINT)
+    assert sum(isinstance(m, torch.nn.BatchNorm2d) for m in network.modules()) > 10
+    ops = [n.op_type for n in onnx.load(str(result.path)).graph.node]
+    assert "BatchNormalization" not in ops and ops.count("Conv") > 10  # folded by the eval-mode export
