@@ -22,5 +22,8 @@ data:
   void_is_ood: true
 augmentation: {name: cutmix, probability: 1.0, max_crops: 2, crop_area: [0.05, 0.3]}
 loss: {temperature: 0.1, rejection_ratio: 0.2, max_vectors: null}
-model: {channels_last: true}
+# ImageNet EfficientNet-Lite0 at output stride 8, as the CamVid configs (docs/performance.md:
+# the pretrained encoder the registry ships offline); the paper's ResNet-18 from scratch with
+# --set model.backbone=resnet18 --set model.pretrained=false
+model: {backbone: tf_efficientnet_lite0, pretrained: true, output_stride: 8, channels_last: true}
 trainer: {accelerator: gpu, devices: 1, precision: bf16-mixed, log_every_n_steps: 50}
