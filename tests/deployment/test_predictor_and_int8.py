@@ -45,6 +45,18 @@ def test_fp32_and_int8_graphs_reject_what_pytorch_rejects(exported):
     assert fp32.ood_probability.dtype == np.float32 and fp32.seg_ids.dtype == np.uint8
 
 
+def test_the_int8_graph_runs_at_other_sizes_than_its_calibration(exported):
+    """Its shape arithmetic (the fixture's ResNet-D average-pool shortcuts pad by ceil of the
+    size) stays in float: quantised at the calibration scale, the padded branch came out one
+    pixel short at any other size and onnxruntime refused the residual Add."""
+    result, frame = exported
+    big = np.asarray(Image.fromarray(frame).resize((123, 97)))
+    for size in ((97, 123), (128, 160)):
+        fp32 = Predictor(result.path, score="ood_decoder", size=size)(big)
+        int8 = Predictor(result.int8_path, score="ood_decoder", size=size)(big)
+        assert (int8.seg_ids == fp32.seg_ids).mean() >= 0.99 and np.abs(int8.score - fp32.score).max() < 0.05
+
+
 def test_the_predictor_resizes_and_checks_frames(exported):
     result, frame = exported
     big = np.asarray(Image.fromarray(frame).resize((160, 128)))
