@@ -29,6 +29,21 @@ test_sets:
     split: test
     coco: {annotations: ../shared/data/coco-tiny/annotations/instances_val2017.json, images: ../shared/data/coco-tiny/val2017}
     seed: 0
+  # unlike any training paste (issue 15: our pastes should not be the only judge): soft-edged
+  # COCO objects (opacity = the mask blurred with sigma 2 px, labels at its half level) over a
+  # wider range of sizes (6-60% of the frame height against 15-40%)
+  val-coco-soft:
+    split: val
+    coco: {annotations: ../shared/data/coco-tiny/annotations/instances_train2017.json, images: ../shared/data/coco-tiny/train2017}
+    seed: 21
+    height: [0.06, 0.6]
+    feather: 2.0
+  test-coco-soft:
+    split: test
+    coco: {annotations: ../shared/data/coco-tiny/annotations/instances_val2017.json, images: ../shared/data/coco-tiny/val2017}
+    seed: 20
+    height: [0.06, 0.6]
+    feather: 2.0
   val-shapes: {split: val, shapes: {root: ../shared/data/ood-images, part: holdout, half: 0}, seed: 1}
   test-shapes: {split: test, shapes: {root: ../shared/data/ood-images, part: holdout, half: 1}, seed: 0}
   # seam control: as many pasted shapes cut from other CamVid frames (labelled with their
@@ -52,6 +67,7 @@ test_sets:
 tasks:
   coco: {test: test-coco, calibrate: val-coco, kind: ood}
   shapes: {test: test-shapes, calibrate: val-shapes, kind: ood}
+  coco-soft: {test: test-coco-soft, calibrate: val-coco-soft, kind: ood}
   mixed: {test: test-mixed, calibrate: val-mixed, kind: ood}
   coverage: {test: test-clean, calibrate: val-clean, kind: coverage}
   coverage-shifted: {test: test-shifted, calibrate: val-shifted, kind: coverage, group_by: family}

@@ -60,6 +60,7 @@ CASES = [
     (TESTSET + ["--height", "0", "2"], "height=[0.0, 2.0] must be fractions of the frame height"),
     (TESTSET + ["--height", "0.5", "0.2"], "height=[0.5, 0.2] must be fractions of the frame height"),
     (TESTSET + ["--in-dist-pastes", "1.5"], "in_dist_pastes=1.5 must be in [0, 1]"),
+    (TESTSET + ["--feather", "-1"], "feather=-1.0 must be a number >= 0"),
     (TESTSET + ["--seed", "-1"], "seed=-1 must be >= 0"),
     (TESTSET + ["--limit", "0"], "limit=0 must be >= 1"),
     (TESTSET + ["--ood-id", "256"], "ood_id=256 must be a label value in 0-255"),

@@ -226,3 +226,37 @@ def test_object_source_takes_one_source_at_most():
     assert object_source() is None
     with pytest.raises(ValueError, match="one object source at most"):
         object_source(CocoSource("a.json", "imgs"), ShapeSource("pool"))
+
+
+def _blurred_box(n: int, sigma: float) -> np.ndarray:
+    """A 1-D box of ones over n pixels, zero outside, blurred by scipy's Gaussian (truncated at
+    4 sigma, normalised) written out here with numpy."""
+    radius = int(4 * sigma + 0.5)
+    taps = np.exp(-0.5 * (np.arange(-radius, radius + 1) / sigma) ** 2)
+    return np.convolve(np.ones(n), taps / taps.sum(), mode="full")[radius:radius + n]
+
+
+def test_feathered_pastes_blend_by_the_blurred_mask_and_label_its_half_level(tmp_path):
+    ann, images = write_fake_coco(tmp_path / "coco")
+    frames = write_segnet_tree(tmp_path / "id", {"test": 3})
+    args = ["make-ood-testset", "--in-dist", str(frames), "--class-table", "synthetic_streets", "--coco-annotations",
+            str(ann), "--coco-images", str(images), "--objects", "1", "1", "--seed", "4"]
+    assert main(args + ["--feather", "2.5", "--out", str(tmp_path / "soft")]) == 0
+    manifest = json.loads((tmp_path / "soft" / "manifest.json").read_text())
+    assert manifest["feather"] == 2.5
+    for name, (p,) in manifest["frames"].items():
+        label = np.asarray(Image.open(tmp_path / "soft" / "labels" / f"{name}.png"))
+        image = np.asarray(Image.open(tmp_path / "soft" / "images" / f"{name}.png")).astype(float)
+        orig = np.asarray(Image.open(frames / "test" / f"{name}.png")).astype(float)
+        raw = np.asarray(Image.open(frames / "testannot" / f"{name}.png"))
+        box = (slice(p["top"], p["top"] + p["height"]), slice(p["left"], p["left"] + p["width"]))
+        alpha = np.outer(_blurred_box(p["height"], 2.5), _blurred_box(p["width"], 2.5))  # the kite fills its box
+        expected = np.round(alpha[..., None] * 40 + (1 - alpha[..., None]) * orig[box])
+        assert np.abs(image[box] - expected).max() <= 1  # rounding of the float blur
+        assert np.array_equal(label[box] == 254, alpha >= 0.5) and 0 < (alpha < 0.5).sum() < alpha.size / 2
+        assert (label == 254).sum() == p["pixels"] == (alpha >= 0.5).sum()
+        outside = np.ones(label.shape, bool)
+        outside[box] = False
+        assert np.array_equal(image[outside], orig[outside])
+        assert np.array_equal(label[outside], np.where(raw == 5, 255, raw)[outside])
+    assert main(args + ["--feather", "-1", "--out", str(tmp_path / "bad")]) == 2

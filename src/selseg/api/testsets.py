@@ -6,8 +6,8 @@ from __future__ import annotations
 from numbers import Integral
 from pathlib import Path
 
-from selseg.api.arguments import (ArgumentError, check_fraction, check_label_ids, check_non_negative, check_positive,
-                                  check_resize)
+from selseg.api.arguments import (ArgumentError, check_fraction, check_label_ids, check_non_negative,
+                                  check_non_negative_real, check_positive, check_resize)
 from selseg.conventions import IGNORE_INDEX, OOD_LABEL
 from selseg.data.class_table import get_class_table
 from selseg.data.formats import format_class_table, labelled_dataset
@@ -24,7 +24,7 @@ def make_ood_testset(in_dist: str | Path, *, out: str | Path, format: str = "seg
                      split: str = "test", coco: CocoSource | None = None, shapes: ShapeSource | None = None,
                      cutouts: str | Path | None = None, seed: int = 0, objects: tuple[int, int] = (1, 2),
                      height: tuple[float, float] = (0.15, 0.4), ood_id: int = OOD_LABEL, ignore_id: int = IGNORE_INDEX,
-                     limit: int | None = None, in_dist_pastes: float = 0.0,
+                     limit: int | None = None, in_dist_pastes: float = 0.0, feather: float = 0.0,
                      progress: ProgressCallback | None = None) -> Path:
     """Writes ``out/images``, ``out/labels`` (train ids, ``ood_id`` on pasted objects,
     ``ignore_id`` on void) and ``out/manifest.json`` from the ``split`` of the dataset at
@@ -32,7 +32,9 @@ def make_ood_testset(in_dist: str | Path, *, out: str | Path, format: str = "seg
     source: COCO instances (``coco``), shape cut-outs of natural images (``shapes``) or RGBA
     cut-outs (``cutouts``); with ``objects=(0, 0)`` and no source, the frames and labels alone.
     ``in_dist_pastes``: this share of the pastes are shape cut-outs of other frames of the
-    split, keeping their labels (a control for detectors of seams)."""
+    split, keeping their labels (a control for detectors of seams). ``feather`` > 0: soft-edged
+    pastes, the mask blurred by a Gaussian of that sigma in pixels is the opacity and the labels
+    follow its 0.5 level (no seam to detect)."""
     if (len(objects) != 2 or not all(isinstance(n, Integral) and not isinstance(n, bool) for n in objects)
             or not 0 <= objects[0] <= objects[1]):
         raise ArgumentError(f"objects={list(objects)} must be two counts, 0 <= min <= max")
@@ -43,6 +45,7 @@ def make_ood_testset(in_dist: str | Path, *, out: str | Path, format: str = "seg
     if len(height) != 2 or not 0 < height[0] <= height[1] <= 1:
         raise ArgumentError(f"height={list(height)} must be fractions of the frame height, 0 < min <= max <= 1")
     check_fraction(in_dist_pastes, "in_dist_pastes")
+    check_non_negative_real(feather, "feather")
     check_non_negative(seed, "seed")
     if limit is not None:
         check_positive(limit, "limit")
@@ -57,7 +60,7 @@ def make_ood_testset(in_dist: str | Path, *, out: str | Path, format: str = "seg
     frames.scan()
     source = object_source(coco, shapes, str(cutouts) if cutouts is not None else None, seed=seed)
     return paste_into_frames(frames, source, out, seed, tuple(objects), tuple(height), ood_id, ignore_id, limit,
-                             in_dist_pastes, progress=progress)
+                             in_dist_pastes, feather, progress=progress)
 
 
 def _checked_shifts(corruptions, severities, distinct: bool) -> list[str]:

@@ -328,6 +328,9 @@ def _add_make_testset(sub) -> None:
     p.add_argument("--in-dist-pastes", type=float, default=0.0, metavar="FRACTION",
                    help="this share of the pastes are shape cut-outs of other frames of the split, keeping their "
                         "labels: pasted regions that are not OoD, a control for detectors of seams")
+    p.add_argument("--feather", type=float, default=0.0, metavar="SIGMA",
+                   help="soft-edged pastes: the object's mask blurred by a Gaussian of SIGMA pixels is its opacity "
+                        "(labels follow its 0.5 level); 0: hard edges")
     _quiet(p)
     p.set_defaults(func=_cmd_make_testset)
 
@@ -350,7 +353,7 @@ def _cmd_make_testset(args) -> int:
                                split=args.split, coco=coco, shapes=shapes, cutouts=args.cutouts, seed=args.seed,
                                objects=tuple(args.objects), height=tuple(args.height), ood_id=args.ood_id,
                                ignore_id=args.ignore_id, limit=args.limit, in_dist_pastes=args.in_dist_pastes,
-                               progress=progress)
+                               feather=args.feather, progress=progress)
     print(f"selseg: wrote {out}/images, {out}/labels (OoD id {args.ood_id}, ignore id {args.ignore_id}) "
           f"and {out}/manifest.json")
     return 0

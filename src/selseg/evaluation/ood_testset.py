@@ -18,10 +18,15 @@ from selseg.progress import ProgressCallback, tracked
 def paste_objects(image: np.ndarray, seg: np.ndarray, objects, rng: np.random.Generator,
                   count: tuple[int, int], height: tuple[float, float], ood_id: int,
                   ignore_id: int, in_dist_objects=None, in_dist_fraction: float = 0.0,
-                  frame_index: int | None = None) -> tuple[np.ndarray, np.ndarray, list[dict]]:
+                  frame_index: int | None = None, feather: float = 0.0) -> tuple[np.ndarray, np.ndarray, list[dict]]:
     """Pastes ``count`` (range) objects of height ``height`` (fraction of the frame) at
     uniform positions. Returns the image, the label map (train ids, ``ood_id`` on pasted
     OoD pixels, ``ignore_id`` on void) and what was pasted where.
+
+    ``feather`` > 0 pastes with a soft edge, as a matting tool or a renderer would: the
+    object's mask blurred by a Gaussian of that sigma (pixels) is its opacity, the labels
+    follow the opacity's 0.5 level (the pasted pixels that are mostly object), so no sharp
+    seam marks where the object ends.
 
     With ``in_dist_objects`` (items ``(rgb, mask, seg)``), each paste is one of them with
     chance ``in_dist_fraction``, labelled with its own train ids: a pasted region that is not
@@ -42,7 +47,13 @@ def paste_objects(image: np.ndarray, seg: np.ndarray, objects, rng: np.random.Ge
             obj_rgb, obj_mask = resize_object(obj_rgb, obj_mask, max(4, int(oh * w / obj_rgb.shape[1])))
         top, left = int(rng.integers(0, h - obj_rgb.shape[0] + 1)), int(rng.integers(0, w - obj_rgb.shape[1] + 1))
         region = (slice(top, top + obj_rgb.shape[0]), slice(left, left + obj_rgb.shape[1]))
-        image[region][obj_mask] = obj_rgb[obj_mask]
+        if feather > 0:
+            alpha = soft_alpha(obj_mask, feather)
+            mixed = alpha[..., None] * obj_rgb + (1 - alpha[..., None]) * image[region]
+            image[region] = np.clip(np.round(mixed), 0, 255).astype(np.uint8)
+            obj_mask = alpha >= 0.5
+        else:
+            image[region][obj_mask] = obj_rgb[obj_mask]
         if in_dist:
             ids = resize_labels(own[0], *obj_mask.shape)
             label[region][obj_mask] = np.where(ids == IGNORE_INDEX, ignore_id, ids)[obj_mask]
@@ -53,9 +64,17 @@ def paste_objects(image: np.ndarray, seg: np.ndarray, objects, rng: np.random.Ge
     return image, label, placed
 
 
+def soft_alpha(mask: np.ndarray, sigma: float) -> np.ndarray:
+    """float [h, w] in [0, 1]: the bool ``mask`` blurred by a Gaussian of ``sigma`` pixels
+    (zero beyond the object's box)."""
+    from scipy.ndimage import gaussian_filter
+
+    return np.clip(gaussian_filter(mask.astype(np.float64), sigma, mode="constant"), 0.0, 1.0)
+
+
 def make_ood_testset(frames, objects, out: str | Path, seed: int = 0, count: tuple[int, int] = (1, 2),
                      height: tuple[float, float] = (0.15, 0.4), ood_id: int = OOD_LABEL, ignore_id: int = IGNORE_INDEX,
-                     limit: int | None = None, in_dist_fraction: float = 0.0,
+                     limit: int | None = None, in_dist_fraction: float = 0.0, feather: float = 0.0,
                      progress: ProgressCallback | None = None) -> Path:
     """Writes ``out/images/NAME.png``, ``out/labels/NAME.png`` and ``out/manifest.json`` for
     every frame of ``frames`` (items with uint8 ``image`` [3, H, W], ``seg``, ``name``).
@@ -70,13 +89,14 @@ def make_ood_testset(frames, objects, out: str | Path, seed: int = 0, count: tup
     table = getattr(frames, "class_table", None)
     manifest = {"class_table": table.to_dict() if table is not None else None,
                 "seed": seed, "ood_id": ood_id, "ignore_id": ignore_id, "count": list(count),
-                "height": list(height), "in_dist_fraction": in_dist_fraction, "frames": {}}
+                "height": list(height), "in_dist_fraction": in_dist_fraction, "feather": feather, "frames": {}}
     n = len(frames) if limit is None else min(limit, len(frames))
     for i in tracked(range(n), "pasting objects", n, progress):
         item = frames[i]
         rng = np.random.default_rng((seed, i))
         image, label, placed = paste_objects(item["image"].permute(1, 2, 0).numpy(), item["seg"].numpy(), objects,
-                                             rng, count, height, ood_id, ignore_id, in_dist_objects, in_dist_fraction, i)
+                                             rng, count, height, ood_id, ignore_id, in_dist_objects, in_dist_fraction, i,
+                                             feather)
         Image.fromarray(image).save(out / "images" / f"{item['name']}.png")
         Image.fromarray(label).save(out / "labels" / f"{item['name']}.png")
         manifest["frames"][item["name"]] = placed

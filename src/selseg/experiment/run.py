@@ -110,8 +110,8 @@ def build_test_set(spec: ExperimentSpec, name: str, ts: TestSetSpec, out: Path,
         return Path(ts.images), Path(ts.labels)
     folder = out / "test_sets" / name
     wanted = json.loads(json.dumps(dataclasses.asdict(ts)))  # tuples as lists, as read back
-    for key in ("source", "shift", "hardest"):  # sets built before these keys existed record none of them
-        if wanted[key] is None:
+    for key, unset in (("source", None), ("shift", None), ("hardest", None), ("feather", 0.0)):
+        if wanted[key] == unset:  # sets built before these keys existed record none of them
             del wanted[key]
     if ts.source is not None:
         wanted["built_from"] = [str(p) for p in sets[ts.source]]
@@ -154,7 +154,7 @@ def build_test_set(spec: ExperimentSpec, name: str, ts: TestSetSpec, out: Path,
         frames.scan()
         objects = object_source(ts.coco, ts.shapes, seed=ts.seed)
         make_ood_testset(frames, objects, folder, ts.seed, tuple(ts.objects), tuple(ts.height), ts.ood_id, ts.ignore_id,
-                         in_dist_fraction=ts.in_dist_pastes)
+                         in_dist_fraction=ts.in_dist_pastes, feather=ts.feather)
     (folder / "spec.json").write_text(json.dumps(wanted, indent=2))
     return folder / "images", folder / "labels"
 

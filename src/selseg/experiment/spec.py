@@ -58,6 +58,7 @@ class TestSetSpec:
     objects: tuple[int, int] = (1, 2)
     height: tuple[float, float] = (0.15, 0.4)
     in_dist_pastes: float = 0.0  # share of pastes cut from other in-distribution frames (seam control)
+    feather: float = 0.0  # soft-edged pastes: Gaussian sigma (pixels) of the objects' opacity
     ood_id: int = OOD_LABEL
     ignore_id: int = IGNORE_INDEX
 
