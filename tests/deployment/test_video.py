@@ -62,7 +62,7 @@ def test_each_frame_is_segmented_as_the_predictor_segments_it_alone(clip, tmp_pa
     assert outputs[0].shape == (64, 160, 3)  # overlay | heat map
     table = load_checkpoint(CHECKPOINT)[1].class_table
     for got, frame, p in zip(outputs, inputs, expected):
-        want = panel(frame, p.seg_ids, p.score, table, p.rejected).astype(float)
+        want = panel(frame, p.seg_ids, p.score, table, p.rejected, threshold).astype(float)
         assert np.abs(got.astype(float) - want).mean() < 6  # H.264 at crf 20 is lossy, not this lossy
     record = json.loads(run.record.read_text())
     assert record["frames"] == 6 and [f["rejected_fraction"] for f in record["per_frame"]] == run.rejected_fractions
@@ -83,6 +83,17 @@ def test_a_frame_folder_is_a_sequence_in_natural_order(tmp_path):
     assert run.video.name == "seq_overlay.mp4" and len(outputs) == 2 and rate == 4
     assert outputs[0].shape == (16, 48, 3) and run.threshold is None and run.rejected_fractions == [None, None]
     assert (outputs[0][:, :24].mean(), outputs[1][:, :24].mean()) < (outputs[1][:, :24].mean(), 255)  # 50 then 100
+
+
+def test_the_heat_map_puts_the_threshold_mid_scale():
+    from matplotlib import colormaps
+
+    from selseg.deployment.overlay import heat
+
+    score = np.array([[0.0, 0.01, 0.02, 0.51, 1.0]])
+    magma = (colormaps["magma"]([0.0, 0.25, 0.5, 0.75, 1.0])[:, :3] * 255).astype(np.uint8)
+    assert np.array_equal(heat(score, 0.02)[0], magma)
+    assert np.array_equal(heat(score)[0], (colormaps["magma"](score[0])[:, :3] * 255).astype(np.uint8))
 
 
 def test_odd_frame_sizes_are_padded_for_the_encoder(tmp_path):

@@ -139,7 +139,7 @@ def predict(checkpoint: str | Path, inputs: list[str | Path], *, out: str | Path
         Image.fromarray(p.seg_ids).save(out_dir / f"{stem}_seg_ids.png")
         Image.fromarray(table.colorize(p.seg_ids)).save(out_dir / f"{stem}_seg.png")
         np.save(out_dir / f"{stem}_ood.npy", p.score)
-        Image.fromarray(heat(p.score)).save(out_dir / f"{stem}_ood.png")
+        Image.fromarray(heat(p.score, t)).save(out_dir / f"{stem}_ood.png")
         if p.rejected is not None:
             Image.fromarray(p.rejected.astype(np.uint8) * 255).save(out_dir / f"{stem}_rejected.png")
         Image.fromarray(overlay(image, p.seg_ids, table, p.rejected)).save(out_dir / f"{stem}_overlay.png")
@@ -220,7 +220,7 @@ def predict_video(checkpoint: str | Path, source: str | Path, *, out: str | Path
             p = predictor(image)
             network_seconds.append(time.perf_counter() - tick)
             rejected.append(None if p.rejected is None else float(p.rejected.mean()))
-            writer.write(panel(image, p.seg_ids, p.score, table, p.rejected))
+            writer.write(panel(image, p.seg_ids, p.score, table, p.rejected, t))
             if progress is not None:
                 progress("predicting", i + 1, max(total, i + 1))
     run = VideoRun(source, video, record, writer.frames, t, time.perf_counter() - start, network_seconds, rejected)

@@ -10,11 +10,17 @@ from selseg.data.class_table import ClassTable
 REJECTED_COLOUR = np.array([255, 0, 255], dtype=np.float32)  # magenta: no class of any palette we ship
 
 
-def heat(score: np.ndarray) -> np.ndarray:
-    """[H, W] score in [0, 1] -> [H, W, 3] uint8 (matplotlib's magma: dark = keep, bright = reject)."""
+def heat(score: np.ndarray, threshold: float | None = None) -> np.ndarray:
+    """[H, W] score in [0, 1] -> [H, W, 3] uint8 (matplotlib's magma: dark = keep, bright =
+    reject). With a ``threshold`` the scale is stretched piecewise linearly so that the
+    threshold sits in the middle of the colour map ([0, t] -> [0, 0.5], [t, 1] -> [0.5, 1]):
+    a decoder whose scores all lie near 0 still shows which side of the threshold a pixel is."""
     import matplotlib
 
-    return (matplotlib.colormaps["magma"](np.clip(score, 0, 1))[..., :3] * 255).astype(np.uint8)
+    s = np.clip(score, 0, 1)
+    if threshold is not None and 0 < threshold < 1:
+        s = np.where(s < threshold, 0.5 * s / threshold, 0.5 + 0.5 * (s - threshold) / (1 - threshold))
+    return (matplotlib.colormaps["magma"](s)[..., :3] * 255).astype(np.uint8)
 
 
 def overlay(image: np.ndarray, ids: np.ndarray, table: ClassTable, rejected: np.ndarray | None = None) -> np.ndarray:
@@ -27,6 +33,6 @@ def overlay(image: np.ndarray, ids: np.ndarray, table: ClassTable, rejected: np.
 
 
 def panel(image: np.ndarray, ids: np.ndarray, score: np.ndarray, table: ClassTable,
-          rejected: np.ndarray | None = None) -> np.ndarray:
-    """[H, 2W, 3]: :func:`overlay` | :func:`heat` of the score."""
-    return np.concatenate([overlay(image, ids, table, rejected), heat(score)], axis=1)
+          rejected: np.ndarray | None = None, threshold: float | None = None) -> np.ndarray:
+    """[H, 2W, 3]: :func:`overlay` | :func:`heat` of the score (the threshold mid-scale)."""
+    return np.concatenate([overlay(image, ids, table, rejected), heat(score, threshold)], axis=1)
