@@ -68,6 +68,8 @@ def test_each_frame_is_segmented_as_the_predictor_segments_it_alone(clip, tmp_pa
     assert record["frames"] == 6 and [f["rejected_fraction"] for f in record["per_frame"]] == run.rejected_fractions
     assert record["network_seconds_median"] == run.network_seconds_quantile(0.5) > 0
     assert record["frames_per_second"] == pytest.approx(6 / record["seconds"])
+    slower = selseg.predict_video(graph, video, out=tmp_path / "slow", fps=2, max_frames=3)
+    assert decoded(slower.video)[1] == 2 and slower.frames == 3  # fps sets the overlay video's rate
 
 
 def test_a_frame_folder_is_a_sequence_in_natural_order(tmp_path):
@@ -104,6 +106,9 @@ def test_odd_frame_sizes_are_padded_for_the_encoder(tmp_path):
             writer.write(np.zeros((20, 20, 3), np.uint8))
     frames, _ = decoded(tmp_path / "odd.mp4")
     assert len(frames) == 2 and frames[0].shape == (34, 42, 3)
+    with VideoWriter(tmp_path / "none.mp4", 3):
+        pass
+    assert not (tmp_path / "none.mp4").exists()  # no frames, no file
     assert abs(float(frames[1][:33, :41].mean()) - 90) < 3 and float(frames[1][33:, :].mean()) < 10
 
 

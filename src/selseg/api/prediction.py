@@ -188,8 +188,8 @@ def predict_video(checkpoint: str | Path, source: str | Path, *, out: str | Path
     order: ``frame_2`` before ``frame_10``), one frame at a time through a Predictor, and writes
     ``OUT/NAME_overlay.mp4`` (H.264): each frame's segmentation blended in with the rejected
     region in magenta, beside the score as a heat map (:func:`selseg.deployment.overlay.panel`),
-    at the frame's size (or ``resize``'s) and the source's rate (a folder's: ``fps``, default
-    10). ``OUT/NAME_video.json`` records the run: per frame the network time and the rejected
+    at the frame's size (or ``resize``'s) and at ``fps`` frames per second (default: the video
+    file's own rate; 10 for a folder). ``OUT/NAME_video.json`` records the run: per frame the network time and the rejected
     fraction, and the frames per second. ``max_frames`` stops early."""
     if fps is not None:
         check_positive(fps, "fps")
@@ -201,13 +201,13 @@ def predict_video(checkpoint: str | Path, source: str | Path, *, out: str | Path
                             f"folder of frames")
     t, predictor = _predictor(checkpoint, threshold=threshold, coverage=coverage, score=score, resize=resize,
                               threads=threads)
-    frames = FrameSource.open(source, fps=fps if source.is_dir() else None)
+    frames = FrameSource.open(source, fps=fps)
     table = predictor.class_table
     out_dir = Path(out)
     out_dir.mkdir(parents=True, exist_ok=True)
     name = source.stem if source.is_file() else source.name
     video, record = out_dir / f"{name}_overlay.mp4", out_dir / f"{name}_video.json"
-    total = min(frames.count or 0, max_frames or frames.count or 0)
+    total = frames.count if max_frames is None else min(frames.count or max_frames, max_frames)
     network_seconds: list[float] = []
     rejected: list[float | None] = []
     start = time.perf_counter()
@@ -222,7 +222,7 @@ def predict_video(checkpoint: str | Path, source: str | Path, *, out: str | Path
             rejected.append(None if p.rejected is None else float(p.rejected.mean()))
             writer.write(panel(image, p.seg_ids, p.score, table, p.rejected, t))
             if progress is not None:
-                progress("predicting", i + 1, max(total, i + 1))
+                progress("predicting", i + 1, max(total or 0, i + 1))
     run = VideoRun(source, video, record, writer.frames, t, time.perf_counter() - start, network_seconds, rejected)
     if not run.frames:
         raise DatasetError(f"{source}: no frames could be read")

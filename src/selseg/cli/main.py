@@ -188,8 +188,8 @@ def _add_predict(sub) -> None:
     p.add_argument("--resize", type=int, nargs=2, metavar=("H", "W"))
     p.add_argument("--video", action="store_true",
                    help="folders are frame sequences: each becomes OUT/FOLDER_overlay.mp4 (frames in natural order)")
-    p.add_argument("--fps", type=float, help="frame rate of a frame sequence's video (default 10; a video file "
-                                             "keeps its own)")
+    p.add_argument("--fps", type=float, help="frame rate of the overlay video (default: a video file's own; 10 for "
+                                             "a frame sequence)")
     p.add_argument("--max-frames", type=int, help="stop each video after this many frames")
     p.add_argument("--threads", type=int, help="onnxruntime / torch threads (default: theirs)")
     _quiet(p)

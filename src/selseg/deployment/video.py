@@ -29,8 +29,8 @@ def natural_key(path: Path) -> list:
 @dataclass
 class FrameSource:
     """A video file or a folder of frames: ``frames()`` yields uint8 RGB [H, W, 3] in order;
-    ``fps`` is the file's rate (a folder's is the one it was given); ``count`` the number of
-    frames (None where the container does not say)."""
+    ``fps`` is the rate it was opened with, else the file's own (a folder's: 10); ``count`` the
+    number of frames (None where the container does not say)."""
 
     path: Path
     fps: float
@@ -76,16 +76,13 @@ class FrameSource:
 
 
 class VideoWriter:
-    """An H.264 (libx264, yuv420p) MP4 at ``fps``, written frame by frame; frames of odd width or
-    height get one black column / row (yuv420p needs even sizes). Use as a context manager."""
+    """An H.264 (libx264, yuv420p) MP4 at ``fps``, written frame by frame (the file is created at
+    the first frame: no frames, no file); frames of odd width or height get one black column /
+    row (yuv420p needs even sizes). Use as a context manager."""
 
     def __init__(self, path: str | Path, fps: float, *, crf: int = 20) -> None:
-        av = _av()
-        self.path = Path(path)
-        self._container = av.open(str(self.path), mode="w")
-        self._stream = self._container.add_stream("libx264", rate=Fraction(fps).limit_denominator(1001))
-        self._stream.pix_fmt = "yuv420p"
-        self._stream.options = {"crf": str(crf)}
+        self.path, self.fps, self.crf = Path(path), fps, crf
+        self._container = self._stream = None
         self._size: tuple[int, int] | None = None
         self.frames = 0
 
@@ -95,6 +92,10 @@ class VideoWriter:
         even = (h + h % 2, w + w % 2)
         if self._size is None:
             self._size = even
+            self._container = av.open(str(self.path), mode="w")
+            self._stream = self._container.add_stream("libx264", rate=Fraction(self.fps).limit_denominator(1001))
+            self._stream.pix_fmt = "yuv420p"
+            self._stream.options = {"crf": str(self.crf)}
             self._stream.height, self._stream.width = even
         elif even != self._size:
             raise ValueError(f"{self.path}: frame {self.frames} is {h}x{w}, the video's frames are "
