@@ -34,18 +34,22 @@ def wall(entry: dict) -> str:
 
 
 def table(summary: dict, group: str) -> str:
+    """The compact table; with a ``coco-soft`` task in the summary (soft-edged COCO pastes of
+    other sizes), its best IoU / AP as one more column."""
     coco, shapes, mixed, cov = (summary[t] for t in ("coco", "shapes", "mixed", "coverage"))
+    soft = summary.get("coco-soft")
     lines = ["| row | score | seeds | COCO: best IoU | COCO: IoU at val thr. | COCO: AUROC | COCO: AP | COCO: FPR95 "
-             "| shapes: best IoU / AP | mixed: best IoU / AP | test mIoU | mIoU@60% | AURC | train wall time |",
-             "|" + "---|" * 14]
+             "| shapes: best IoU / AP | mixed: best IoU / AP | " + ("COCO soft: best IoU / AP | " if soft else "")
+             + "test mIoU | mIoU@60% | AURC | train wall time |", "|" + "---|" * (15 if soft else 14)]
     for name, c in coco.items():
         if c["group"] != group or name not in cov:
             continue
         s, m, v = shapes.get(name), mixed.get(name), cov[name]
         pair = (lambda e: f"{cell(e, 'best_iou')} / {cell(e, 'ap')}" if e else "n/a")
         lines.append(f"| {name} | {c['score']} | {len(c['seeds'])} | {cell(c, 'best_iou', True)} | {cell(c, 'val_iou')} "
-                     f"| {cell(c, 'auroc')} | {cell(c, 'ap')} | {cell(c, 'fpr95')} | {pair(s)} | {pair(m)} "
-                     f"| {cell(v, 'miou')} | {cell(v, 'miou@0.6', True)} | {cell(v, 'aurc')} | {wall(c)} |")
+                     f"| {cell(c, 'auroc')} | {cell(c, 'ap')} | {cell(c, 'fpr95')} | {pair(s)} | {pair(m)} | "
+                     + (f"{pair(soft.get(name))} | " if soft else "")
+                     + f"{cell(v, 'miou')} | {cell(v, 'miou@0.6', True)} | {cell(v, 'aurc')} | {wall(c)} |")
     return "\n".join(lines)
 
 

@@ -45,3 +45,32 @@ def test_validation_table_shows_the_validation_numbers_and_marks_missing_ones():
     assert lines[2] == ("| r | ood_decoder | 2 | 0.300 (0.200, 0.400) / 0.500 (0.500, 0.500) | n/a / n/a | n/a "
                         "| 0.410 (0.410, n/a) | 0.090 (0.090, n/a) |")
     assert lines[3] == "| o | ood_decoder | 1 | n/a / n/a | n/a | n/a | n/a | n/a |"
+
+
+def test_a_coco_soft_task_adds_its_column_and_rows_without_it_say_n_a():
+    ood = entry("main", {"best_iou": 0.5, "ap": 0.7}, {"best_iou": [0.5], "ap": [0.7]}, {}, [600.0])
+    soft = entry("main", {"best_iou": 0.25, "ap": 0.35}, {"best_iou": [0.25], "ap": [0.35]}, {}, [600.0])
+    cov = entry("main", {"miou": 0.37}, {"miou": [0.37]}, {}, [600.0])
+    summary = {"coco": {"r": ood, "s": ood}, "shapes": {}, "mixed": {}, "coverage": {"r": cov, "s": cov},
+               "coco-soft": {"r": soft}}
+    lines = load().table(summary, "main").splitlines()
+    assert "| mixed: best IoU / AP | COCO soft: best IoU / AP | test mIoU |" in lines[0] and lines[1].count("---") == 15
+    assert "| n/a | 0.250 / 0.350 | 0.370 |" in lines[2] and "| n/a | n/a / n/a | 0.370 |" not in lines[2]
+    assert "| n/a | n/a | 0.370 |" in lines[3]  # s has no coco-soft entry
+    assert "COCO soft" not in load().table({k: v for k, v in summary.items() if k != "coco-soft"}, "main")
+
+
+def test_the_shift_table_reads_pool_hardest_families_and_coco_shifted():
+    spec = importlib.util.spec_from_file_location("shift_table_markdown", SCRIPT.with_name("shift_table_markdown.py"))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    cov = (lambda at60, miou, interval: entry("main", {"miou@0.6": at60, "miou": miou}, {"miou@0.6": [at60], "miou": [miou]},
+                                                {"miou@0.6": interval}, [600.0]))
+    summary = {"coverage": {"r": cov(0.66, 0.46, [0.64, 0.68])}, "coverage-shifted": {"r": cov(0.40, 0.30, [0.38, 0.41])},
+               "coverage-hardest": {"r": cov(0.15, 0.13, [0.14, 0.16])},
+               "coverage-shifted/noise": {"r": cov(0.25, 0.2, None)}, "coverage-shifted/colour": {"r": cov(0.56, 0.5, None)},
+               "coco-shifted": {"r": entry("main", {"best_iou": 0.09, "ap": 0.1}, {"best_iou": [0.09], "ap": [0.1]}, {},
+                                           [600.0])}}
+    row = module.table(summary, "main").splitlines()[2]
+    assert row == ("| r | ood_decoder | 1 | 0.660 [0.64, 0.68] (0.460) | 0.400 [0.38, 0.41] (0.300) "
+                   "| 0.150 [0.14, 0.16] (0.130) | 0.250 | n/a | n/a | n/a | 0.560 | 0.090 / 0.100 |")
