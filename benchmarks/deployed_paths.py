@@ -1,5 +1,6 @@
 """Latency of the deployed paths, frame by frame through ``selseg.Predictor`` (uint8 frame in:
-seg ids, OoD probability, rejection score and mask out; resizing and post-processing included):
+seg ids, OoD probability, rejection score and mask out, at the frame's size, which is the
+network's: no resizing, the post-processing included):
 any checkpoint (PyTorch) or exported graph (onnxruntime, graph optimisations on), at each size
 and thread count, batch 1. Median and p95 over --repeats after two warm-up frames; frames/s
 from the median. Run it on an idle machine.
@@ -11,7 +12,8 @@ from the median. Run it on an idle machine.
 twice (fp32, opset 17), the whole graph (seg + OoD logits) and one with the segmentation logits
 only (the OoD decoder is not in it: the exporter drops what no output needs), timed alternately
 on onnxruntime at every size and thread count (raw graphs, no pre- or post-processing); the
-share is (whole - seg only) / seg only of the minimum and of the median.
+share is the OoD decoder's overhead over the segmentation, (whole - seg only) / seg only, of
+the minimum and of the median.
 """
 
 from __future__ import annotations
@@ -103,6 +105,8 @@ def main() -> None:
     p.add_argument("--ood-share", metavar="CKPT")
     p.add_argument("--out", help="also write the figures as JSON")
     args = p.parse_args()
+    if any("=" not in item for item in args.paths):
+        p.error("--paths takes NAME=FILE items")
     paths = [item.split("=", 1) for item in args.paths]
     sizes = [tuple(int(v) for v in size.split("x")) for size in args.sizes]
     rng = np.random.default_rng(0)

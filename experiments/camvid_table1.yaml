@@ -30,8 +30,9 @@ test_sets:
     coco: {annotations: ../shared/data/coco-tiny/annotations/instances_val2017.json, images: ../shared/data/coco-tiny/val2017}
     seed: 0
   # unlike any training paste (issue 15: our pastes should not be the only judge): soft-edged
-  # COCO objects (opacity = the mask blurred with sigma 2 px, labels at its half level) over a
-  # wider range of sizes (6-60% of the frame height against 15-40%)
+  # COCO objects (opacity = the mask blurred with sigma 2 px at CamVid's 360x480, so about 1 px
+  # at the 180x240 evaluation size; labels at its half level) over a wider range of sizes (6-60%
+  # of the frame height against 15-40%)
   val-coco-soft:
     split: val
     coco: {annotations: ../shared/data/coco-tiny/annotations/instances_train2017.json, images: ../shared/data/coco-tiny/train2017}

@@ -68,8 +68,9 @@ def test_each_frame_is_segmented_as_the_predictor_segments_it_alone(clip, tmp_pa
     assert record["frames"] == 6 and [f["rejected_fraction"] for f in record["per_frame"]] == run.rejected_fractions
     assert record["network_seconds_median"] == run.network_seconds_quantile(0.5) > 0
     assert record["frames_per_second"] == pytest.approx(6 / record["seconds"])
-    slower = selseg.predict_video(graph, video, out=tmp_path / "slow", fps=2, max_frames=3)
-    assert decoded(slower.video)[1] == 2 and slower.frames == 3  # fps sets the overlay video's rate
+    slower = selseg.predict_video(graph, video, out=tmp_path / "slow", fps=12.5, max_frames=3)
+    assert decoded(slower.video)[1] == 12.5 and slower.frames == 3 and not slower.short  # fps: the video's rate
+    assert sorted(p.name for p in (tmp_path / "slow").iterdir()) == ["drive_overlay.mp4", "drive_video.json"]
 
 
 def test_a_frame_folder_is_a_sequence_in_natural_order(tmp_path):
@@ -84,7 +85,7 @@ def test_a_frame_folder_is_a_sequence_in_natural_order(tmp_path):
     outputs, rate = decoded(run.video)
     assert run.video.name == "seq_overlay.mp4" and len(outputs) == 2 and rate == 4
     assert outputs[0].shape == (16, 48, 3) and run.threshold is None and run.rejected_fractions == [None, None]
-    assert (outputs[0][:, :24].mean(), outputs[1][:, :24].mean()) < (outputs[1][:, :24].mean(), 255)  # 50 then 100
+    assert outputs[0][:, :24].mean() + 10 < outputs[1][:, :24].mean()  # grey 50 then grey 100, half blended
 
 
 def test_the_heat_map_puts_the_threshold_mid_scale():
@@ -126,9 +127,37 @@ def test_bad_videos_and_sources_are_refused_with_the_file_named(clip, tmp_path, 
         selseg.predict_video(graph, video, out=tmp_path / "o", fps=0)
     assert main(["predict", "--checkpoint", str(graph), str(video), str(folder), "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
-    assert "is not a video (a folder is a frame sequence with --video)" in err and "Traceback" not in err
+    assert "is not a video (a folder is a frame sequence with video=True / --video)" in err and "Traceback" not in err
     assert main(["predict", "--checkpoint", str(graph), str(folder), "--fps", "3", "--out", str(tmp_path / "o")]) == 2
     assert "--fps and --max-frames are for videos" in capsys.readouterr().err
+
+
+def test_frames_of_another_size_are_refused_and_leave_no_video(tmp_path):
+    folder = tmp_path / "mixed"
+    folder.mkdir()
+    for i, size in enumerate(((32, 40), (32, 40), (48, 40))):
+        Image.fromarray(np.full((*size, 3), 80, np.uint8)).save(folder / f"f{i}.png")
+    with pytest.raises(DatasetError, match=r"f2.png: 48x40, the frames before it are 32x40: give resize"):
+        selseg.predict_video(CHECKPOINT, folder, out=tmp_path / "out")
+    assert list((tmp_path / "out").iterdir()) == []  # no partial video, no record
+    run = selseg.predict_video(CHECKPOINT, folder, out=tmp_path / "out", resize=(32, 40))
+    assert run.frames == 3 and len(decoded(run.video)[0]) == 3
+
+
+def test_videos_of_one_name_get_names_of_their_own(clip, tmp_path):
+    video, folder, graph = clip
+    for side in ("left", "right"):
+        (tmp_path / side).mkdir()
+        shutil.copy(video, tmp_path / side / "drive.mp4")
+    runs = selseg.predict_videos(graph, [tmp_path / "left" / "drive.mp4", tmp_path / "right" / "drive.mp4"],
+                                 out=tmp_path / "out", max_frames=2)
+    assert [r.video.name for r in runs] == ["left__drive_overlay.mp4", "right__drive_overlay.mp4"]
+    with pytest.raises(ArgumentError, match="is a video: predict_video"):
+        selseg.predict(graph, [video], out=tmp_path / "images")
+    images, videos = selseg.api.prediction.split_inputs([folder, video], video=True)
+    assert images == [] and videos == [folder, video]
+    with pytest.raises(ArgumentError, match="neither a video file nor a folder of frames"):
+        selseg.api.prediction.split_inputs([sorted(folder.iterdir())[0]], video=True)
 
 
 def test_the_cli_streams_a_folder_with_video_and_prints_the_rate(clip, tmp_path, capsys):
@@ -175,3 +204,7 @@ def test_export_copies_the_calibration_so_a_graph_rejects_at_a_coverage(tmp_path
     assert result.calibrations == [tmp_path / "model.onnx.calibration.json"]
     run = selseg.predict(result.path, [frames / "val"], out=tmp_path / "p", coverage=0.8)
     assert run.threshold == cal.coverage_threshold("ood_decoder", 0.8)
+    cal.path.unlink()  # a checkpoint without a calibration exported over the same graph: no stale thresholds
+    assert selseg.export_onnx(ckpt, out=tmp_path / "model.onnx", height=48, width=64).calibrations == []
+    assert not (tmp_path / "model.onnx.calibration.json").exists()
+    assert sorted(p.name for p in tmp_path.glob("*model.onnx*")) == ["model.onnx"]  # no partial graph left

@@ -228,15 +228,18 @@ def test_object_source_takes_one_source_at_most():
         object_source(CocoSource("a.json", "imgs"), ShapeSource("pool"))
 
 
-def _blurred_box(n: int, sigma: float) -> np.ndarray:
-    """A 1-D box of ones over n pixels, zero outside, blurred by scipy's Gaussian (truncated at
-    4 sigma, normalised) written out here with numpy."""
+def _blurred_indicator(length: int, start: int, n: int, sigma: float) -> np.ndarray:
+    """Over an axis of ``length`` pixels: ones on [start, start + n), zero elsewhere (also
+    beyond the axis), blurred by scipy's Gaussian (truncated at 4 sigma, normalised) written
+    out here with numpy."""
     radius = int(4 * sigma + 0.5)
     taps = np.exp(-0.5 * (np.arange(-radius, radius + 1) / sigma) ** 2)
-    return np.convolve(np.ones(n), taps / taps.sum(), mode="full")[radius:radius + n]
+    line = np.zeros(length + 2 * radius)
+    line[radius + start:radius + start + n] = 1
+    return np.convolve(line, taps / taps.sum(), mode="same")[radius:radius + length]
 
 
-def test_feathered_pastes_blend_by_the_blurred_mask_and_label_its_half_level(tmp_path):
+def test_feathered_pastes_blend_by_the_blurred_mask_beyond_the_box_and_label_its_half_level(tmp_path):
     ann, images = write_fake_coco(tmp_path / "coco")
     frames = write_segnet_tree(tmp_path / "id", {"test": 3})
     args = ["make-ood-testset", "--in-dist", str(frames), "--class-table", "synthetic_streets", "--coco-annotations",
@@ -249,14 +252,17 @@ def test_feathered_pastes_blend_by_the_blurred_mask_and_label_its_half_level(tmp
         image = np.asarray(Image.open(tmp_path / "soft" / "images" / f"{name}.png")).astype(float)
         orig = np.asarray(Image.open(frames / "test" / f"{name}.png")).astype(float)
         raw = np.asarray(Image.open(frames / "testannot" / f"{name}.png"))
-        box = (slice(p["top"], p["top"] + p["height"]), slice(p["left"], p["left"] + p["width"]))
-        alpha = np.outer(_blurred_box(p["height"], 2.5), _blurred_box(p["width"], 2.5))  # the kite fills its box
-        expected = np.round(alpha[..., None] * 40 + (1 - alpha[..., None]) * orig[box])
-        assert np.abs(image[box] - expected).max() <= 1  # rounding of the float blur
-        assert np.array_equal(label[box] == 254, alpha >= 0.5) and 0 < (alpha < 0.5).sum() < alpha.size / 2
-        assert (label == 254).sum() == p["pixels"] == (alpha >= 0.5).sum()
-        outside = np.ones(label.shape, bool)
-        outside[box] = False
-        assert np.array_equal(image[outside], orig[outside])
-        assert np.array_equal(label[outside], np.where(raw == 5, 255, raw)[outside])
+        h, w = label.shape
+        alpha = np.outer(_blurred_indicator(h, p["top"], p["height"], 2.5),  # the kite fills its box
+                         _blurred_indicator(w, p["left"], p["width"], 2.5))
+        expected = np.round(alpha[..., None] * 40 + (1 - alpha[..., None]) * orig)  # the kite is grey 40
+        assert np.abs(image - expected).max() <= 1  # rounding of the float blur
+        assert np.array_equal(label == 254, alpha >= 0.5) and (label == 254).sum() == p["pixels"]
+        ring = (alpha > 0.01) & (alpha < 0.5)  # soft pixels, most of them outside the box
+        box = np.zeros((h, w), bool)
+        box[p["top"]:p["top"] + p["height"], p["left"]:p["left"] + p["width"]] = True
+        assert (ring & ~box).sum() > (ring & box).sum() > 0 and alpha[box].min() < 0.5
+        untouched = alpha == 0
+        assert untouched.sum() > 0 and np.array_equal(image[untouched], orig[untouched])
+        assert np.array_equal(label[label != 254], np.where(raw == 5, 255, raw)[label != 254])
     assert main(args + ["--feather", "-1", "--out", str(tmp_path / "bad")]) == 2

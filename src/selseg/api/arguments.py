@@ -66,6 +66,12 @@ def check_non_negative_real(value: float, name: str) -> float:
     return float(value)
 
 
+def check_positive_real(value: float, name: str) -> float:
+    if not _is_real(value) or not value > 0:
+        raise ArgumentError(f"{name}={value!r} must be a number > 0")
+    return float(value)
+
+
 def check_fraction(value: float, name: str, *, zero: bool = True, one: bool = True) -> float:
     """A number in [0, 1]; ``zero`` / ``one`` False exclude that end."""
     interval = f"{'[' if zero else '('}0, 1{']' if one else ')'}"

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -63,12 +64,18 @@ def export_onnx(checkpoint: str | Path, *, out: str | Path, height: int = 360, w
     model, meta = load_checkpoint(checkpoint)
     deployed = DeployedSegmenter(model).eval()
     example = torch.rand(1, 3, height, width)
-    torch.onnx.export(deployed, (example,), str(out), input_names=["images"], output_names=["seg_logits", "ood_logits"],
-                      dynamic_axes={"images": {0: "batch", 2: "height", 3: "width"},
-                                    "seg_logits": {0: "batch", 2: "height", 3: "width"},
-                                    "ood_logits": {0: "batch", 2: "height", 3: "width"}},
-                      opset_version=opset, dynamo=False)
-    write_graph_metadata(out, meta.class_table, checkpoint)
+    partial = Path(out).with_name(f".{Path(out).name}.part-{os.getpid()}")
+    try:  # the graph appears at out only once it is whole and carries its metadata
+        torch.onnx.export(deployed, (example,), str(partial), input_names=["images"],
+                          output_names=["seg_logits", "ood_logits"],
+                          dynamic_axes={"images": {0: "batch", 2: "height", 3: "width"},
+                                        "seg_logits": {0: "batch", 2: "height", 3: "width"},
+                                        "ood_logits": {0: "batch", 2: "height", 3: "width"}},
+                          opset_version=opset, dynamo=False)
+        write_graph_metadata(partial, meta.class_table, checkpoint)
+        os.replace(partial, out)
+    finally:
+        partial.unlink(missing_ok=True)
     try:
         import onnxruntime
     except ImportError:
@@ -91,12 +98,17 @@ def export_onnx(checkpoint: str | Path, *, out: str | Path, height: int = 360, w
 
 
 def _with_calibrations(result: ExportResult, checkpoint: str | Path) -> ExportResult:
+    """The checkpoint's calibration beside each graph; a calibration left there by an earlier
+    export (of another checkpoint, perhaps) removed when this checkpoint has none."""
     source = calibration_path(checkpoint)
-    if source.is_file():
-        for graph in (result.path, result.int8_path):
-            if graph is not None:
-                shutil.copyfile(source, calibration_path(graph))
-                result.calibrations.append(calibration_path(graph))
+    for graph in (result.path, result.int8_path):
+        if graph is None:
+            continue
+        if source.is_file():
+            shutil.copyfile(source, calibration_path(graph))
+            result.calibrations.append(calibration_path(graph))
+        else:
+            calibration_path(graph).unlink(missing_ok=True)
     return result
 
 

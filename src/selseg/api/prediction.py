@@ -4,7 +4,9 @@ image, or as an overlay video with a per-frame record. Both run through one
 
 from __future__ import annotations
 
+import itertools
 import json
+import os
 import time
 from collections import defaultdict
 from dataclasses import dataclass, field
@@ -13,7 +15,8 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from selseg.api.arguments import ArgumentError, check_fraction, check_positive, check_resize, check_scorer
+from selseg.api.arguments import (ArgumentError, check_fraction, check_positive, check_positive_real, check_resize,
+                                  check_scorer)
 from selseg.conventions import DEFAULT_SCORER
 from selseg.data.errors import DatasetError
 from selseg.data.image_io import IMAGE_EXTENSIONS, list_images, read_rgb
@@ -52,6 +55,8 @@ def gather_inputs(inputs: list[str | Path]) -> list[Path]:
                 raise DatasetError(f"{path}: no images found")
         elif path.is_file() and path.suffix.lower() in IMAGE_EXTENSIONS:
             found = [path]
+        elif path.is_file() and is_video(path):
+            raise ArgumentError(f"{path} is a video: predict_video (selseg predict VIDEO) streams it")
         else:
             raise DatasetError(f"{path}: not an image file or folder")
         for f in found:
@@ -154,8 +159,8 @@ def predict(checkpoint: str | Path, inputs: list[str | Path], *, out: str | Path
 @dataclass
 class VideoRun:
     """What :func:`predict_video` wrote and how fast it went. ``network_seconds`` holds each
-    frame's time in the Predictor (resize, network, scores: what a perception node pays);
-    ``seconds`` the whole run, decoding and encoding included."""
+    frame's time in the Predictor (the resize to the network's size, the network, the ids and
+    scores at that size); ``seconds`` the whole run, decoding, drawing and encoding included."""
 
     source: Path
     video: Path
@@ -165,6 +170,12 @@ class VideoRun:
     seconds: float
     network_seconds: list[float]
     rejected_fractions: list[float | None]
+    frames_expected: int | None = None  # the container's frame count (or max_frames); None: it did not say
+
+    @property
+    def short(self) -> bool:
+        """Fewer frames decoded than expected: a damaged or truncated file."""
+        return self.frames_expected is not None and self.frames < self.frames_expected
 
     @property
     def frames_per_second(self) -> float:
@@ -180,19 +191,45 @@ class VideoRun:
         return float(np.quantile(np.asarray(self.network_seconds), q))
 
 
+def split_inputs(inputs: list[str | Path], *, video: bool = False) -> tuple[list[Path], list[Path]]:
+    """(images, videos) of ``selseg predict``'s inputs: video files are videos; with ``video``
+    every folder is a frame sequence (a video) too, and an image file is refused; a list that
+    mixes images and videos is refused (they write different outputs: predict them apart)."""
+    paths = [Path(i) for i in inputs]
+    videos = [p for p in paths if (p.is_file() and is_video(p)) or (video and p.is_dir())]
+    images = [p for p in paths if p not in videos]
+    if video and images:
+        raise ArgumentError(f"video: {images[0]} is neither a video file nor a folder of frames")
+    if videos and images:
+        raise ArgumentError(f"predict videos and images in separate runs: {images[0]} is not a video "
+                            f"(a folder is a frame sequence with video=True / --video)")
+    return images, videos
+
+
+def predict_videos(checkpoint: str | Path, sources: list[str | Path], *, out: str | Path, **options) -> list[VideoRun]:
+    """:func:`predict_video` for each of ``sources`` into ``out``, each under a name of its own
+    (the stem; where two collide, told apart as :func:`output_names` tells images apart)."""
+    sources = [Path(s) for s in sources]
+    names = output_names([s.resolve() for s in sources])
+    return [predict_video(checkpoint, source, out=out, name=name, **options) for source, name in zip(sources, names)]
+
+
 def predict_video(checkpoint: str | Path, source: str | Path, *, out: str | Path, threshold: float | None = None,
                   coverage: float | None = None, score: str = DEFAULT_SCORER, resize: tuple[int, int] | None = None,
                   fps: float | None = None, max_frames: int | None = None, threads: int | None = None,
-                  progress: ProgressCallback | None = None) -> VideoRun:
+                  name: str | None = None, progress: ProgressCallback | None = None) -> VideoRun:
     """Segments a video file, or a folder of frames taken as a sequence (file names in natural
     order: ``frame_2`` before ``frame_10``), one frame at a time through a Predictor, and writes
     ``OUT/NAME_overlay.mp4`` (H.264): each frame's segmentation blended in with the rejected
     region in magenta, beside the score as a heat map (:func:`selseg.deployment.overlay.panel`),
     at the frame's size (or ``resize``'s) and at ``fps`` frames per second (default: the video
-    file's own rate; 10 for a folder). ``OUT/NAME_video.json`` records the run: per frame the network time and the rejected
-    fraction, and the frames per second. ``max_frames`` stops early."""
+    file's own rate; 10 for a folder). ``OUT/NAME_video.json`` records the run: per frame the
+    Predictor's time and the rejected fraction, the frames per second, and the frames the
+    container announced beside those decoded (a damaged file decodes fewer). NAME: ``name``, or
+    the file's stem / the folder's name. ``max_frames`` stops early. The video is encoded under a
+    temporary name and moved into place with its record: a run that fails leaves neither."""
     if fps is not None:
-        check_positive(fps, "fps")
+        check_positive_real(fps, "fps")
     if max_frames is not None:
         check_positive(max_frames, "max_frames")
     source = Path(source)
@@ -205,36 +242,48 @@ def predict_video(checkpoint: str | Path, source: str | Path, *, out: str | Path
     table = predictor.class_table
     out_dir = Path(out)
     out_dir.mkdir(parents=True, exist_ok=True)
-    name = source.stem if source.is_file() else source.name
+    name = name or (source.stem if source.is_file() else source.resolve().name)
     video, record = out_dir / f"{name}_overlay.mp4", out_dir / f"{name}_video.json"
+    partial = out_dir / f".{name}_overlay.mp4.part-{os.getpid()}"
     total = frames.count if max_frames is None else min(frames.count or max_frames, max_frames)
     network_seconds: list[float] = []
     rejected: list[float | None] = []
     start = time.perf_counter()
-    with VideoWriter(video, frames.fps) as writer:
-        for i, frame in enumerate(frames.frames()):
-            if max_frames is not None and i >= max_frames:
-                break
-            tick = time.perf_counter()
-            image = predictor.network_frame(frame)
-            p = predictor(image)
-            network_seconds.append(time.perf_counter() - tick)
-            rejected.append(None if p.rejected is None else float(p.rejected.mean()))
-            writer.write(panel(image, p.seg_ids, p.score, table, p.rejected, t))
-            if progress is not None:
-                progress("predicting", i + 1, max(total or 0, i + 1))
-    run = VideoRun(source, video, record, writer.frames, t, time.perf_counter() - start, network_seconds, rejected)
-    if not run.frames:
-        raise DatasetError(f"{source}: no frames could be read")
-    atomic_write_text(record, json.dumps({
-        "checkpoint": str(checkpoint), "source": str(source), "video": str(video), "score": score, "threshold": t,
-        "coverage": coverage, "resize": list(resize) if resize else None, "fps": frames.fps, "frames": run.frames,
-        "seconds": run.seconds, "frames_per_second": run.frames_per_second,
-        "network_frames_per_second": run.network_frames_per_second,
-        "network_seconds_median": run.network_seconds_quantile(0.5),
-        "network_seconds_p95": run.network_seconds_quantile(0.95),
-        "per_frame": [{"frame": i, "network_seconds": s, "rejected_fraction": r}
-                      for i, (s, r) in enumerate(zip(network_seconds, rejected))]}, indent=2))
+    try:
+        with VideoWriter(partial, frames.fps) as writer:
+            first = None
+            for i, frame in enumerate(itertools.islice(frames.frames(), max_frames)):
+                first = first or frame.shape[:2]
+                if predictor.size is None and frame.shape[:2] != first:
+                    raise DatasetError(f"{frames.frame_name(i)}: {frame.shape[0]}x{frame.shape[1]}, the frames before "
+                                       f"it are {first[0]}x{first[1]}: give resize (--resize H W) to predict frames "
+                                       f"of several sizes into one video")
+                tick = time.perf_counter()
+                image = predictor.network_frame(frame)
+                p = predictor(image)
+                network_seconds.append(time.perf_counter() - tick)
+                rejected.append(None if p.rejected is None else float(p.rejected.mean()))
+                writer.write(panel(image, p.seg_ids, p.score, table, p.rejected, t))
+                if progress is not None:
+                    progress("predicting", i + 1, max(total or 0, i + 1))
+        run = VideoRun(source, video, record, writer.frames, t, time.perf_counter() - start, network_seconds,
+                       rejected, total)
+        if not run.frames:
+            raise DatasetError(f"{source}: no frames could be read")
+        atomic_write_text(record, json.dumps({
+            "checkpoint": str(checkpoint), "source": str(source), "video": str(video), "score": score,
+            "threshold": t, "coverage": coverage, "resize": list(resize) if resize else None, "fps": frames.fps,
+            "frames": run.frames, "frames_announced": frames.count, "max_frames": max_frames,
+            "seconds": run.seconds, "frames_per_second": run.frames_per_second,
+            "network_frames_per_second": run.network_frames_per_second,
+            "network_seconds_median": run.network_seconds_quantile(0.5),
+            "network_seconds_p95": run.network_seconds_quantile(0.95),
+            "per_frame": [{"frame": i, "network_seconds": s, "rejected_fraction": r}
+                          for i, (s, r) in enumerate(zip(network_seconds, rejected))]}, indent=2))
+        os.replace(partial, video)
+    except BaseException:
+        partial.unlink(missing_ok=True)
+        raise
     return run
 
 

@@ -46,6 +46,9 @@ def make_ood_testset(in_dist: str | Path, *, out: str | Path, format: str = "seg
         raise ArgumentError(f"height={list(height)} must be fractions of the frame height, 0 < min <= max <= 1")
     check_fraction(in_dist_pastes, "in_dist_pastes")
     check_non_negative_real(feather, "feather")
+    if feather > 0 and in_dist_pastes > 0:
+        raise ArgumentError("feather and in_dist_pastes cannot be combined (the seam control pastes hard-edged "
+                            "frame cut-outs)")
     check_non_negative(seed, "seed")
     if limit is not None:
         check_positive(limit, "limit")

@@ -197,29 +197,27 @@ def _add_predict(sub) -> None:
 
 
 def _cmd_predict(args) -> int:
-    from selseg.api import predict, predict_video
-    from selseg.deployment.video import is_video
+    from selseg.api.prediction import predict, predict_videos, split_inputs
 
-    videos = [i for i in args.inputs if is_video(i) or (args.video and Path(i).is_dir())]
-    if videos and len(videos) != len(args.inputs):
-        others = [i for i in args.inputs if i not in videos]
-        raise ArgumentError(f"predict videos and images in separate runs: {others[0]} is not a video"
-                            + ("" if args.video else " (a folder is a frame sequence with --video)"))
-    if not videos and (args.fps is not None or args.max_frames is not None):
+    images, videos = split_inputs(args.inputs, video=args.video)
+    if images and (args.fps is not None or args.max_frames is not None):
         raise ArgumentError("--fps and --max-frames are for videos (video files, or folders with --video)")
     options = dict(out=args.out, threshold=args.threshold, coverage=args.coverage, score=args.score,
                    resize=_size(args.resize), threads=args.threads)
     with progress_bar(args.quiet) as progress:
-        if not videos:
-            run = predict(args.checkpoint, args.inputs, progress=progress, **options)
+        if images:
+            run = predict(args.checkpoint, images, progress=progress, **options)
             print(f"selseg: {len(run.images)} images -> {run.out}")
             return 0
-        for source in videos:
-            run = predict_video(args.checkpoint, source, fps=args.fps, max_frames=args.max_frames,
-                                progress=progress, **options)
-            print(f"selseg: {source}: {run.frames} frames -> {run.video} ({run.frames_per_second:.1f} frames/s "
-                  f"overall; network {run.network_frames_per_second:.1f} frames/s, median "
-                  f"{1000 * run.network_seconds_quantile(0.5):.0f} ms, p95 {1000 * run.network_seconds_quantile(0.95):.0f} ms)")
+        runs = predict_videos(args.checkpoint, videos, fps=args.fps, max_frames=args.max_frames, progress=progress,
+                              **options)
+    for run in runs:
+        print(f"selseg: {run.source}: {run.frames} frames -> {run.video} ({run.frames_per_second:.1f} frames/s "
+              f"overall; network {run.network_frames_per_second:.1f} frames/s, median "
+              f"{1000 * run.network_seconds_quantile(0.5):.0f} ms, p95 {1000 * run.network_seconds_quantile(0.95):.0f} ms)")
+        if run.short:
+            print(f"selseg: warning: {run.source} announced {run.frames_expected} frames, {run.frames} decoded "
+                  f"(a damaged or truncated file?)", file=sys.stderr)
     return 0
 
 

@@ -20,12 +20,13 @@ class GraphError(CheckpointError):
 
 
 def write_graph_metadata(path: str | Path, table: ClassTable, checkpoint: str | Path) -> None:
-    """Adds the class table and the source checkpoint to the graph ``path`` (rewritten in place)."""
+    """Adds the class table and the source checkpoint's file name (not its path: the graph
+    travels) to the graph ``path`` (rewritten in place)."""
     import onnx
 
     model = onnx.load(str(path))
     props = {p.key: p.value for p in model.metadata_props}
-    props.update({CLASS_TABLE_KEY: json.dumps(table.to_dict()), SOURCE_KEY: str(checkpoint)})
+    props.update({CLASS_TABLE_KEY: json.dumps(table.to_dict()), SOURCE_KEY: Path(checkpoint).name})
     del model.metadata_props[:]
     for key, value in props.items():
         model.metadata_props.add(key=key, value=value)

@@ -48,7 +48,7 @@ class Predictor:
         if score not in SCORERS:
             raise ValueError(f"score {score!r} is not one of {sorted(SCORERS)}")
         self.path, self.score_name, self.threshold, self.size = Path(model), score, threshold, size
-        if self.path.suffix == ".onnx":
+        if self.path.suffix.lower() == ".onnx":
             import onnxruntime
 
             options = onnxruntime.SessionOptions()

@@ -36,10 +36,15 @@ SHAPE_INPUTS = {"Pad": (1, 2), "Reshape": (1,), "Resize": (1, 2, 3), "Upsample":
                 "Squeeze": (1,), "Gather": (1,), "OneHot": (1,), "TopK": (1,)}
 
 
+# the network's own computation: never part of the shape arithmetic, however it is reached
+COMPUTE_OPS = frozenset({"Conv", "ConvTranspose", "MatMul", "Gemm", "BatchNormalization"})
+
+
 def shape_arithmetic(model) -> list[str]:
     """Names of the nodes that compute shapes (pad sizes, resize targets, slice bounds) from
     ``Shape`` of activations: every node upstream of a shape input of :data:`SHAPE_INPUTS`,
-    up to and including ``Shape`` / ``Size`` nodes. Quantised, their values would be rounded
+    up to and including ``Shape`` / ``Size`` nodes, never a node of :data:`COMPUTE_OPS` (a
+    walk that reached one stops there, so an odd graph cannot leave the network in float). Quantised, their values would be rounded
     to the scale calibrated at one frame size: a padded branch one pixel short at every other
     size (a ResNet-D average-pool shortcut, ceil-mode 'same' padding)."""
     producer = {out: node for node in model.graph.node for out in node.output}
@@ -48,7 +53,7 @@ def shape_arithmetic(model) -> list[str]:
              if i < len(node.input) and node.input[i]]
     while stack:
         node = producer.get(stack.pop())
-        if node is None or node.name in found:
+        if node is None or node.name in found or node.op_type in COMPUTE_OPS:
             continue
         found[node.name] = None
         if node.op_type not in ("Shape", "Size"):

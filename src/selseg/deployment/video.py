@@ -59,6 +59,10 @@ class FrameSource:
             raise DatasetError(f"{path}: not a readable video ({err.strerror or err})") from None
         return cls(path, float(fps or (rate if rate else 10.0)), count)
 
+    def frame_name(self, index: int) -> str:
+        """Frame ``index`` as a message names it: its file in a folder, else ``VIDEO frame N``."""
+        return str(self._files[index]) if self._files is not None else f"{self.path} frame {index}"
+
     def frames(self) -> Iterator[np.ndarray]:
         if self._files is not None:
             for f in self._files:
@@ -92,7 +96,7 @@ class VideoWriter:
         even = (h + h % 2, w + w % 2)
         if self._size is None:
             self._size = even
-            self._container = av.open(str(self.path), mode="w")
+            self._container = av.open(str(self.path), mode="w", format="mp4")
             self._stream = self._container.add_stream("libx264", rate=Fraction(self.fps).limit_denominator(1001))
             self._stream.pix_fmt = "yuv420p"
             self._stream.options = {"crf": str(self.crf)}

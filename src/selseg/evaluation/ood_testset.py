@@ -31,6 +31,9 @@ def paste_objects(image: np.ndarray, seg: np.ndarray, objects, rng: np.random.Ge
     With ``in_dist_objects`` (items ``(rgb, mask, seg)``), each paste is one of them with
     chance ``in_dist_fraction``, labelled with its own train ids: a pasted region that is not
     OoD (never cut from the frame ``frame_index`` itself)."""
+    if feather > 0 and in_dist_objects is not None:
+        raise ValueError("feathered pastes of in-distribution cut-outs are not supported (their labels would need "
+                         "the grown region)")
     image, label = image.copy(), np.where(seg == IGNORE_INDEX, ignore_id, seg).astype(np.uint8)
     h, w = seg.shape
     placed = []
@@ -47,11 +50,8 @@ def paste_objects(image: np.ndarray, seg: np.ndarray, objects, rng: np.random.Ge
             obj_rgb, obj_mask = resize_object(obj_rgb, obj_mask, max(4, int(oh * w / obj_rgb.shape[1])))
         top, left = int(rng.integers(0, h - obj_rgb.shape[0] + 1)), int(rng.integers(0, w - obj_rgb.shape[1] + 1))
         region = (slice(top, top + obj_rgb.shape[0]), slice(left, left + obj_rgb.shape[1]))
-        if feather > 0:
-            alpha = soft_alpha(obj_mask, feather)
-            mixed = alpha[..., None] * obj_rgb + (1 - alpha[..., None]) * image[region]
-            image[region] = np.clip(np.round(mixed), 0, 255).astype(np.uint8)
-            obj_mask = alpha >= 0.5
+        if feather > 0:  # blend over the box grown by the blur's reach (clipped to the frame)
+            region, obj_mask = feathered_paste(image, obj_rgb, obj_mask, top, left, feather)
         else:
             image[region][obj_mask] = obj_rgb[obj_mask]
         if in_dist:
@@ -64,12 +64,26 @@ def paste_objects(image: np.ndarray, seg: np.ndarray, objects, rng: np.random.Ge
     return image, label, placed
 
 
-def soft_alpha(mask: np.ndarray, sigma: float) -> np.ndarray:
-    """float [h, w] in [0, 1]: the bool ``mask`` blurred by a Gaussian of ``sigma`` pixels
-    (zero beyond the object's box)."""
+def feathered_paste(image: np.ndarray, rgb: np.ndarray, mask: np.ndarray, top: int, left: int,
+                    sigma: float) -> tuple[tuple[slice, slice], np.ndarray]:
+    """Pastes ``rgb`` [h, w, 3] with opacity = ``mask`` blurred by a Gaussian of ``sigma``
+    pixels (scipy's, truncated at 4 sigma) at (top, left) of ``image``, in place. The blur
+    reaches beyond the object's box, so the box is grown by that reach (the object's colours
+    edge-replicated there) and clipped to the frame. Returns the grown region and the
+    opacity's 0.5 level in it (the pixels to label as the object)."""
     from scipy.ndimage import gaussian_filter
 
-    return np.clip(gaussian_filter(mask.astype(np.float64), sigma, mode="constant"), 0.0, 1.0)
+    reach = int(4.0 * sigma + 0.5) + 1
+    h, w = mask.shape
+    alpha = gaussian_filter(np.pad(mask.astype(np.float64), reach), sigma, mode="constant", truncate=4.0)
+    colour = np.pad(rgb.astype(np.float64), ((reach, reach), (reach, reach), (0, 0)), mode="edge")
+    y0, x0 = max(0, top - reach), max(0, left - reach)
+    y1, x1 = min(image.shape[0], top + h + reach), min(image.shape[1], left + w + reach)
+    crop = (slice(y0 - top + reach, y1 - top + reach), slice(x0 - left + reach, x1 - left + reach))
+    alpha, colour = np.clip(alpha[crop], 0.0, 1.0)[..., None], colour[crop]
+    region = (slice(y0, y1), slice(x0, x1))
+    image[region] = np.clip(np.round(alpha * colour + (1 - alpha) * image[region]), 0, 255).astype(np.uint8)
+    return region, alpha[..., 0] >= 0.5
 
 
 def make_ood_testset(frames, objects, out: str | Path, seed: int = 0, count: tuple[int, int] = (1, 2),

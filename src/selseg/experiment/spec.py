@@ -164,6 +164,9 @@ def load_experiment(path: str | Path) -> ExperimentSpec:
                               "source + one of shift / hardest")
         if derived and ts.source not in spec.test_sets:
             raise ConfigError(f"{path}: test set {name!r}: source {ts.source!r} is not in test_sets")
+        if not 0 <= ts.in_dist_pastes <= 1 or not ts.feather >= 0 or (ts.feather > 0 and ts.in_dist_pastes > 0):
+            raise ConfigError(f"{path}: test set {name!r}: in_dist_pastes must be in [0, 1] and feather >= 0, "
+                              f"not both set (got {ts.in_dist_pastes}, {ts.feather})")
         if ts.shift is not None:
             from selseg.evaluation.corruptions import SEVERITIES, resolve_corruptions
 
