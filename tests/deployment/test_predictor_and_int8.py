@@ -62,6 +62,15 @@ def test_the_predictor_resizes_and_checks_frames(exported):
     big = np.asarray(Image.fromarray(frame).resize((160, 128)))
     out = Predictor(result.path, score="max_softmax", threshold=0.5, size=(64, 80))(big)
     assert out.seg_ids.shape == out.score.shape == out.rejected.shape == (128, 160)
+    from selseg.data.image_io import resized
+
+    small = Predictor(result.path, score="max_softmax", threshold=0.5)(resized(big, (64, 80)))  # at the network's size
+    cheap = Predictor(result.path, score="max_softmax", threshold=0.5, size=(64, 80), upsample="outputs")(big)
+    assert np.array_equal(cheap.seg_ids, np.asarray(Image.fromarray(small.seg_ids).resize((160, 128), Image.NEAREST)))
+    assert np.abs(cheap.score - np.asarray(Image.fromarray(small.score).resize((160, 128), Image.BILINEAR))).max() < 1e-6
+    assert (cheap.seg_ids == out.seg_ids).mean() > 0.9  # the two ways agree but at class borders
+    with pytest.raises(ValueError, match="upsample 'nope'"):
+        Predictor(result.path, upsample="nope")
     with pytest.raises(ValueError, match="uint8 RGB"):
         Predictor(result.path)(big.astype(np.float32))
     with pytest.raises(ValueError, match="score 'nope'"):

@@ -38,15 +38,23 @@ class Predictor:
             :func:`selseg.data.image_io.resized`) and the logits are resized back to the frame's
             size (bilinear) before the ids and scores are taken; None: the frame's own size.
         threads: onnxruntime / torch intra-op threads (None: their default).
+        upsample: how the outputs get back to the frame's size when ``size`` differs from it:
+            ``"logits"`` (every class's logits bilinear, then ids and scores: the accurate way,
+            its cost grows with classes x camera pixels) or ``"outputs"`` (ids and scores taken at
+            the network's size, then the ids nearest and the score and OoD probability bilinear:
+            two channels to resize whatever the class count, blockier class borders).
 
     ``class_table`` names and colours the ids: the checkpoint's, or the one ``selseg export``
     writes into the graph's metadata.
     """
 
     def __init__(self, model: str | Path, *, score: str = DEFAULT_SCORER, threshold: float | None = None,
-                 size: tuple[int, int] | None = None, threads: int | None = None) -> None:
+                 size: tuple[int, int] | None = None, threads: int | None = None, upsample: str = "logits") -> None:
         if score not in SCORERS:
             raise ValueError(f"score {score!r} is not one of {sorted(SCORERS)}")
+        if upsample not in ("logits", "outputs"):
+            raise ValueError(f"upsample {upsample!r} is not 'logits' or 'outputs'")
+        self.upsample = upsample
         self.path, self.score_name, self.threshold, self.size = Path(model), score, threshold, size
         if self.path.suffix.lower() == ".onnx":
             import onnxruntime
@@ -102,12 +110,16 @@ class Predictor:
         small = self.network_frame(frame)
         images = (small.astype(np.float32) / 255.0).transpose(2, 0, 1)[None].copy()
         outputs = self.logits(images)
-        if small is not frame:  # the logits back at the frame's size
+        resize = small is not frame
+        if resize and self.upsample == "logits":  # the logits back at the frame's size
             outputs = {k: F.interpolate(v.float(), size=frame.shape[:2], mode="bilinear", align_corners=False)
                        for k, v in outputs.items()}
         ids = outputs["seg_logits"].argmax(1)[0].numpy().astype(np.uint8)
         ood = torch.sigmoid(outputs["ood_logits"][:, 0].float())[0].numpy().astype(np.float32)
         score = SCORERS[self.score_name](outputs)[0].numpy().astype(np.float32)
+        if resize and self.upsample == "outputs":
+            h, w = frame.shape[:2]
+            ids, ood, score = resized(ids, (h, w), nearest=True), resized(ood, (h, w)), resized(score, (h, w))
         rejected = None if self.threshold is None else score >= self.threshold
         return FramePrediction(ids, ood, score, rejected)
 
