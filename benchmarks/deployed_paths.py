@@ -7,6 +7,8 @@ from the median. Run it on an idle machine.
 
     .venv/bin/python benchmarks/deployed_paths.py --paths pytorch=CKPT "onnx fp32=M.onnx" "onnx int8=M.int8.onnx" \\
         --sizes 360x480 512x1024 --threads 1 2 --repeats 30 [--ood-share CKPT] [--out figures.json]
+    .venv/bin/python benchmarks/deployed_paths.py --upsample-cost M.int8.onnx --camera 720x1280 --network-size 180x240 \
+        --threads 2 --repeats 10
 
 ``--ood-share CKPT`` measures what the OoD decoder costs in the deployed graph: CKPT exported
 twice (fp32, opset 17), the whole graph (seg + OoD logits) and one with the segmentation logits
@@ -14,6 +16,10 @@ only (the OoD decoder is not in it: the exporter drops what no output needs), ti
 on onnxruntime at every size and thread count (raw graphs, no pre- or post-processing); the
 share is the OoD decoder's overhead over the segmentation, (whole - seg only) / seg only, of
 the minimum and of the median.
+
+``--upsample-cost GRAPH`` times what a perception node pays when its camera's frames are
+larger than the network's input: a ``--camera`` frame through ``Predictor(size=--network-size)``
+with ``upsample="logits"`` and ``"outputs"``, beside a frame already at the network's size.
 """
 
 from __future__ import annotations
@@ -93,6 +99,32 @@ def ood_share(checkpoint: str, sizes: list[tuple[int, int]], threads: list[int],
     return rows
 
 
+def upsample_cost(graph: str, camera: tuple[int, int], size: tuple[int, int], threads: int, repeats: int) -> list[dict]:
+    """A camera-sized frame through ``Predictor(size=size)`` with each ``upsample`` mode, beside
+    a frame already at the network's size (no resize at all); alternated, min and median."""
+    from selseg.deployment.predictor import Predictor
+
+    rng = np.random.default_rng(0)
+    frames = {"camera": rng.integers(0, 255, (*camera, 3), dtype=np.uint8),
+              "network": rng.integers(0, 255, (*size, 3), dtype=np.uint8)}
+    cases = {"upsample=logits": (Predictor(graph, size=size, threads=threads), "camera"),
+             "upsample=outputs": (Predictor(graph, size=size, threads=threads, upsample="outputs"), "camera"),
+             "frame at the network's size": (Predictor(graph, threads=threads), "network")}
+    times: dict[str, list[float]] = {name: [] for name in cases}
+    for r in range(repeats + 2):
+        for name, (predictor, frame) in cases.items():
+            start = time.perf_counter()
+            predictor(frames[frame])
+            if r >= 2:
+                times[name].append(time.perf_counter() - start)
+    rows = []
+    for name, t in times.items():
+        rows.append({"case": name, "camera": f"{camera[0]}x{camera[1]}", "size": f"{size[0]}x{size[1]}",
+                     "threads": threads, "min_s": min(t), "median_s": statistics.median(t)})
+        print(f"| {name} | {1000 * min(t):.0f} / {1000 * statistics.median(t):.0f} |", flush=True)
+    return rows
+
+
 def main() -> None:
     from selseg.deployment.predictor import Predictor
 
@@ -103,6 +135,9 @@ def main() -> None:
     p.add_argument("--repeats", type=int, default=30)
     p.add_argument("--score", default="ood_decoder")
     p.add_argument("--ood-share", metavar="CKPT")
+    p.add_argument("--upsample-cost", metavar="GRAPH", help="time a --camera frame through GRAPH at --network-size")
+    p.add_argument("--camera", default="720x1280")
+    p.add_argument("--network-size", default="180x240")
     p.add_argument("--out", help="also write the figures as JSON")
     args = p.parse_args()
     if any("=" not in item for item in args.paths):
@@ -110,7 +145,7 @@ def main() -> None:
     paths = [item.split("=", 1) for item in args.paths]
     sizes = [tuple(int(v) for v in size.split("x")) for size in args.sizes]
     rng = np.random.default_rng(0)
-    figures: dict = {"paths": [], "ood_share": []}
+    figures: dict = {"paths": [], "ood_share": [], "upsample_cost": []}
     if paths:
         print("| path | size | threads | median (ms) | p95 (ms) | frames/s |")
         print("|---|---|---|---|---|---|")
@@ -128,6 +163,12 @@ def main() -> None:
         print("\n| size | threads | seg only min / median (ms) | seg + OoD min / median (ms) | OoD decoder share |")
         print("|---|---|---|---|---|")
         figures["ood_share"] = ood_share(args.ood_share, sizes, args.threads, args.repeats)
+    if args.upsample_cost:
+        print(f"\n| {args.camera} frame, network at {args.network_size}, {args.threads[-1]} threads | min / median ms |")
+        print("|---|---|")
+        figures["upsample_cost"] = upsample_cost(args.upsample_cost, tuple(int(v) for v in args.camera.split("x")),
+                                                 tuple(int(v) for v in args.network_size.split("x")), args.threads[-1],
+                                                 args.repeats)
     if args.out:
         Path(args.out).write_text(json.dumps(figures, indent=2))
 
