@@ -274,3 +274,19 @@ def test_imagenet_top1_of_every_registered_backbone(record_property):
         torch.set_num_threads(threads)
     print({name: f"top-1 {acc:.3f} in {secs:.0f} s" for name, (acc, secs) in results.items()})
     assert all(acc >= 0.75 for acc, _ in results.values()), results
+
+
+def test_a_weights_file_that_is_not_the_checked_release_is_refused(tmp_path, monkeypatch):
+    backbone = BACKBONES[0]
+    real = pw.weights_file(backbone)
+    tampered = tmp_path / real.name
+    state = torch.load(real, map_location="cpu", weights_only=True)
+    first = next(iter(state))
+    state[first] = state[first] + 1  # same keys and shapes, other numbers
+    torch.save(state, tampered)
+    monkeypatch.setattr(pw, "weights_file", lambda name: tampered)
+    with pytest.raises(pw.PretrainedWeightsUnavailable, match=r"not the file of the checked release .*--force-reinstall"):
+        pw.imagenet_state_dict(backbone)
+    knowingly = pw.imagenet_state_dict(backbone, weights_path=tampered)  # an explicit file is the user's choice
+    regular = pw.imagenet_state_dict(backbone, weights_path=real)
+    assert set(knowingly) == set(regular) and any(not torch.equal(knowingly[k], regular[k]) for k in regular)
