@@ -1,5 +1,6 @@
 """Progress of long jobs, as the library reports it: a callback ``progress(what, done, total)``
-called after each unit of work (``done`` of ``total`` items of the step ``what``). The library
+called after each unit of work (``done`` of ``total`` items of the step ``what``; ``total``
+0 where it is not known). The library
 prints nothing itself; the command line turns the calls into a progress bar on stderr."""
 
 from __future__ import annotations

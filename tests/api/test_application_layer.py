@@ -95,6 +95,11 @@ def test_the_progress_bar_draws_items_and_rate_on_a_terminal_only():
             bar("evaluating", done, 3 if done < 3 else 3)
     drawn = terminal.getvalue()
     assert "evaluating" in drawn and "3/3" in drawn and "/s" in drawn
+    terminal = FakeTerminal()
+    with progress_bar(stream=terminal) as bar:  # total 0: not known, the count without a total
+        for done in range(3):
+            bar("predicting", done, 0)
+        assert bar.progress.tasks[0].total is None and bar.progress.tasks[0].completed == 2
     with progress_bar(quiet=True, stream=FakeTerminal()) as bar:
         assert bar is None
     with progress_bar(stream=io.StringIO()) as bar:  # not a terminal: no bar

@@ -52,7 +52,10 @@ def test_each_frame_is_segmented_as_the_predictor_segments_it_alone(clip, tmp_pa
     assert len(inputs) == 6 and rate == 5
     alone = Predictor(graph, score="ood_decoder")
     threshold = float(np.quantile(alone(inputs[0]).score, 0.7))  # some pixels rejected, not all
-    run = selseg.predict_video(graph, video, out=tmp_path, threshold=threshold, score="ood_decoder")
+    calls = []
+    run = selseg.predict_video(graph, video, out=tmp_path, threshold=threshold, score="ood_decoder",
+                               progress=lambda *c: calls.append(c))
+    assert calls == [("predicting", i, 6) for i in range(7)]  # the MP4 says it holds 6 frames
     expected = [Predictor(graph, score="ood_decoder", threshold=threshold)(f) for f in inputs]
     assert run.frames == 6 and run.threshold == threshold
     assert run.rejected_fractions == [float(p.rejected.mean()) for p in expected]

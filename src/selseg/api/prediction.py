@@ -249,6 +249,8 @@ def predict_video(checkpoint: str | Path, source: str | Path, *, out: str | Path
     network_seconds: list[float] = []
     rejected: list[float | None] = []
     start = time.perf_counter()
+    if progress is not None:
+        progress("predicting", 0, total or 0)
     try:
         with VideoWriter(partial, frames.fps) as writer:
             first = None
@@ -265,7 +267,7 @@ def predict_video(checkpoint: str | Path, source: str | Path, *, out: str | Path
                 rejected.append(None if p.rejected is None else float(p.rejected.mean()))
                 writer.write(panel(image, p.seg_ids, p.score, table, p.rejected, t))
                 if progress is not None:
-                    progress("predicting", i + 1, max(total or 0, i + 1))
+                    progress("predicting", i + 1, total or 0)
         run = VideoRun(source, video, record, writer.frames, t, time.perf_counter() - start, network_seconds,
                        rejected, total)
         if not run.frames:

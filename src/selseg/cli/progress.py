@@ -35,6 +35,7 @@ class ProgressBar:
             self.progress = Progress(*columns, console=Console(file=self.stream), redirect_stdout=False,
                                      redirect_stderr=False)
             self.progress.start()
+        total = total or None  # 0: not known (a video that does not say how many frames it holds)
         if what not in self.tasks:
             self.tasks[what] = self.progress.add_task(what, total=total)
         self.progress.update(self.tasks[what], completed=done, total=total)
