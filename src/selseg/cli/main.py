@@ -337,15 +337,11 @@ def _cmd_make_testset(args) -> int:
     from selseg.api import make_ood_testset
     from selseg.data.object_sources import CocoSource, ShapeSource
 
-    if args.coco_annotations and not args.coco_images:
-        raise ConfigError("--coco-annotations needs --coco-images")
+    if bool(args.coco_annotations) != bool(args.coco_images):
+        raise ArgumentError("--coco-annotations and --coco-images go together")
     coco = CocoSource(args.coco_annotations, args.coco_images, args.exclude) if args.coco_annotations else None
     shapes = (ShapeSource(args.shapes_from, args.shapes_part, args.shapes_holdout_fraction, args.shapes_half)
               if args.shapes_from else None)
-    sources = sum(map(bool, (coco, shapes, args.cutouts)))
-    if sources > 1 or (sources == 0 and args.objects[1] > 0):
-        raise ConfigError("give one of --coco-annotations JSON --coco-images DIR, --cutouts DIR, --shapes-from DIR "
-                          "(or --objects 0 0: the frames and labels alone, e.g. WildDash for the coverage task)")
     with progress_bar(args.quiet) as progress:
         out = make_ood_testset(args.in_dist, out=args.out, format=args.format, class_table=args.class_table,
                                split=args.split, coco=coco, shapes=shapes, cutouts=args.cutouts, seed=args.seed,
