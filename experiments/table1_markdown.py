@@ -1,12 +1,17 @@
 """The compact Table-I analogue of docs/results.md, from a published summary.json.
 
-    .venv/bin/python experiments/table1_markdown.py docs/results/summary.json [--group main|ablation] [--validation]
+    .venv/bin/python experiments/table1_markdown.py docs/results/summary.json [--group main|ablation] [--validation | --shift]
 
 One line per row: COCO best IoU [interval] / IoU at the validation threshold / AUROC / AP /
 FPR95, shapes and mixed best IoU / AP, test mIoU, mIoU at 60% coverage [interval], AURC,
 seeds, training wall time. Cells with two seeds give the mean, then each seed's value.
 ``--validation``: the same rows on the validation sets instead (best IoU / AP of each OoD
 task's validation set, mIoU and AURC of clean CamVid val), the numbers to choose rows by.
+``--shift``: the distribution-shift table instead: mIoU of the accepted pixels at 60% coverage
+[seed 0's interval] (mIoU at 100% in brackets) on clean CamVid test (``coverage``), the shifted
+pool (``coverage-shifted``) and the baseline's hardest quarter of it (``coverage-hardest``);
+the pool per corruption family (``coverage-shifted/FAMILY``, no intervals); COCO objects in
+shifted frames (``coco-shifted``: best IoU / AP). Rows without the shifted tasks are left out.
 """
 
 from __future__ import annotations
@@ -67,14 +72,39 @@ def validation_table(summary: dict, group: str) -> str:
     return "\n".join(lines)
 
 
+FAMILIES = ("noise", "blur", "weather", "digital", "colour")
+
+
+def shift_table(summary: dict, group: str) -> str:
+    pool = summary.get("coverage-shifted", {})
+    number = (lambda e, key: cell(e, key) if e else "n/a")
+    at60 = (lambda e: f"{cell(e, 'miou@0.6', True)} ({cell(e, 'miou')})" if e else "n/a")
+    lines = ["| row | score | seeds | clean test | shifted pool | hardest quarter | "
+             + " | ".join(FAMILIES) + " | COCO on shifted frames: best IoU / AP |",
+             "|" + "---|" * (7 + len(FAMILIES))]
+    for name, entry in pool.items():
+        if entry["group"] != group:
+            continue
+        get = (lambda task: summary.get(task, {}).get(name))
+        coco = get("coco-shifted")
+        families = " | ".join(number(get(f"coverage-shifted/{f}"), "miou@0.6") for f in FAMILIES)
+        lines.append(f"| {name} | {entry['score']} | {len(entry['seeds'])} | {at60(get('coverage'))} | {at60(entry)} "
+                     f"| {at60(get('coverage-hardest'))} | {families} "
+                     f"| {number(coco, 'best_iou')} / {number(coco, 'ap')} |")
+    return "\n".join(lines)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("summary")
     parser.add_argument("--group", default="main", choices=("main", "ablation"))
-    parser.add_argument("--validation", action="store_true", help="the validation-set numbers instead")
+    which = parser.add_mutually_exclusive_group()
+    which.add_argument("--validation", action="store_true", help="the validation-set numbers instead")
+    which.add_argument("--shift", action="store_true", help="the distribution-shift table instead")
     args = parser.parse_args()
     with open(args.summary) as f:
-        print((validation_table if args.validation else table)(json.load(f), args.group))
+        print((validation_table if args.validation else shift_table if args.shift else table)(json.load(f),
+                                                                                              args.group))
 
 
 if __name__ == "__main__":

@@ -61,9 +61,7 @@ def test_a_coco_soft_task_adds_its_column_and_rows_without_it_say_n_a():
 
 
 def test_the_shift_table_reads_pool_hardest_families_and_coco_shifted():
-    spec = importlib.util.spec_from_file_location("shift_table_markdown", SCRIPT.with_name("shift_table_markdown.py"))
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = load()
     cov = (lambda at60, miou, interval: entry("main", {"miou@0.6": at60, "miou": miou}, {"miou@0.6": [at60], "miou": [miou]},
                                                 {"miou@0.6": interval}, [600.0]))
     summary = {"coverage": {"r": cov(0.66, 0.46, [0.64, 0.68])}, "coverage-shifted": {"r": cov(0.40, 0.30, [0.38, 0.41])},
@@ -71,6 +69,6 @@ def test_the_shift_table_reads_pool_hardest_families_and_coco_shifted():
                "coverage-shifted/noise": {"r": cov(0.25, 0.2, None)}, "coverage-shifted/colour": {"r": cov(0.56, 0.5, None)},
                "coco-shifted": {"r": entry("main", {"best_iou": 0.09, "ap": 0.1}, {"best_iou": [0.09], "ap": [0.1]}, {},
                                            [600.0])}}
-    row = module.table(summary, "main").splitlines()[2]
+    row = module.shift_table(summary, "main").splitlines()[2]
     assert row == ("| r | ood_decoder | 1 | 0.660 [0.64, 0.68] (0.460) | 0.400 [0.38, 0.41] (0.300) "
                    "| 0.150 [0.14, 0.16] (0.130) | 0.250 | n/a | n/a | n/a | 0.560 | 0.090 / 0.100 |")
