@@ -4,23 +4,29 @@ temporary file beside the target, fsync, rename over it, fsync of the folder."""
 from __future__ import annotations
 
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import BinaryIO
 
 TMP_MARK = ".tmp-"
 
 
-def atomic_write(path: str | Path, write: Callable[[BinaryIO], object]) -> Path:
-    """Calls ``write(file)`` on a temporary file, then moves it over ``path``, durably."""
+@contextmanager
+def atomic_output(path: str | Path) -> Iterator[Path]:
+    """Yields a temporary path beside ``path`` for a writer that wants a file name (an ONNX
+    exporter, a video encoder); when the block ends without an error the file is synced and
+    moved over ``path``, durably; on an error it is removed and ``path`` left as it was."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}{TMP_MARK}{os.getpid()}")
     try:
-        with open(tmp, "wb") as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
+        yield tmp
+        fd = os.open(tmp, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
         os.replace(tmp, path)
     finally:
         if tmp.exists():
@@ -30,7 +36,13 @@ def atomic_write(path: str | Path, write: Callable[[BinaryIO], object]) -> Path:
         os.fsync(fd)
     finally:
         os.close(fd)
-    return path
+
+
+def atomic_write(path: str | Path, write: Callable[[BinaryIO], object]) -> Path:
+    """Calls ``write(file)`` on a temporary file, then moves it over ``path``, durably."""
+    with atomic_output(path) as tmp, open(tmp, "wb") as f:
+        write(f)
+    return Path(path)
 
 
 def atomic_write_text(path: str | Path, text: str) -> Path:

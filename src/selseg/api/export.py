@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -13,6 +12,7 @@ from selseg.api.arguments import ArgumentError, check_label_ids, check_positive,
 from selseg.conventions import DEFAULT_SCORER, IGNORE_INDEX, OOD_LABEL
 from selseg.deployment.graph_metadata import write_graph_metadata
 from selseg.evaluation.calibration import calibration_path
+from selseg.files import atomic_output
 from selseg.model.checkpoint import load_checkpoint
 from selseg.model.deployed import DeployedSegmenter
 
@@ -64,8 +64,7 @@ def export_onnx(checkpoint: str | Path, *, out: str | Path, height: int = 360, w
     model, meta = load_checkpoint(checkpoint)
     deployed = DeployedSegmenter(model).eval()
     example = torch.rand(1, 3, height, width)
-    partial = Path(out).with_name(f".{Path(out).name}.part-{os.getpid()}")
-    try:  # the graph appears at out only once it is whole and carries its metadata
+    with atomic_output(out) as partial:  # the graph appears at out only once it is whole, metadata included
         torch.onnx.export(deployed, (example,), str(partial), input_names=["images"],
                           output_names=["seg_logits", "ood_logits"],
                           dynamic_axes={"images": {0: "batch", 2: "height", 3: "width"},
@@ -73,9 +72,6 @@ def export_onnx(checkpoint: str | Path, *, out: str | Path, height: int = 360, w
                                         "ood_logits": {0: "batch", 2: "height", 3: "width"}},
                           opset_version=opset, dynamo=False)
         write_graph_metadata(partial, meta.class_table, checkpoint)
-        os.replace(partial, out)
-    finally:
-        partial.unlink(missing_ok=True)
     try:
         import onnxruntime
     except ImportError:

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import itertools
 import json
-import os
 import time
 from collections import defaultdict
 from dataclasses import dataclass, field
@@ -24,7 +23,7 @@ from selseg.deployment.overlay import heat, overlay, panel
 from selseg.deployment.predictor import Predictor
 from selseg.deployment.video import VIDEO_EXTENSIONS, FrameSource, VideoWriter, is_video
 from selseg.evaluation.calibration import Calibration, calibration_path
-from selseg.files import atomic_write_text
+from selseg.files import atomic_output, atomic_write_text
 from selseg.progress import ProgressCallback, tracked
 
 
@@ -227,7 +226,8 @@ def predict_video(checkpoint: str | Path, source: str | Path, *, out: str | Path
     Predictor's time and the rejected fraction, the frames per second, and the frames the
     container announced beside those decoded (a damaged file decodes fewer). NAME: ``name``, or
     the file's stem / the folder's name. ``max_frames`` stops early. The video is encoded under a
-    temporary name and moved into place with its record: a run that fails leaves neither."""
+    temporary name and moved into place after its record (:func:`selseg.files.atomic_output`):
+    a run that fails leaves neither."""
     if fps is not None:
         check_positive_real(fps, "fps")
     if max_frames is not None:
@@ -244,14 +244,13 @@ def predict_video(checkpoint: str | Path, source: str | Path, *, out: str | Path
     out_dir.mkdir(parents=True, exist_ok=True)
     name = name or (source.stem if source.is_file() else source.resolve().name)
     video, record = out_dir / f"{name}_overlay.mp4", out_dir / f"{name}_video.json"
-    partial = out_dir / f".{name}_overlay.mp4.part-{os.getpid()}"
     total = frames.count if max_frames is None else min(frames.count or max_frames, max_frames)
     network_seconds: list[float] = []
     rejected: list[float | None] = []
     start = time.perf_counter()
     if progress is not None:
         progress("predicting", 0, total or 0)
-    try:
+    with atomic_output(video) as partial:  # the video appears only once it is whole, with its record
         with VideoWriter(partial, frames.fps) as writer:
             first = None
             for i, frame in enumerate(itertools.islice(frames.frames(), max_frames)):
@@ -282,10 +281,6 @@ def predict_video(checkpoint: str | Path, source: str | Path, *, out: str | Path
             "network_seconds_p95": run.network_seconds_quantile(0.95),
             "per_frame": [{"frame": i, "network_seconds": s, "rejected_fraction": r}
                           for i, (s, r) in enumerate(zip(network_seconds, rejected))]}, indent=2))
-        os.replace(partial, video)
-    except BaseException:
-        partial.unlink(missing_ok=True)
-        raise
     return run
 
 

@@ -37,7 +37,7 @@ def graph_class_table(path: str | Path, metadata: dict[str, str]) -> ClassTable:
     """The class table of a graph from its ``metadata`` (onnxruntime's custom metadata map)."""
     if CLASS_TABLE_KEY not in metadata:
         raise GraphError(f"{path}: the graph carries no class table ({CLASS_TABLE_KEY}); export it again "
-                                 f"with selseg export")
+                         f"with selseg export")
     try:
         return ClassTable.from_dict(json.loads(metadata[CLASS_TABLE_KEY]))
     except (KeyError, TypeError, ValueError) as err:

@@ -44,9 +44,10 @@ def shape_arithmetic(model) -> list[str]:
     """Names of the nodes that compute shapes (pad sizes, resize targets, slice bounds) from
     ``Shape`` of activations: every node upstream of a shape input of :data:`SHAPE_INPUTS`,
     up to and including ``Shape`` / ``Size`` nodes, never a node of :data:`COMPUTE_OPS` (a
-    walk that reached one stops there, so an odd graph cannot leave the network in float). Quantised, their values would be rounded
-    to the scale calibrated at one frame size: a padded branch one pixel short at every other
-    size (a ResNet-D average-pool shortcut, ceil-mode 'same' padding)."""
+    walk that reached one stops there, so an odd graph cannot leave the network in float).
+    Quantised, their values would be rounded to the scale calibrated at one frame size: a
+    padded branch one pixel short at every other size (a ResNet-D average-pool shortcut,
+    ceil-mode 'same' padding)."""
     producer = {out: node for node in model.graph.node for out in node.output}
     found: dict[str, None] = {}
     stack = [node.input[i] for node in model.graph.node for i in SHAPE_INPUTS.get(node.op_type, ())
