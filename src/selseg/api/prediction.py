@@ -195,7 +195,7 @@ def split_inputs(inputs: list[str | Path], *, video: bool = False) -> tuple[list
     every folder is a frame sequence (a video) too, and an image file is refused; a list that
     mixes images and videos is refused (they write different outputs: predict them apart)."""
     paths = [Path(i) for i in inputs]
-    videos = [p for p in paths if (p.is_file() and is_video(p)) or (video and p.is_dir())]
+    videos = [p for p in paths if (is_video(p) and not p.is_dir()) or (video and p.is_dir())]
     images = [p for p in paths if p not in videos]
     if video and images:
         raise ArgumentError(f"video: {images[0]} is neither a video file nor a folder of frames")
