@@ -110,6 +110,11 @@ rows:
   - {name: oodcon-domainmix-failure, config: configs/camvid/oodcon_domainmix_failure.yaml, score: ood_decoder, stages_of: {stage1: oodcon-domainmix}, seeds: [0, 1]}
   - {name: oodcon-cutmix-failure, config: configs/camvid/oodcon_cutmix_failure.yaml, score: ood_decoder, stages_of: {stage1: oodcon-cutmix}}
   - {name: oodcon-domainmix-failure+combined, scores_of: oodcon-domainmix-failure, score: combined}
+  - {name: oodcon-cutmix-failure+combined, scores_of: oodcon-cutmix-failure, score: combined}
+  # the failure stage 2 on frames corrupted by ImageNet-C's validation corruptions (none of them in
+  # a test set), so that the frozen segmenter makes mistakes to learn from
+  - {name: oodcon-cutmix-failure-corrupted, config: configs/camvid/oodcon_cutmix_failure_corrupted.yaml, score: ood_decoder, stages_of: {stage1: oodcon-cutmix}}
+  - {name: oodcon-cutmix-failure-corrupted+combined, scores_of: oodcon-cutmix-failure-corrupted, score: combined}
   # ablations of OoDCon + DomainMix
   - {name: abl-r0, config: configs/camvid/oodcon_domainmix.yaml, set: [loss.rejection_ratio=0.0], group: ablation}
   - {name: abl-supcon, config: configs/camvid/oodcon_domainmix.yaml, set: [stages.stage1.losses.oodcon=0.0, stages.stage1.losses.supcon=1.0], group: ablation}

@@ -58,6 +58,8 @@ BAD = [
     ("stages.stage1.val_every_n_steps=0", "stages.stage1.val_every_n_steps"),
     ("stages.stage2.checkpoint_every_n_steps=0", "stages.stage2.checkpoint_every_n_steps"),
     ("stages.stage1.losses.ce=-1", "stages.stage1.losses"), ("stages.stage1.losses.ce=nan", "stages.stage1.losses"),
+    ("stages.stage2.corruption.probability=1.5", "stages.stage2.corruption.probability"),
+    ("stages.stage2.corruption.severities=[0,5]", "stages.stage2.corruption.severities"),
     ("trainer.log_every_n_steps=0", "trainer.log_every_n_steps"),
     ("trainer.num_nodes=0", "trainer.num_nodes"),
     ("trainer.devices=0", "trainer.devices"), ("trainer.devices=[]", "trainer.devices"),
@@ -76,7 +78,8 @@ EDGES = ["data.resize=[96,96]", "data.resize=null", "data.in_dist.resize=[96,200
          "model.input_mean=[0,0,0]", "model.input_std=[1e-6,1,1]", "loss.temperature=1e-9", "loss.rejection_ratio=0",
          "loss.rejection_ratio=0.999", "loss.max_vectors=2", "loss.max_vectors=null", "stages.stage1.lr=1e-12",
          "stages.stage1.encoder_lr_factor=0", "stages.stage1.weight_decay=0", "stages.stage1.val_every_n_steps=null",
-         "stages.stage1.losses.ce=0", "trainer.devices=-1", "trainer.devices=auto", "trainer.devices=[0,1]",
+         "stages.stage1.losses.ce=0", "stages.stage2.corruption.probability=1",
+         "stages.stage2.corruption.severities=[5,5]", "trainer.devices=-1", "trainer.devices=auto", "trainer.devices=[0,1]",
          "trainer.limit_val_batches=0", "trainer.limit_val_batches=5", "seed=0", "seed=4294967295",
          "evaluation.num_examples=1"]
 

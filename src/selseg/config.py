@@ -20,6 +20,7 @@ import yaml
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
+from selseg.evaluation.corruptions import CORRUPTIONS, HELD_OUT
 from selseg.losses.criterion import LOSS_TERMS
 from selseg.model.segmenter import PARTS
 
@@ -134,6 +135,17 @@ class LossConfig:
 
 
 @dataclass
+class CorruptionConfig:
+    """Whole frames corrupted in a stage's training batches, after the paste (for the failure
+    stage 2: selseg.augmentation.frame_corruption). Default names: ImageNet-C's validation
+    corruptions, which no shifted test set uses."""
+
+    probability: float = 0.0  # chance that a frame is corrupted; 0 = off
+    names: list[str] = field(default_factory=lambda: list(HELD_OUT))
+    severities: tuple[int, int] = (1, 5)  # [lo, hi], drawn uniformly
+
+
+@dataclass
 class StageConfig:
     trainable: list[str] = field(default_factory=lambda: ["encoder", "seg_decoder", "projection_head"])
     # term -> weight (0 = off); no default, since YAML dicts merge into (not replace) a default dict
@@ -145,6 +157,7 @@ class StageConfig:
     lr_schedule: str = "poly"  # poly | constant
     val_every_n_steps: Optional[int] = None  # null: once per epoch
     checkpoint_every_n_steps: int = 100
+    corruption: CorruptionConfig = field(default_factory=CorruptionConfig)
     # another run's finished checkpoint of this stage, loaded instead of training it (the runs must
     # agree on seed, model, data, augmentation, loss and every stage so far; selseg.training.stage_reuse)
     weights_from: Optional[str] = None
@@ -447,6 +460,17 @@ def _validate_stages(stages: DictConfig, check: _Checks) -> None:
         check.choice(f"{key}.lr_schedule", stage.lr_schedule, ("poly", "constant"))
         check.number(f"{key}.val_every_n_steps", stage.val_every_n_steps, AT_LEAST_1, integer=True, nullable=True)
         check.number(f"{key}.checkpoint_every_n_steps", stage.checkpoint_every_n_steps, AT_LEAST_1, integer=True)
+        _validate_corruption(stage.corruption, f"{key}.corruption", check)
+
+
+def _validate_corruption(c: DictConfig, key: str, check: _Checks) -> None:
+    check.number(f"{key}.probability", c.probability, UNIT)
+    known = [*HELD_OUT, *CORRUPTIONS]
+    unknown = sorted(set(c.names) - set(known))
+    check.require(bool(c.names) and not unknown, f"{key}.names",
+                  f"must be a non-empty list of {known}, got {_show(c.names)}")
+    check.numbers(f"{key}.severities", c.severities, 2, _Range(1, 5), integer=True, ordered="<=",
+                  what="[lo, hi] severities")
 
 
 def _validate_augmentation(aug: DictConfig, ood_part: str, check: _Checks) -> None:

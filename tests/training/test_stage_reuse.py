@@ -45,3 +45,39 @@ def test_reuse_is_refused_when_the_runs_differ(tmp_path, trees):  # noqa: F811
         train(tiny_cfg(tmp_path / "c", trees, steps=(2, 1), extra=[f"stages.stage1.weights_from={stage2}"]))
     with pytest.raises(FileNotFoundError, match="nope.ckpt"):
         train(tiny_cfg(tmp_path / "d", trees, steps=(2, 1), extra=[f"stages.stage1.weights_from={tmp_path}/nope.ckpt"]))
+
+
+def test_a_corrupting_stage_2_corrupts_its_own_batches_only(tmp_path, trees, monkeypatch):  # noqa: F811
+    """stages.stage2.corruption: every stage-2 training frame is corrupted (probability 1), no
+    stage-1 frame and no validation frame; the reused stage 1 is still accepted."""
+    import selseg.augmentation.frame_corruption as fc
+    from selseg.training.runner import train
+
+    first = train(tiny_cfg(tmp_path / "a", trees, steps=(2, 1)))
+    calls = []
+    real = fc.corrupt
+    monkeypatch.setattr(fc, "corrupt", lambda frame, *a: calls.append(frame.shape) or real(frame, *a))
+    second = train(tiny_cfg(tmp_path / "b", trees, steps=(2, 3), extra=[
+        f"stages.stage1.weights_from={first.run.stage_checkpoint('stage1')}",
+        "stages.stage2.corruption.probability=1.0", "stages.stage2.losses.failure=1.0"]))
+    assert len(calls) == 3 * 4 and set(calls) == {(32, 32, 3)}  # 3 steps of batch 4, training crops only
+    monkeypatch.setattr(fc, "corrupt", lambda *a: pytest.fail("stage 1 corrupted"))
+    train(tiny_cfg(tmp_path / "c", trees, steps=(1, 1), extra=["stages.stage1.corruption.probability=0.0"]))
+    assert second.run.stage_checkpoint("stage2").is_file()
+
+
+def test_a_checkpoint_older_than_a_schema_key_is_reused_when_the_key_is_at_its_default(tmp_path, trees):  # noqa: F811
+    """A run written before ``stages.NAME.corruption`` existed: its config lacks the key, which
+    reads as the default (off); a stage 1 that corrupts is refused against it."""
+    from selseg.training.runner import train
+
+    first = train(tiny_cfg(tmp_path / "a", trees, steps=(2, 1)))
+    checkpoint = torch.load(first.run.stage_checkpoint("stage1"), map_location="cpu", weights_only=True)
+    for stage in checkpoint["selseg"]["config"]["stages"].values():
+        del stage["corruption"]
+    old = tmp_path / "old.ckpt"
+    torch.save(checkpoint, old)
+    train(tiny_cfg(tmp_path / "b", trees, steps=(2, 1), extra=[f"stages.stage1.weights_from={old}"]))
+    with pytest.raises(ConfigError, match="stages.stage1.corruption.probability: 0.0 there, 0.5 here"):
+        train(tiny_cfg(tmp_path / "c", trees, steps=(2, 1), extra=[f"stages.stage1.weights_from={old}",
+                                                                     "stages.stage1.corruption.probability=0.5"]))

@@ -2,10 +2,20 @@
 
 from selseg.augmentation.cutmix import CutMix, CutMixParams, NoPaste
 from selseg.augmentation.domainmix import DomainMix, DomainMixParams
+from selseg.augmentation.frame_corruption import FrameCorruption, Sequential
 
 
-def build_augmentation(cfg):
-    """The augmentation named by an ``AugmentationConfig``."""
+def build_augmentation(cfg, corruption=None):
+    """The augmentation named by an ``AugmentationConfig``, followed by whole-frame corruption
+    when a stage's ``CorruptionConfig`` (``corruption``) gives it a non-zero probability."""
+    paste = _paste(cfg)
+    if corruption is None or corruption.probability == 0:
+        return paste
+    return Sequential(paste, FrameCorruption(corruption.probability, list(corruption.names),
+                                             tuple(corruption.severities)))
+
+
+def _paste(cfg):
     if cfg.name == "none":
         return NoPaste()
     if cfg.name == "cutmix":
@@ -18,4 +28,5 @@ def build_augmentation(cfg):
     raise ValueError(f"unknown augmentation {cfg.name!r}")
 
 
-__all__ = ["CutMix", "CutMixParams", "DomainMix", "DomainMixParams", "NoPaste", "build_augmentation"]
+__all__ = ["CutMix", "CutMixParams", "DomainMix", "DomainMixParams", "FrameCorruption", "NoPaste", "Sequential",
+           "build_augmentation"]

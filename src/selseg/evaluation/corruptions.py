@@ -5,9 +5,10 @@ shifts" (hue rotation, white balance, night-like darkening; kornia). Every corru
 uint8 RGB frame (H, W, 3) to one of the same size at a severity 1-5, deterministically from a
 seed, and leaves every pixel where it was: the frame's labels stay valid.
 
-Left out: ImageNet-C's ``elastic_transform`` moves pixels and not the labels, and its four
-validation corruptions (speckle noise, Gaussian blur, spatter, saturate) are held out there
-for tuning."""
+Left out of the test catalogue: ImageNet-C's ``elastic_transform`` moves pixels and not the
+labels, and its four validation corruptions (speckle noise, Gaussian blur, spatter, saturate)
+are held out there for tuning; they are :data:`HELD_OUT`, which training may use
+(``stages.NAME.corruption``) without seeing a test corruption."""
 
 from __future__ import annotations
 
@@ -101,6 +102,14 @@ CORRUPTIONS: dict[str, Corruption] = {c.name: c for c in (
     Corruption("night", "colour", night),
 )}
 FAMILIES: tuple[str, ...] = tuple(dict.fromkeys(c.family for c in CORRUPTIONS.values()))
+# ImageNet-C's validation corruptions: never in a shifted test set (``resolve_corruptions`` does
+# not know them), so training on them leaves every test corruption unseen
+HELD_OUT: dict[str, Corruption] = {c.name: c for c in (
+    Corruption("speckle_noise", "held-out", _imagenet_c("speckle_noise")),
+    Corruption("gaussian_blur", "held-out", _imagenet_c("gaussian_blur")),
+    Corruption("spatter", "held-out", _imagenet_c("spatter")),
+    Corruption("saturate", "held-out", _imagenet_c("saturate")),
+)}
 
 
 def resolve_corruptions(names) -> list[str]:
@@ -115,15 +124,17 @@ def resolve_corruptions(names) -> list[str]:
 
 
 def corrupt(image: np.ndarray, name: str, severity: int, seed: int = 0) -> np.ndarray:
-    """``image`` (uint8 H x W x 3, both sides >= 32) under corruption ``name`` at ``severity``."""
-    if name not in CORRUPTIONS:
-        raise ValueError(f"unknown corruption {name!r}: known are {list(CORRUPTIONS)}")
+    """``image`` (uint8 H x W x 3, both sides >= 32) under corruption ``name`` (of
+    :data:`CORRUPTIONS` or :data:`HELD_OUT`) at ``severity``."""
+    catalogue = {**CORRUPTIONS, **HELD_OUT}
+    if name not in catalogue:
+        raise ValueError(f"unknown corruption {name!r}: known are {list(catalogue)}")
     if severity not in SEVERITIES:
         raise ValueError(f"severity {severity!r} must be one of {list(SEVERITIES)}")
     if image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3 or min(image.shape[:2]) < 32:
         raise ValueError(f"corruptions take uint8 RGB frames of at least 32 x 32 pixels, got {image.dtype} "
                          f"{image.shape}")
-    out = CORRUPTIONS[name].apply(image, severity, seed)
+    out = catalogue[name].apply(image, severity, seed)
     if out.shape != image.shape:  # the package returns frames cropped by a pixel for some odd sizes
         raise ValueError(f"corruption {name} returned a {out.shape} frame for a {image.shape} one")
     return np.asarray(out, dtype=np.uint8)

@@ -175,7 +175,7 @@ def _train_stages(cfg, run: RunFolder, model, datamodule, class_weights, resume:
             module = SelSegModule(
                 model, Criterion(dict(stage.losses), class_weights, cfg.loss.temperature, cfg.loss.rejection_ratio,
                                  cfg.loss.max_vectors, cfg.loss.implementation, cfg.loss.gather_across_ranks),
-                build_augmentation(cfg.augmentation), list(stage.trainable), lr=stage.lr,
+                build_augmentation(cfg.augmentation, stage.corruption), list(stage.trainable), lr=stage.lr,
                 weight_decay=stage.weight_decay, max_steps=stage.max_steps, lr_schedule=stage.lr_schedule,
                 void_is_ood=cfg.data.void_is_ood, num_classes=table.num_classes,
                 metadata={**metadata, "stage": stage_name}, channels_last=cfg.model.channels_last,

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from selseg.config import ConfigError
+from selseg.config import ConfigError, with_schema_defaults
 from selseg.model.checkpoint import checkpoint_meta, read_checkpoint
 
 # what a stage's weights depend on besides the stages before it and the stage itself
@@ -36,7 +36,8 @@ def check_reusable(config: dict, stage_name: str, path: str | Path) -> None:
     meta = checkpoint_meta(read_checkpoint(path), path)
     if meta.stage != stage_name:
         raise ConfigError(f"stages.{stage_name}.weights_from={path}: it is a checkpoint of stage {meta.stage!r}")
-    theirs, ours = meta.config, config
+    # keys added to the schema since that run was written take their defaults there
+    theirs, ours = with_schema_defaults(meta.config, str(path)), config
     differences = []
     for key in _SHARED:
         differences += _differences(ours.get(key), theirs.get(key), key)
