@@ -203,6 +203,20 @@ def test_seeds_select_the_runs_of_those_seeds_only(experiment, tmp_path):
     assert main(["experiment", str(experiment), "--seeds", "7", "--quiet"]) == 2  # no run has seed 7
 
 
+def test_tasks_evaluate_only_the_named_tasks(experiment, tmp_path):
+    spec = load_experiment(experiment)
+    assert main(["experiment", str(experiment), "--rows", "seg-only", "--tasks", "coverage", "--quiet"]) == 0
+    run = row_runs(spec, spec.rows[0])[0]
+    assert (run.path / "eval" / "coverage" / "metrics.json").is_file()
+    assert not (run.path / "eval" / "shapes").exists()
+    summary = json.loads((tmp_path / "exp" / "summary.json").read_text())
+    assert "seg-only" in summary["coverage"] and "seg-only" not in summary.get("shapes", {})
+    # the rest later, from the finished run
+    assert main(["experiment", str(experiment), "--rows", "seg-only", "--no-train", "--tasks", "shapes", "--quiet"]) == 0
+    assert (run.path / "eval" / "shapes" / "metrics.json").is_file()
+    assert main(["experiment", str(experiment), "--tasks", "nope", "--quiet"]) == 2
+
+
 def test_shifted_and_hardest_test_sets_with_a_grouped_task(experiment, tmp_path):
     raw = yaml.safe_load(experiment.read_text())
     raw["test_sets"].update({

@@ -453,6 +453,8 @@ def _add_experiment(sub) -> None:
     p.add_argument("--rows", nargs="+", metavar="ROW", help="only these rows (the summary still shows every row)")
     p.add_argument("--seeds", nargs="+", type=int, metavar="S",
                    help="only these seeds of the rows (e.g. --seeds 0: every row's first run)")
+    p.add_argument("--tasks", nargs="+", metavar="TASK",
+                   help="evaluate only these tasks (the summary still shows every task evaluated so far)")
     p.add_argument("--no-train", action="store_true", help="evaluate and summarise the finished runs only")
     p.add_argument("--reevaluate", action="store_true", help="redo calibrations and evaluations (after a metric change)")
     p.add_argument("--examples", type=int, default=0, metavar="N",
@@ -471,7 +473,7 @@ def _cmd_experiment(args) -> int:
     with progress_bar(args.quiet) as progress:
         summary = run_experiment(spec, args.schedule, args.rows, train=not args.no_train,
                                  reevaluate=args.reevaluate, examples=args.examples, progress=progress,
-                                 seeds=args.seeds)
+                                 seeds=args.seeds, tasks=args.tasks)
     print(f"selseg: summary {summary}")
     if args.publish:
         from selseg.experiment.run import publish

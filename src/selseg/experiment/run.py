@@ -225,9 +225,11 @@ def _calibration_to_use(spec, task, checkpoint, path: Path, images, labels, resi
 
 
 def evaluate_run(spec: ExperimentSpec, run: RowRun, test_sets: dict, reevaluate: bool = False,
-                 examples: int = 0, schedule: str | None = None, progress: ProgressCallback | None = None) -> dict[str, Path]:
-    """Calibrates on each task's validation set and evaluates on its test set; returns
-    {task: metrics.json}. A schedule's ``resize`` / ``component_sizes`` replace the experiment's."""
+                 examples: int = 0, schedule: str | None = None, progress: ProgressCallback | None = None,
+                 tasks: list[str] | None = None) -> dict[str, Path]:
+    """Calibrates on each task's validation set (only ``tasks``, when given) and evaluates on
+    its test set; returns {task: metrics.json}. A schedule's ``resize`` / ``component_sizes``
+    replace the experiment's."""
     run_cfg = load_config(run.folder.config_path)
     checkpoint = final_checkpoint(run, run_cfg)
     sched = spec.schedules.get(schedule) if schedule else None
@@ -237,6 +239,8 @@ def evaluate_run(spec: ExperimentSpec, run: RowRun, test_sets: dict, reevaluate:
     table = format_class_table(run_cfg.data.in_dist.format, run_cfg.data.in_dist.class_table).name
     out = {}
     for task_name, task in spec.tasks.items():
+        if tasks is not None and task_name not in tasks:
+            continue
         folder = run.path / "eval" / task_name
         folder.mkdir(parents=True, exist_ok=True)
         calibration, metrics = folder / "calibration.json", folder / "metrics.json"
@@ -270,10 +274,12 @@ def evaluate_run(spec: ExperimentSpec, run: RowRun, test_sets: dict, reevaluate:
 
 def run_experiment(spec: ExperimentSpec, schedule: str | None = None, rows: list[str] | None = None,
                    train: bool = True, reevaluate: bool = False, examples: int = 0, log=print,
-                   progress: ProgressCallback | None = None, seeds: list[int] | None = None) -> Path:
+                   progress: ProgressCallback | None = None, seeds: list[int] | None = None,
+                   tasks: list[str] | None = None) -> Path:
     """Every (selected) row: train, evaluate; then the summary of every row that has results.
     ``seeds``: only the runs of these seeds (of rows that list them; a row without any of them
-    runs nothing, and none at all is an error)."""
+    runs nothing, and none at all is an error). ``tasks``: evaluate only these tasks (the
+    others' cells stay empty until evaluated)."""
     from selseg.experiment.summary import write_summary
 
     if schedule is not None and schedule not in spec.schedules:
@@ -284,6 +290,9 @@ def run_experiment(spec: ExperimentSpec, schedule: str | None = None, rows: list
     unknown = sorted(set(rows or ()) - {r.name for r in spec.rows})
     if unknown:
         raise ConfigError(f"no rows named {unknown}; the experiment has {[r.name for r in spec.rows]}")
+    unknown = sorted(set(tasks or ()) - set(spec.tasks))
+    if unknown:
+        raise ConfigError(f"no tasks named {unknown}; the experiment has {list(spec.tasks)}")
     test_sets = TestSets(spec, out, schedule, progress)
     # a scores_of row is run by running the row it scores
     wanted = {next((r.scores_of for r in spec.rows if r.name == n and r.scores_of), n) for n in rows or ()}
@@ -301,7 +310,8 @@ def run_experiment(spec: ExperimentSpec, schedule: str | None = None, rows: list
     def evaluate(row, run) -> None:
         start = time.time()
         # the example figures of a row come from its first seed
-        evaluate_run(spec, run, test_sets, reevaluate, examples if run.seed == row.seeds[0] else 0, schedule, progress)
+        evaluate_run(spec, run, test_sets, reevaluate, examples if run.seed == row.seeds[0] else 0, schedule, progress,
+                     tasks)
         log(f"selseg experiment: {row.name} seed {run.seed} evaluated ({time.time() - start:.0f} s)")
 
     for row, run in selected:
