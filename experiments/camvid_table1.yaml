@@ -108,12 +108,12 @@ rows:
   # ours, for the coverage task: stage 2 also learns where the frozen segmenter is wrong (failure
   # prediction on the OoD decoder; configs/camvid/*_failure.yaml); stage 1 is the named row's, reused
   - {name: oodcon-domainmix-failure, config: configs/camvid/oodcon_domainmix_failure.yaml, score: ood_decoder, stages_of: {stage1: oodcon-domainmix}, seeds: [0, 1]}
-  - {name: oodcon-cutmix-failure, config: configs/camvid/oodcon_cutmix_failure.yaml, score: ood_decoder, stages_of: {stage1: oodcon-cutmix}}
+  - {name: oodcon-cutmix-failure, config: configs/camvid/oodcon_cutmix_failure.yaml, score: ood_decoder, stages_of: {stage1: oodcon-cutmix}, seeds: [0, 1]}
   - {name: oodcon-domainmix-failure+combined, scores_of: oodcon-domainmix-failure, score: combined}
   - {name: oodcon-cutmix-failure+combined, scores_of: oodcon-cutmix-failure, score: combined}
   # the failure stage 2 on frames corrupted by ImageNet-C's validation corruptions (none of them in
   # a test set), so that the frozen segmenter makes mistakes to learn from
-  - {name: oodcon-cutmix-failure-corrupted, config: configs/camvid/oodcon_cutmix_failure_corrupted.yaml, score: ood_decoder, stages_of: {stage1: oodcon-cutmix}}
+  - {name: oodcon-cutmix-failure-corrupted, config: configs/camvid/oodcon_cutmix_failure_corrupted.yaml, score: ood_decoder, stages_of: {stage1: oodcon-cutmix}, seeds: [0, 1]}
   - {name: oodcon-cutmix-failure-corrupted+combined, scores_of: oodcon-cutmix-failure-corrupted, score: combined}
   # ablations of OoDCon + DomainMix
   - {name: abl-r0, config: configs/camvid/oodcon_domainmix.yaml, set: [loss.rejection_ratio=0.0], group: ablation}
