@@ -69,8 +69,24 @@ def test_coverage_histogram_equals_the_exact_prefix():
         ref = confusion_matrix(t[order[:m]], p[order[:m]], labels=range(k))
         iou = np.diag(ref) / (ref.sum(0) + ref.sum(1) - np.diag(ref))
         assert point["miou"] == pytest.approx(iou.mean(), abs=1e-12)
+        assert point["classes_scored"] == k
+        assert point["accepted_share"] == pytest.approx(ref.sum(1) / np.bincount(t, minlength=k), abs=1e-12)
     exact = coverage_curve(torch.from_numpy(s), torch.from_numpy(p), torch.from_numpy(t), k)
     assert coverage_aurc(hist) == pytest.approx(exact["aurc"], abs=2e-3)
+
+
+def test_a_class_rejected_whole_drops_out_of_the_coverage_miou():
+    """Class 2's pixels all score highest and are all wrong: at 50% coverage none is accepted
+    and nothing accepted is predicted as 2, so the mean runs over classes 0 and 1 only."""
+    t = np.array([0, 0, 1, 1, 2, 2, 2, 2])
+    p = np.array([0, 0, 1, 1, 0, 0, 1, 1])
+    s = np.array([0.1, 0.1, 0.1, 0.1, 0.9, 0.9, 0.9, 0.9])
+    hist = CoverageHistogram(3, bins=16)
+    hist.update(torch.from_numpy(s), torch.from_numpy(p), torch.from_numpy(t))
+    full, half = hist.curve((1.0, 0.5))
+    assert half["miou"] == pytest.approx(1.0) and half["classes_scored"] == 2
+    assert half["accepted_share"] == pytest.approx([1.0, 1.0, 0.0])
+    assert full["classes_scored"] == 3 and full["miou"] == pytest.approx((2 / 4 + 2 / 4 + 0) / 3)
 
 
 def test_aurc_is_exact_with_one_pixel_per_bin():

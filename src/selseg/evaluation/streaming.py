@@ -68,18 +68,27 @@ class CoverageHistogram:
         self.counts += torch.bincount(idx, minlength=self.bins * self.k * self.k).view(self.bins, -1)
 
     def curve(self, coverages: tuple[float, ...]) -> list[dict]:
-        """For each coverage c: accept the lowest-score bins until at least c of the pixels."""
+        """For each coverage c: accept the lowest-score bins until at least c of the pixels.
+
+        Besides mIoU and risk each point gives ``classes_scored`` (the classes in that mIoU: a
+        class whose every pixel is rejected, and which no accepted pixel is predicted as, drops
+        out of the mean) and ``accepted_share`` (per true class, the fraction of its labelled
+        pixels accepted; NaN for a class without pixels)."""
         cumulative = torch.cumsum(self.counts, 0)
         per_bin_total = cumulative.sum(1)
         total = int(per_bin_total[-1])
+        class_pixels = cumulative[-1].view(self.k, self.k).sum(1).double()
         out = []
         for c in coverages:
             need = max(1, math.ceil(c * total - 1e-9))
             b = int(torch.searchsorted(per_bin_total, torch.tensor(need, dtype=per_bin_total.dtype)))
             b = min(b, self.bins - 1)
             cm = ConfusionMatrix.from_matrix(cumulative[b].view(self.k, self.k))
+            accepted = cm.matrix.sum(1).double()
+            share = torch.where(class_pixels > 0, accepted / class_pixels.clamp(min=1), torch.nan)
             out.append({"coverage": c, "achieved_coverage": int(per_bin_total[b]) / total if total else float("nan"),
-                        "miou": cm.miou(), "risk": 1.0 - cm.pixel_accuracy()})
+                        "miou": cm.miou(), "risk": 1.0 - cm.pixel_accuracy(),
+                        "classes_scored": int((~torch.isnan(cm.iou())).sum()), "accepted_share": share.tolist()})
         return out
 
 
