@@ -5,7 +5,9 @@ mIoU and the share of each class's pixels accepted.
     .venv/bin/python experiments/coverage_classes.py runs/experiments/camvid-table1-cpu-imagenet \\
         --rows baseline:max_softmax oodcon-cutmix:ood_decoder oodcon-cutmix:combined [--task coverage] [--coverage 0.6]
 
-Reads ``OUT/ROW/seed0/eval/TASK/metrics.json`` (the coverage curve points carry
+ROW is a trained row (a ``scores_of`` row's numbers are its trained row's, under its score:
+``oodcon-cutmix:combined``). Reads ``OUT/ROW/seedS/eval/TASK/metrics.json`` (``--seed``,
+default 0; the coverage curve points carry
 ``classes_scored`` and ``accepted_share`` since the evaluation code of 2026-12-15; older files
 are reported as lacking them). Prints a markdown table.
 """
@@ -34,7 +36,9 @@ def main() -> None:
     args = parser.parse_args()
     lines, names = [], None
     for item in args.rows:
-        row, _, score = item.partition(":")
+        row, colon, score = item.partition(":")
+        if not colon or not row or not score:
+            raise SystemExit(f"--rows {item!r}: give ROW:SCORE, e.g. baseline:max_softmax")
         path = args.out / row / f"seed{args.seed}" / "eval" / args.task / "metrics.json"
         if not path.is_file():
             raise SystemExit(f"{path}: no such metrics file")

@@ -302,6 +302,10 @@ def validate(cfg: DictConfig, source: str) -> None:
     check = _Checks(source)
     _validate_data(cfg.data, check)
     _validate_stages(cfg.stages, check)
+    for name, stage in cfg.stages.items():  # the corruptions need frames of 32 x 32 or more
+        check.require(stage.corruption.probability == 0 or min(cfg.data.crop_size) >= 32, "data.crop_size",
+                      f"must be at least [32, 32] when stages.{name}.corruption corrupts frames, got "
+                      f"{_show(cfg.data.crop_size)}", f"stages.{name}.corruption.probability")
     _validate_augmentation(cfg.augmentation, cfg.data.ood.part, check)
     _validate_model(cfg.model, check)
     _validate_loss(cfg.loss, check)

@@ -101,3 +101,12 @@ def test_bad_corruption_settings_name_the_key(override, key):
 
     with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
         load_config("configs/camvid/oodcon_cutmix_failure.yaml", [override])
+
+
+def test_crops_too_small_to_corrupt_are_refused_with_the_config():
+    from selseg.config import ConfigError
+
+    load_config("configs/camvid/oodcon_cutmix_failure.yaml", ["data.crop_size=[16,16]"])  # no corruption: fine
+    with pytest.raises(ConfigError, match=r"data\.crop_size must be at least \[32, 32\] when stages\.stage2"):
+        load_config("configs/camvid/oodcon_cutmix_failure.yaml", ["data.crop_size=[16,64]",
+                                                                 "stages.stage2.corruption.probability=0.5"])

@@ -61,9 +61,11 @@ def test_a_corrupting_stage_2_corrupts_its_own_batches_only(tmp_path, trees, mon
         f"stages.stage1.weights_from={first.run.stage_checkpoint('stage1')}",
         "stages.stage2.corruption.probability=1.0", "stages.stage2.losses.failure=1.0"]))
     assert len(calls) == 3 * 4 and set(calls) == {(32, 32, 3)}  # 3 steps of batch 4, training crops only
-    monkeypatch.setattr(fc, "corrupt", lambda *a: pytest.fail("stage 1 corrupted"))
-    train(tiny_cfg(tmp_path / "c", trees, steps=(1, 1), extra=["stages.stage1.corruption.probability=0.0"]))
     assert second.run.stage_checkpoint("stage2").is_file()
+    # both stages trained here: stage 1's 2 steps see no corruption, stage 2's 1 step all 4 frames
+    calls.clear()
+    train(tiny_cfg(tmp_path / "c", trees, steps=(2, 1), extra=["stages.stage2.corruption.probability=1.0"]))
+    assert len(calls) == 1 * 4
 
 
 def test_a_checkpoint_older_than_a_schema_key_is_reused_when_the_key_is_at_its_default(tmp_path, trees):  # noqa: F811
