@@ -217,6 +217,46 @@ def test_tasks_evaluate_only_the_named_tasks(experiment, tmp_path):
     assert main(["experiment", str(experiment), "--tasks", "nope", "--quiet"]) == 2
 
 
+def test_restore_brings_published_rows_back_and_a_later_training_reevaluates(experiment, tmp_path):
+    spec = load_experiment(experiment)
+    assert main(["experiment", str(experiment), "--rows", "seg-only", "--quiet", "--publish", str(tmp_path / "pub")]) == 0
+    summary = json.loads((tmp_path / "exp" / "summary.json").read_text())
+    import shutil
+
+    shutil.rmtree(tmp_path / "exp")  # the run folders are lost; the published folder is all that is left
+    # a new row is added beside the restored one: the summary shows both, the restored numbers unchanged
+    assert main(["experiment", str(experiment), "--rows", "two-stage", "--seeds", "0", "--tasks", "coverage", "--quiet",
+                 "--restore", str(tmp_path / "pub")]) == 0
+    after = json.loads((tmp_path / "exp" / "summary.json").read_text())
+    assert after["coverage"]["seg-only"] == summary["coverage"]["seg-only"]
+    assert after["shapes"]["seg-only"] == summary["shapes"]["seg-only"]
+    assert "two-stage" in after["coverage"]
+    seg_only = row_runs(spec, spec.rows[0])[0]
+    assert not seg_only.folder.config_path.is_file() and (seg_only.path / "eval" / "coverage" / "restored-from").is_file()
+    # a run that holds a training is never overwritten: the two-stage run's own evaluation stays
+    two_stage = row_runs(spec, spec.rows[1])[0].path / "eval" / "coverage" / "metrics.json"
+    stamp = two_stage.stat().st_mtime_ns
+    from selseg.experiment.run import restore
+
+    assert not [f for f in restore(spec, tmp_path / "pub") if "two-stage" in str(f)]
+    assert two_stage.stat().st_mtime_ns == stamp
+    # training the restored row later redoes its evaluation (the published numbers are another training's)
+    metrics = seg_only.path / "eval" / "coverage" / "metrics.json"
+    marked = json.loads(metrics.read_text())
+    marked["seg"]["miou"] = -1.0  # were it kept, the summary would show this
+    metrics.write_text(json.dumps(marked))
+    assert main(["experiment", str(experiment), "--rows", "seg-only", "--tasks", "coverage", "--quiet"]) == 0
+    assert not (seg_only.path / "eval" / "coverage" / "restored-from").exists()
+    assert 0 <= json.loads(metrics.read_text())["seg"]["miou"] <= 1
+    # a file that is not an evaluation is refused, naming it
+    bad = tmp_path / "pub" / "two-stage" / "seed1"
+    bad.mkdir(parents=True)
+    (bad / "coverage.json").write_text("{}")
+    with pytest.raises(Exception, match="coverage.json"):
+        restore(spec, tmp_path / "pub")
+    assert main(["experiment", str(experiment), "--restore", str(tmp_path / "nope"), "--quiet"]) == 2
+
+
 def test_shifted_and_hardest_test_sets_with_a_grouped_task(experiment, tmp_path):
     raw = yaml.safe_load(experiment.read_text())
     raw["test_sets"].update({

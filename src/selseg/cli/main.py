@@ -460,6 +460,9 @@ def _add_experiment(sub) -> None:
     p.add_argument("--examples", type=int, default=0, metavar="N",
                    help="worst/best N images of each row's first seed on its OoD tasks")
     p.add_argument("--publish", metavar="DIR", help="then copy the summary and every metrics.json into DIR (e.g. docs/results)")
+    p.add_argument("--restore", metavar="DIR",
+                   help="first put the evaluations published in DIR back into the runs that hold no training (the "
+                        "summary keeps rows whose run folders are gone; a run trained later is re-evaluated)")
     _quiet(p)
     p.set_defaults(func=_cmd_experiment)
 
@@ -470,6 +473,11 @@ def _cmd_experiment(args) -> int:
 
     check_non_negative(args.examples, "--examples")
     spec = load_experiment(args.file)
+    if args.restore:
+        from selseg.experiment.run import restore
+
+        files = restore(spec, Path(args.restore), args.schedule)
+        print(f"selseg: {len(files)} published files restored from {args.restore}")
     with progress_bar(args.quiet) as progress:
         summary = run_experiment(spec, args.schedule, args.rows, train=not args.no_train,
                                  reevaluate=args.reevaluate, examples=args.examples, progress=progress,

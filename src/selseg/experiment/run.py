@@ -246,6 +246,13 @@ def evaluate_run(spec: ExperimentSpec, run: RowRun, test_sets: dict, reevaluate:
         calibration, metrics = folder / "calibration.json", folder / "metrics.json"
         test_ts = spec.test_sets[task.test]
         images, labels = test_sets[task.test]
+        restored = folder / RESTORED_MARK
+        if restored.is_file():  # published numbers of an earlier training of this run, never this training's
+            print(f"selseg experiment: {folder} held restored numbers ({json.loads(restored.read_text())['from']}): "
+                  "re-evaluating")
+            calibration.unlink(missing_ok=True)
+            metrics.unlink(missing_ok=True)
+            restored.unlink()
         redo, _ = _calibration_to_use(spec, task, checkpoint, calibration, *test_sets[task.calibrate], resize,
                                       reevaluate, progress)
         if not redo and metrics.is_file():  # an evaluation made under other settings is redone, not reused
@@ -332,6 +339,66 @@ def run_experiment(spec: ExperimentSpec, schedule: str | None = None, rows: list
     summary = write_summary(spec, out, {r.name: row_runs(spec, r, schedule) for r in spec.rows})
     (out / "experiment.json").write_text(json.dumps({"schedule": schedule, "rows": [r.name for r in spec.rows]}, indent=2))
     return summary
+
+
+RESTORED_MARK = "restored-from"
+
+
+def restore(spec: ExperimentSpec, published: Path, schedule: str | None = None) -> list[Path]:
+    """The inverse of :func:`publish`: puts the evaluations published in ``published``
+    (``ROW/seedS/TASK.json`` and its calibration) back into the run folders of the schedule's
+    output folder, so that a summary written after the run folders were lost (a fresh clone, a
+    cleaned disk) still shows those rows while new rows are added. Only runs that hold no
+    training are filled (a run trained here is never overwritten by published numbers), and
+    each restored task gets a ``restored-from`` mark: if the run is trained later, its
+    evaluation is redone, never taken from the published files. Returns the files written."""
+    if not published.is_dir():
+        raise ConfigError(f"{published} is not a folder of published results (see selseg experiment --publish)")
+    summary = published / "summary.json"
+    summary = json.loads(summary.read_text()) if summary.is_file() else {}
+    written = []
+    for row in spec.rows:
+        if not row.config:
+            continue
+        for run in row_runs(spec, row, schedule):
+            source = published / row.name / f"seed{run.seed}"
+            if not source.is_dir() or run.folder.config_path.is_file():
+                continue
+            for task in spec.tasks:
+                metrics = source / f"{task}.json"
+                folder = run.path / "eval" / task
+                if not metrics.is_file() or (folder / "metrics.json").is_file():
+                    continue
+                EvaluationResult.read(metrics)  # refuses a file that is not an evaluation, naming it
+                folder.mkdir(parents=True, exist_ok=True)
+                calibration = source / f"{task}.calibration.json"
+                if calibration.is_file():
+                    written.append(Path(shutil.copy2(calibration, folder / "calibration.json")))
+                written.append(Path(shutil.copy2(metrics, folder / "metrics.json")))
+                (folder / RESTORED_MARK).write_text(json.dumps({"from": str(metrics),
+                                                                "wall_time_s": _published_wall_time(summary, row, run)}))
+    return written
+
+
+def _published_wall_time(summary: dict, row: RowSpec, run: RowRun) -> float | None:
+    """The run's training time as the published summary gives it (any task's entry of the row)."""
+    for table in summary.values():
+        entry = table.get(row.name) if isinstance(table, dict) else None
+        if isinstance(entry, dict) and run.seed in entry.get("seeds", []):
+            walls = entry.get("wall_time_s") or []
+            index = entry["seeds"].index(run.seed)
+            if index < len(walls) and walls[index] is not None:
+                return walls[index]
+    return None
+
+
+def restored_wall_time(run_path: Path) -> float | None:
+    """The training time a restored run's published summary recorded (its run folder holds none)."""
+    for mark in sorted(run_path.glob(f"eval/*/{RESTORED_MARK}")):
+        wall = json.loads(mark.read_text()).get("wall_time_s")
+        if wall is not None:
+            return wall
+    return None
 
 
 def publish(spec: ExperimentSpec, out: Path, target: Path, schedule: str | None = None) -> list[Path]:

@@ -9,6 +9,7 @@ from pathlib import Path
 
 from selseg.evaluation.calibration import Calibration
 from selseg.evaluation.result import EvaluationResult
+from selseg.experiment.run import restored_wall_time
 
 OOD_KEYS = ("best_iou", "val_iou", "auroc", "ap", "fpr95", "siou_gt", "ppv", "mean_f1", "validation.best_iou",
             "validation.ap")
@@ -128,7 +129,8 @@ def _table(spec, evaluations: _Evaluations, task_name: str, task, group: str | N
                         else _mean([p[k] for p in per_seed]) for k in keys},
             "per_seed": {k: [p[k] for p in per_seed] for k in keys},
             "interval_seed0": {k: _interval(first, row.score, k, task.kind) for k in keys},
-            "wall_time_s": [(run.folder.status() or {}).get("wall_time_s") for run, _ in evaluated],
+            "wall_time_s": [(run.folder.status() or {}).get("wall_time_s") or restored_wall_time(run.path)
+                            for run, _ in evaluated],
             "curve": first.block(row.score)["coverage"].get("curve") if task.kind == "coverage" else None,
             "metrics": [str(run.path / "eval" / task_name / "metrics.json") for run, _ in evaluated],
         }
