@@ -115,6 +115,13 @@ rows:
   # a test set), so that the frozen segmenter makes mistakes to learn from
   - {name: oodcon-cutmix-failure-corrupted, config: configs/camvid/oodcon_cutmix_failure_corrupted.yaml, score: ood_decoder, stages_of: {stage1: oodcon-cutmix}, seeds: [0, 1]}
   - {name: oodcon-cutmix-failure-corrupted+combined, scores_of: oodcon-cutmix-failure-corrupted, score: combined}
+  # ours, for the coverage task: each score ranked within its predicted class by the validation
+  # set's per-class CDFs (selseg.evaluation.classwise; no new training), so that one threshold
+  # rejects about the same share of every class instead of the rare classes whole
+  - {name: baseline+classwise, scores_of: baseline, score: max_softmax_classwise}
+  - {name: oodcon-cutmix+combined-classwise, scores_of: oodcon-cutmix, score: combined_classwise}
+  - {name: oodcon-cutmix-failure+classwise, scores_of: oodcon-cutmix-failure, score: ood_decoder_classwise}
+  - {name: oodcon-cutmix-failure+combined-classwise, scores_of: oodcon-cutmix-failure, score: combined_classwise}
   # ablations of OoDCon + DomainMix
   - {name: abl-r0, config: configs/camvid/oodcon_domainmix.yaml, set: [loss.rejection_ratio=0.0], group: ablation}
   - {name: abl-supcon, config: configs/camvid/oodcon_domainmix.yaml, set: [stages.stage1.losses.oodcon=0.0, stages.stage1.losses.supcon=1.0], group: ablation}

@@ -257,6 +257,40 @@ def test_restore_brings_published_rows_back_and_a_later_training_reevaluates(exp
     assert main(["experiment", str(experiment), "--restore", str(tmp_path / "nope"), "--quiet"]) == 2
 
 
+def test_a_classwise_row_scores_an_existing_run_and_old_calibrations_gain_it(experiment, tmp_path):
+    data = yaml.safe_load(experiment.read_text())
+    data["rows"].append({"name": "seg-only+classwise", "scores_of": "seg-only", "score": "max_softmax_classwise"})
+    experiment.write_text(yaml.safe_dump(data))
+    spec = load_experiment(experiment)
+    assert main(["experiment", str(experiment), "--rows", "seg-only", "--tasks", "coverage", "--quiet"]) == 0
+    run = row_runs(spec, spec.rows[0])[0]
+    folder = run.path / "eval" / "coverage"
+    metrics = json.loads((folder / "metrics.json").read_text())
+    summary = json.loads((tmp_path / "exp" / "summary.json").read_text())["coverage"]
+    assert summary["seg-only+classwise"]["per_seed"]["miou@0.6"][0] == pytest.approx(
+        metrics["scorers"]["max_softmax_classwise"]["coverage"]["miou_at"]["0.6"])
+    assert summary["seg-only"]["per_seed"]["miou@0.6"][0] == pytest.approx(
+        metrics["scorers"]["max_softmax"]["coverage"]["miou_at"]["0.6"])
+    # a calibration written before the classwise scorers existed is redone, and so is its evaluation
+    cal = json.loads((folder / "calibration.json").read_text())
+    cal["scorers"] = {k: v for k, v in cal["scorers"].items() if not k.endswith("_classwise")}
+    (folder / "calibration.json").write_text(json.dumps(cal))
+    old = dict(metrics)
+    old["scorers"] = {k: v for k, v in metrics["scorers"].items() if not k.endswith("_classwise")}
+    (folder / "metrics.json").write_text(json.dumps(old))
+    assert main(["experiment", str(experiment), "--rows", "seg-only", "--no-train", "--tasks", "coverage", "--quiet"]) == 0
+    again = json.loads((folder / "metrics.json").read_text())
+    assert "max_softmax_classwise" in again["scorers"]
+    assert "max_softmax_classwise" in json.loads((folder / "calibration.json").read_text())["scorers"]
+    # published calibrations leave the per-class counts out (K x 4096 numbers each)
+    from selseg.experiment.run import publish
+
+    publish(spec, tmp_path / "exp", tmp_path / "pub")
+    published = json.loads((tmp_path / "pub" / "seg-only" / "seed0" / "coverage.calibration.json").read_text())
+    entry = published["scorers"]["max_softmax_classwise"]
+    assert "class_counts" not in entry and entry["coverage_thresholds"]
+
+
 def test_shifted_and_hardest_test_sets_with_a_grouped_task(experiment, tmp_path):
     raw = yaml.safe_load(experiment.read_text())
     raw["test_sets"].update({

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from numbers import Integral, Real
 
+from selseg.evaluation.classwise import CLASSWISE_BASES, base_of
 from selseg.evaluation.scores import SCORERS
 
 
@@ -12,10 +13,13 @@ class ArgumentError(ValueError):
     """An argument of a selseg API function is invalid; the message names it."""
 
 
-def check_scorer(score: str, name: str = "score") -> str:
-    if score not in SCORERS:
-        raise ArgumentError(f"{name}={score!r} is not a scorer; known: {sorted(SCORERS)}")
-    return score
+def check_scorer(score: str, name: str = "score", classwise: bool = False) -> str:
+    """``score`` if it names a scorer (with ``classwise``, also ``NAME_classwise`` of a scorer
+    that has a classwise form: the calibration ranks it within each predicted class)."""
+    if score in SCORERS or (classwise and base_of(score) in CLASSWISE_BASES):
+        return score
+    more = f", or NAME_classwise for NAME in {list(CLASSWISE_BASES)}" if classwise else ""
+    raise ArgumentError(f"{name}={score!r} is not a scorer; known: {sorted(SCORERS)}{more}")
 
 
 def _is_real(value) -> bool:

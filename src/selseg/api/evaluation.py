@@ -90,7 +90,7 @@ def evaluate_checkpoint(checkpoint: str | Path, *, images: str | Path, labels: s
         progress: ``progress(what, done, total)`` after each batch.
     """
     start = time.time()
-    check_scorer(score)
+    check_scorer(score, classwise=True)
     resize = check_resize(resize)
     check_positive(batch_size, "batch_size")
     check_non_negative(bootstrap, "bootstrap")
@@ -115,10 +115,18 @@ def evaluate_checkpoint(checkpoint: str | Path, *, images: str | Path, labels: s
             raise ArgumentError(f"group_by={group_by!r}: {len(unlisted)} images of {images} are not in its manifest, "
                                 f"e.g. {unlisted[0]}")
     cal = _read_matching_calibration(calibration, meta, resize) if calibration is not None else None
+    # the classwise scorers rank within the classes by the calibration's validation counts
+    cdfs = cal.class_cdfs() if cal is not None else {}
+    if score not in SCORERS and score not in cdfs:
+        raise ArgumentError(f"score={score!r} ranks the scores within each predicted class by a validation set: it "
+                            "needs a calibration that holds it" + (f" ({calibration} does not: recalibrate it)"
+                                                                   if calibration is not None else ""))
+    scorers = (*SCORERS, *cdfs)
     # component metrics at the validation-chosen best-F1 (= best-IoU) threshold when calibrated
     val_thresholds = {n: e["iou_threshold"] for n, e in (cal.scorers if cal else {}).items() if "iou_threshold" in e}
-    ev = evaluate(model, data, names, batch_size, per_image=bootstrap > 0, component_thresholds=val_thresholds,
-                  component_sizes=component_sizes, progress=progress, what="evaluating", groups=groups)
+    ev = evaluate(model, data, names, batch_size, scorers=scorers, per_image=bootstrap > 0,
+                  component_thresholds=val_thresholds, component_sizes=component_sizes, progress=progress,
+                  what="evaluating", groups=groups, class_cdfs=cdfs)
     seg = ev.segmentation()
     ood = ev.ood()  # once: each call computes every scorer's curves over 2^20 bins
     for name in val_thresholds:
@@ -130,7 +138,8 @@ def evaluate_checkpoint(checkpoint: str | Path, *, images: str | Path, labels: s
             if n not in val_thresholds and m.get("best_threshold") == m.get("best_threshold")}
     if best and has_ood:
         second = evaluate(model, data, names, batch_size, scorers=tuple(best), component_thresholds=best,
-                          component_sizes=component_sizes, progress=progress, what="component metrics")
+                          component_sizes=component_sizes, progress=progress, what="component metrics",
+                          class_cdfs={n: c for n, c in cdfs.items() if n in best})
         for name, acc in second.components.items():
             ood[name]["components"] = {**acc.result(),
                                        "threshold_from": "test best F1 threshold (SegmentMeIfYouCan's protocol)"}
@@ -138,7 +147,7 @@ def evaluate_checkpoint(checkpoint: str | Path, *, images: str | Path, labels: s
     result = EvaluationResult(
         score=score, seg=seg["seg"],
         scorers={name: {"ood": ood[name], "coverage": seg["coverage"][name], "failure": seg["failure"][name],
-                        "calibrated": calibrated.get(name)} for name in SCORERS},
+                        "calibrated": calibrated.get(name)} for name in scorers},
         bootstrap=ev.per_image.bootstrap(bootstrap) if bootstrap > 0 else None,
         groups=ev.group_results() if groups is not None else None,
         manifest={"group_by": group_by, "checkpoint": str(checkpoint), "class_table": meta.class_table.name, "config": meta.config,

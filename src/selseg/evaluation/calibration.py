@@ -3,7 +3,8 @@
 Per scorer it holds the threshold reaching the target TPR on the validation OoD pixels
 (``tpr_threshold``), the threshold of the best OoD IoU on validation (``iou_threshold``), the
 thresholds reaching target coverages on the validation labelled pixels
-(``coverage_thresholds``), and under ``validation`` the scorer's numbers on the validation set
+(``coverage_thresholds``), for the classwise scorers (``classwise.py``) the per-class counts
+their score ranks come from (``class_counts``), and under ``validation`` the scorer's numbers on the validation set
 itself (best IoU, AUROC, AP, FPR95; AURC; the segmentation's mIoU), the ones to choose
 configurations by. The test metrics at those thresholds come from :func:`calibrated_metrics`.
 """
@@ -14,7 +15,11 @@ import json
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+import torch
+
 from selseg.conventions import DEFAULT_TPR, REPORTED_COVERAGES
+from selseg.evaluation.classwise import (CLASSWISE_BASES, cdf_from_counts, class_counts, classwise_histogram,
+                                        classwise_name)
 from selseg.evaluation.result import ResultFileError, finite
 from selseg.files import atomic_write_text
 from selseg.evaluation.streaming import (coverage_aurc, rates_at, selective_at, threshold_for_coverage,
@@ -75,6 +80,24 @@ class Calibration:
                            f"it has {sorted(table)}")
         return float(table[key])
 
+    def class_cdfs(self) -> dict[str, torch.Tensor]:
+        """The classwise scorers this calibration holds, with their per-class CDFs."""
+        out = {}
+        for name, entry in self.scorers.items():
+            if "class_counts" in entry:
+                try:
+                    counts = torch.tensor([[int(v) for v in row.split()] for row in entry["class_counts"]])
+                except (AttributeError, ValueError, TypeError) as err:
+                    raise ResultFileError(f"{self.path or 'the calibration'}: {name}'s class_counts are not lines of "
+                                          f"integers ({err})") from None
+                out[name] = cdf_from_counts(counts)
+        return out
+
+    def has_classwise(self) -> bool:
+        """Whether every scorer with a classwise form has its classwise entry (calibrations
+        written before the classwise scorers existed have none)."""
+        return all(classwise_name(b) in self.scorers for b in CLASSWISE_BASES if b in self.scorers)
+
     def settings(self) -> dict:
         """What the thresholds depend on besides the checkpoint."""
         return {"resize": self.resize, "validation_images": self.validation_images}
@@ -95,6 +118,16 @@ def calibrate_evaluator(ev, *, tpr: float = DEFAULT_TPR,
             entry["iou_threshold"] = ood["best_threshold"]  # best IoU on validation
             entry["validation"].update({k: ood[k] for k in ("best_iou", "auroc", "ap", "fpr95")})
         scorers[name] = entry
+    # the classwise scorers (classwise.py): their CDFs and thresholds from the base scorers' histograms
+    for base in CLASSWISE_BASES:
+        if base not in ev.scorers or not int(ev.coverage[base].counts.sum()):
+            continue
+        counts = class_counts(ev.coverage[base])
+        hist = classwise_histogram(ev.coverage[base], cdf_from_counts(counts))
+        scorers[classwise_name(base)] = {
+            "coverage_thresholds": {str(c): threshold_for_coverage(hist, c) for c in coverages},
+            "validation": {"miou": miou, "aurc": coverage_aurc(hist)},
+            "class_counts": [" ".join(map(str, row)) for row in counts.tolist()]}  # a line per class
     return scorers
 
 

@@ -8,6 +8,7 @@ from torch.utils.data import DataLoader, Dataset
 
 from selseg.conventions import COMPONENT_SIZES, IGNORE_INDEX, OOD, REPORTED_COVERAGES
 from selseg.evaluation.components import ComponentMetrics
+from selseg.evaluation.classwise import SUFFIX, base_of, classwise_scores
 from selseg.evaluation.confusion import ConfusionMatrix
 from selseg.evaluation.scores import SCORERS
 from selseg.evaluation.selective import COVERAGES, miou_at
@@ -27,10 +28,16 @@ class Evaluator:
 
     def __init__(self, class_names: tuple[str, ...], scorers: tuple[str, ...] = tuple(SCORERS),
                  per_image: bool = False, component_thresholds: dict[str, float] | None = None,
-                 component_sizes: tuple[int, int] = COMPONENT_SIZES, ood: bool = True) -> None:
-        unknown = sorted(set(scorers) - set(SCORERS))
+                 component_sizes: tuple[int, int] = COMPONENT_SIZES, ood: bool = True,
+                 class_cdfs: dict[str, torch.Tensor] | None = None) -> None:
+        self.class_cdfs = dict(class_cdfs or {})  # classwise scorer -> [K, bins] CDF (classwise.py)
+        unknown = sorted(set(scorers) - set(SCORERS) - set(self.class_cdfs))
         if unknown:
-            raise KeyError(f"unknown scorers {unknown}; known: {sorted(SCORERS)}")
+            raise KeyError(f"unknown scorers {unknown}; known: {sorted(SCORERS)}, and a classwise scorer "
+                           f"(NAME{SUFFIX}) with its class CDFs from a calibration")
+        bad = sorted(n for n in self.class_cdfs if base_of(n) not in SCORERS)
+        if bad:
+            raise KeyError(f"class CDFs for {bad}, which are not classwise scorers of {sorted(SCORERS)}")
         self.class_names, self.scorers = tuple(class_names), tuple(scorers)
         self.confusion = ConfusionMatrix(len(class_names))
         self.coverage = {s: CoverageHistogram(len(class_names)) for s in scorers}
@@ -54,7 +61,14 @@ class Evaluator:
         self.images += seg.shape[0]
         ood = batch.get("ood_target")
         ood = None if ood is None else ood.cpu()
-        scores = {name: SCORERS[name](outputs).cpu() for name in self.scorers}
+        scores = {}
+        for name in self.scorers:
+            base = base_of(name) if name in self.class_cdfs else None
+            if base is None:
+                scores[name] = SCORERS[name](outputs).cpu()
+            else:
+                raw = scores[base] if base in scores else SCORERS[base](outputs).cpu()
+                scores[name] = classwise_scores(raw, prediction, self.class_cdfs[name])
         for name, score in scores.items():
             self.coverage[name].update(score[labelled], prediction[labelled], seg[labelled])
             if ood is not None and name in self.ood_hist:
@@ -118,15 +132,19 @@ def evaluate(model: torch.nn.Module, dataset: Dataset, class_names: tuple[str, .
              device: str = "cpu", scorers: tuple[str, ...] = tuple(SCORERS), per_image: bool = False,
              component_thresholds: dict[str, float] | None = None,
              component_sizes: tuple[int, int] = COMPONENT_SIZES, progress: ProgressCallback | None = None,
-             what: str = "evaluating", groups: dict[str, str] | None = None) -> Evaluator:
+             what: str = "evaluating", groups: dict[str, str] | None = None,
+             class_cdfs: dict[str, torch.Tensor] | None = None) -> Evaluator:
     """Runs ``model`` (eval mode; it takes uint8 RGB) over ``dataset`` (items with uint8
     ``image``, ``seg``, ``name`` and optionally ``ood_target``) and returns the filled
     :class:`Evaluator`; ``progress(what, images_done, images)`` after each batch. ``groups``
     (image name -> group): also one coverage-only evaluator per group, in ``evaluator.groups``
-    (the same pass: a pooled set and its breakdown cost one evaluation)."""
+    (the same pass: a pooled set and its breakdown cost one evaluation). ``class_cdfs``: the
+    CDFs of the classwise scorers among ``scorers`` (name -> [K, bins], ``classwise.py``)."""
     model = model.to(device).eval()
-    evaluator = Evaluator(class_names, scorers, per_image, component_thresholds, component_sizes)
-    evaluator.groups = {g: Evaluator(class_names, scorers, ood=False) for g in sorted(set((groups or {}).values()))}
+    evaluator = Evaluator(class_names, scorers, per_image, component_thresholds, component_sizes,
+                          class_cdfs=class_cdfs)
+    evaluator.groups = {g: Evaluator(class_names, scorers, ood=False, class_cdfs=class_cdfs)
+                        for g in sorted(set((groups or {}).values()))}
     batches = DataLoader(dataset, batch_size=batch_size, shuffle=False)
     for batch in tracked(batches, what, len(dataset), progress, size=lambda b: b["image"].shape[0]):
         outputs = model(batch["image"].to(device))

@@ -213,12 +213,12 @@ def _calibration_to_use(spec, task, checkpoint, path: Path, images, labels, resi
     if stale:
         print(f"selseg experiment: {path} is stale ({'; '.join(stale)}): recalibrating")
         return True, make()
-    if not recorded.has_validation_numbers():
-        # written before calibrations kept the validation numbers: recalibrate; the test
-        # evaluation is kept when the thresholds come out the same
+    if not recorded.has_validation_numbers() or not recorded.has_classwise():
+        # written before calibrations kept the validation numbers or the classwise scorers:
+        # recalibrate; the test evaluation is kept when the thresholds come out the same
         fresh = make()
         changed = fresh.thresholds() != recorded.thresholds()
-        print(f"selseg experiment: {path} gained its validation numbers"
+        print(f"selseg experiment: {path} gained its validation numbers and classwise scorers"
               + ("; its thresholds changed: re-evaluating" if changed else ""))
         return changed, fresh
     return False, recorded
@@ -405,7 +405,8 @@ def publish(spec: ExperimentSpec, out: Path, target: Path, schedule: str | None 
     """Copies the summary (``summary.md``, ``summary.json``, the coverage plots) and every
     evaluated run's ``eval/TASK/metrics.json`` (as ``ROW/seedS/TASK.json``, compact JSON: the
     same content in about half the bytes) with its ``calibration.json`` (as
-    ``ROW/seedS/TASK.calibration.json``: thresholds and validation-set numbers) into
+    ``ROW/seedS/TASK.calibration.json``: thresholds and validation-set numbers, without the
+    classwise scorers' per-class counts) into
     ``target``, e.g. a docs folder to commit. The example figures stay in the run folders (about 4 MB a row)."""
     target.mkdir(parents=True, exist_ok=True)
     written = []
@@ -426,5 +427,9 @@ def publish(spec: ExperimentSpec, out: Path, target: Path, schedule: str | None 
                 (dest / f"{task}.json").write_text(json.dumps(metrics, separators=(",", ":")))
                 written.append(dest / f"{task}.json")
                 if (folder / "calibration.json").is_file():  # thresholds and validation-set numbers
-                    written.append(Path(shutil.copy2(folder / "calibration.json", dest / f"{task}.calibration.json")))
+                    cal = json.loads((folder / "calibration.json").read_text())
+                    for entry in cal.get("scorers", {}).values():
+                        entry.pop("class_counts", None)  # the classwise CDFs: K x 4096 counts, for evaluating only
+                    written.append(dest / f"{task}.calibration.json")
+                    written[-1].write_text(json.dumps(cal, indent=2))
     return written

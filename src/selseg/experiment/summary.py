@@ -116,6 +116,8 @@ def _table(spec, evaluations: _Evaluations, task_name: str, task, group: str | N
         evaluated = evaluations.of(row, task_name)
         if group is not None:  # the group's numbers (no validation numbers, no intervals: the set is pooled)
             evaluated = [(run, m.group(group)) for run, m in evaluated if group in (m.groups or {})]
+        # an evaluation made before the row's scorer existed (a classwise one) has no numbers for it
+        evaluated = [(run, m) for run, m in evaluated if row.score in m.scorers]
         if not evaluated:
             continue
         per_seed = [row_numbers(m, row.score, task.kind,
