@@ -26,12 +26,17 @@ def _pixels(n: int, k: int, seed: int):
     return scores, pred, true
 
 
+def _fitted(n: int, k: int, seed: int):
+    """Pixels, their coverage histogram and its class CDFs."""
+    s, p, t = _pixels(n, k, seed)
+    hist = CoverageHistogram(k)
+    hist.update(s, p, t)
+    return s, p, t, hist, cdf_from_counts(class_counts(hist))
+
+
 def test_the_classwise_score_is_the_empirical_cdf_of_the_class_on_validation():
     k = 4
-    val_s, val_p, val_t = _pixels(20000, k, 0)
-    hist = CoverageHistogram(k)
-    hist.update(val_s, val_p, val_t)
-    cdf = cdf_from_counts(class_counts(hist))
+    val_s, val_p, _, hist, cdf = _fitted(20000, k, 0)
     test_s, test_p, _ = _pixels(500, k, 1)
     got = classwise_scores(test_s, test_p, cdf)
     # independently: the share of the class's validation pixels in the same or a lower bin
@@ -49,10 +54,7 @@ def test_the_classwise_score_is_the_empirical_cdf_of_the_class_on_validation():
 
 def test_the_derived_histogram_is_the_one_the_classwise_scores_fill():
     k = 5
-    s, p, t = _pixels(30000, k, 2)
-    hist = CoverageHistogram(k)
-    hist.update(s, p, t)
-    cdf = cdf_from_counts(class_counts(hist))
+    s, p, t, hist, cdf = _fitted(30000, k, 2)
     direct = CoverageHistogram(k)
     direct.update(classwise_scores(s, p, cdf), p, t)
     assert torch.equal(classwise_histogram(hist, cdf).counts, direct.counts)
@@ -60,10 +62,7 @@ def test_the_derived_histogram_is_the_one_the_classwise_scores_fill():
 
 def test_one_threshold_keeps_about_the_same_share_of_every_predicted_class():
     k = 4
-    s, p, t = _pixels(40000, k, 3)
-    hist = CoverageHistogram(k)
-    hist.update(s, p, t)
-    cdf = cdf_from_counts(class_counts(hist))
+    s, p, _, hist, cdf = _fitted(40000, k, 3)
     ranked = classwise_histogram(hist, cdf)
     for coverage in (0.8, 0.6, 0.4):
         plain, classwise = threshold_for_coverage(hist, coverage), threshold_for_coverage(ranked, coverage)
