@@ -93,6 +93,8 @@ def test_calibrate_and_evaluate_a_classwise_scorer(val_set, tmp_path):
         selseg.evaluate_checkpoint(ckpt, **folder, score="max_softmax_classwise")
     with pytest.raises(ArgumentError, match="NAME_classwise"):
         selseg.evaluate_checkpoint(ckpt, **folder, score="entropy_classwise")
+    with pytest.raises(ArgumentError, match="run selseg calibrate"):
+        selseg.predict(ckpt, [folder["images"]], out=tmp_path / "p", score="max_softmax_classwise", threshold=0.5)
     cal = selseg.calibrate(ckpt, **folder)
     for base in ("max_softmax", "ood_decoder", "combined"):
         assert classwise_name(base) in cal.scorers
@@ -118,15 +120,26 @@ def test_calibrate_and_evaluate_a_classwise_scorer(val_set, tmp_path):
     data = LabelledOoDFolder(folder["images"], folder["labels"], cdf.shape[0], OOD_LABEL, IGNORE_INDEX, False, None)
     kept, total = torch.zeros(cdf.shape[0]), torch.zeros(cdf.shape[0])
     threshold = cal.coverage_threshold("max_softmax_classwise", 0.6)
+    predictor = selseg.Predictor(ckpt, score="max_softmax_classwise", threshold=threshold, class_cdf=cdf)
+    agree = []
     with torch.no_grad():
         for i in range(len(data)):
             item = data[i]
             out = model.eval()(item["image"][None])
             pred = out["seg_logits"].argmax(1)[0]
             labelled = item["seg"] != IGNORE_INDEX
-            score = classwise_scores(max_softmax_score(out)[0], pred, cdf)[labelled]
+            full = classwise_scores(max_softmax_score(out)[0], pred, cdf)
+            # the deployed path gives the same classwise scores (up to float noise at bin edges)
+            frame = predictor(item["image"].permute(1, 2, 0).numpy().copy())
+            agree.append(np.isclose(frame.score, full.numpy(), atol=1e-6).mean())
+            score = full[labelled]
             c = pred[labelled]
             total += torch.bincount(c, minlength=cdf.shape[0]).float()
             kept += torch.bincount(c[score < threshold], minlength=cdf.shape[0]).float()
     share = kept[total > 200] / total[total > 200]
     assert share.numel() >= 2 and float((share - 0.6).abs().max()) < 0.1
+    assert min(agree) > 0.99
+    run = selseg.predict(ckpt, [folder["images"]], out=tmp_path / "p", score="max_softmax_classwise", coverage=0.6)
+    assert run.threshold == threshold
+    with pytest.raises(ValueError, match="give its class_cdf"):
+        selseg.Predictor(ckpt, score="combined_classwise")

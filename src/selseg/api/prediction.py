@@ -23,6 +23,7 @@ from selseg.deployment.overlay import heat, overlay, panel
 from selseg.deployment.predictor import Predictor
 from selseg.deployment.video import VIDEO_EXTENSIONS, FrameSource, VideoWriter, is_video
 from selseg.evaluation.calibration import Calibration, calibration_path
+from selseg.evaluation.scores import SCORERS
 from selseg.files import atomic_output, atomic_write_text
 from selseg.progress import ProgressCallback, tracked
 
@@ -286,7 +287,7 @@ def predict_video(checkpoint: str | Path, source: str | Path, *, out: str | Path
 
 def _predictor(checkpoint, *, threshold, coverage, score, resize, threads) -> tuple[float | None, Predictor]:
     """The arguments :func:`predict` and :func:`predict_video` share, checked, and their Predictor."""
-    check_scorer(score)
+    check_scorer(score, classwise=True)
     resize = check_resize(resize)
     if threshold is not None:
         check_fraction(threshold, "threshold")  # every scorer's values lie in [0, 1]
@@ -295,4 +296,13 @@ def _predictor(checkpoint, *, threshold, coverage, score, resize, threads) -> tu
     if threads is not None:
         check_positive(threads, "threads")
     t = resolve_threshold(checkpoint, threshold, coverage, score)
-    return t, Predictor(checkpoint, score=score, threshold=t, size=tuple(resize) if resize else None, threads=threads)
+    cdf = None
+    if score not in SCORERS:  # a classwise scorer: its CDFs come from the calibration
+        path = calibration_path(checkpoint)
+        cdfs = Calibration.read(path).class_cdfs() if path.is_file() else {}
+        if score not in cdfs:
+            raise ArgumentError(f"score={score!r} ranks within the predicted classes by a validation set: it needs "
+                                f"{path} holding it (run selseg calibrate)")
+        cdf = cdfs[score]
+    return t, Predictor(checkpoint, score=score, threshold=t, size=tuple(resize) if resize else None, threads=threads,
+                        class_cdf=cdf)

@@ -16,6 +16,7 @@ from selseg.conventions import DEFAULT_SCORER
 from selseg.data.class_table import ClassTable
 from selseg.data.image_io import resized
 from selseg.deployment.graph_metadata import GraphError, graph_class_table
+from selseg.evaluation.classwise import CLASSWISE_BASES, base_of, classwise_scores
 from selseg.evaluation.scores import SCORERS
 
 
@@ -32,7 +33,8 @@ class Predictor:
 
     Args:
         model: an ``.onnx`` graph written by ``selseg export`` (fp32 or int8) or a ``.ckpt``.
-        score: the rejection scorer (any of selseg.evaluation.scores.SCORERS).
+        score: the rejection scorer (any of selseg.evaluation.scores.SCORERS, or a classwise one,
+            ``NAME_classwise``, with its ``class_cdf``).
         threshold: reject pixels whose score is >= this (None: no rejected mask).
         size: (H, W) the network runs at: the frame is resized to it (bilinear, as
             :func:`selseg.data.image_io.resized`) and the logits are resized back to the frame's
@@ -43,15 +45,24 @@ class Predictor:
             its cost grows with classes x camera pixels) or ``"outputs"`` (ids and scores taken at
             the network's size, then the ids nearest and the score and OoD probability bilinear:
             two channels to resize whatever the class count, blockier class borders).
+        class_cdf: for a classwise ``score``, its per-class CDFs [K, bins] from the validation set
+            (``Calibration.class_cdfs()[score]``; selseg.evaluation.classwise).
 
     ``class_table`` names and colours the ids: the checkpoint's, or the one ``selseg export``
     writes into the graph's metadata.
     """
 
     def __init__(self, model: str | Path, *, score: str = DEFAULT_SCORER, threshold: float | None = None,
-                 size: tuple[int, int] | None = None, threads: int | None = None, upsample: str = "logits") -> None:
-        if score not in SCORERS:
-            raise ValueError(f"score {score!r} is not one of {sorted(SCORERS)}")
+                 size: tuple[int, int] | None = None, threads: int | None = None, upsample: str = "logits",
+                 class_cdf: torch.Tensor | None = None) -> None:
+        self._base = base_of(score)
+        if score not in SCORERS and self._base not in CLASSWISE_BASES:
+            raise ValueError(f"score {score!r} is not one of {sorted(SCORERS)}, or NAME_classwise for NAME in "
+                             f"{list(CLASSWISE_BASES)}")
+        if self._base is not None and class_cdf is None:
+            raise ValueError(f"score {score!r} ranks within the predicted classes: give its class_cdf (from the "
+                             "calibration: Calibration.class_cdfs())")
+        self.class_cdf = class_cdf
         if upsample not in ("logits", "outputs"):
             raise ValueError(f"upsample {upsample!r} is not 'logits' or 'outputs'")
         self.upsample = upsample
@@ -116,7 +127,11 @@ class Predictor:
                        for k, v in outputs.items()}
         ids = outputs["seg_logits"].argmax(1)[0].numpy().astype(np.uint8)
         ood = torch.sigmoid(outputs["ood_logits"][:, 0].float())[0].numpy().astype(np.float32)
-        score = SCORERS[self.score_name](outputs)[0].numpy().astype(np.float32)
+        if self._base is None:
+            score = SCORERS[self.score_name](outputs)[0].numpy().astype(np.float32)
+        else:  # the base score ranked among the validation pixels of the same predicted class
+            score = classwise_scores(SCORERS[self._base](outputs)[0], torch.from_numpy(ids),
+                                     self.class_cdf).numpy().astype(np.float32)
         if resize and self.upsample == "outputs":
             h, w = frame.shape[:2]
             ids, ood, score = resized(ids, (h, w), nearest=True), resized(ood, (h, w)), resized(score, (h, w))
