@@ -39,16 +39,18 @@ def test_the_classwise_score_is_the_empirical_cdf_of_the_class_on_validation():
     val_s, val_p, _, hist, cdf = _fitted(20000, k, 0)
     test_s, test_p, _ = _pixels(500, k, 1)
     got = classwise_scores(test_s, test_p, cdf)
-    # independently: the share of the class's validation pixels in the same or a lower bin
+    # independently: the mid-rank of the bin among the class's validation pixels
     bins = hist.bins
     vb, tb = np.floor(val_s.double().numpy() * bins), np.floor(test_s.double().numpy() * bins)
-    want = [np.mean(vb[val_p.numpy() == c] <= b) for b, c in zip(tb, test_p.numpy())]
+    want = [np.mean(vb[val_p.numpy() == c] < b) + np.mean(vb[val_p.numpy() == c] == b) / 2
+            for b, c in zip(tb, test_p.numpy())]
     np.testing.assert_allclose(got.numpy(), want, atol=1e-6)
     # a class the validation set never predicts takes the pooled CDF
     counts = class_counts(hist)
     counts[2] = 0
     cdf2 = cdf_from_counts(counts)
-    pooled = np.mean(vb[val_p.numpy() != 2][:, None] <= np.arange(bins)[None, :], axis=0)
+    rest = vb[val_p.numpy() != 2][:, None]
+    pooled = np.mean(rest < np.arange(bins)[None, :], axis=0) + np.mean(rest == np.arange(bins)[None, :], axis=0) / 2
     np.testing.assert_allclose(cdf2[2].numpy(), pooled, atol=1e-6)
 
 

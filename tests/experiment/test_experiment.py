@@ -238,8 +238,13 @@ def test_restore_brings_published_rows_back_and_a_later_training_reevaluates(exp
     stamp = two_stage.stat().st_mtime_ns
     from selseg.experiment.run import restore
 
+    (tmp_path / "pub" / "two-stage" / "seed0").mkdir(parents=True)
+    for name in ("coverage.json", "coverage.calibration.json", "shapes.json"):
+        shutil.copy2(tmp_path / "pub" / "seg-only" / "seed0" / name, tmp_path / "pub" / "two-stage" / "seed0" / name)
     assert not [f for f in restore(spec, tmp_path / "pub") if "two-stage" in str(f)]
     assert two_stage.stat().st_mtime_ns == stamp
+    assert not (two_stage.parent.parent / "shapes").exists()  # not even the tasks it has not evaluated
+    shutil.rmtree(tmp_path / "pub" / "two-stage")
     # training the restored row later redoes its evaluation (the published numbers are another training's)
     metrics = seg_only.path / "eval" / "coverage" / "metrics.json"
     marked = json.loads(metrics.read_text())
@@ -248,12 +253,17 @@ def test_restore_brings_published_rows_back_and_a_later_training_reevaluates(exp
     assert main(["experiment", str(experiment), "--rows", "seg-only", "--tasks", "coverage", "--quiet"]) == 0
     assert not (seg_only.path / "eval" / "coverage" / "restored-from").exists()
     assert 0 <= json.loads(metrics.read_text())["seg"]["miou"] <= 1
+    # ... and the tasks it did not evaluate lose theirs too: no old numbers beside the new training
+    assert not list((seg_only.path / "eval" / "shapes").glob("*"))
+    assert "seg-only" not in json.loads((tmp_path / "exp" / "summary.json").read_text()).get("shapes", {})
     # a file that is not an evaluation is refused, naming it
     bad = tmp_path / "pub" / "two-stage" / "seed1"
     bad.mkdir(parents=True)
     (bad / "coverage.json").write_text("{}")
     with pytest.raises(Exception, match="coverage.json"):
         restore(spec, tmp_path / "pub")
+    with pytest.raises(ConfigError, match="schedule 'nope'"):
+        restore(spec, tmp_path / "pub", "nope")
     assert main(["experiment", str(experiment), "--restore", str(tmp_path / "nope"), "--quiet"]) == 2
 
 

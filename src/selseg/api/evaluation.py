@@ -133,13 +133,12 @@ def evaluate_checkpoint(checkpoint: str | Path, *, images: str | Path, labels: s
         ood[name]["components"]["threshold_from"] = "validation best F1 threshold"
     has_ood = any(int(h.counts[1].sum()) for h in ev.ood_hist.values())
     # the other scorers: SegmentMeIfYouCan's own protocol, the test set's best pixel F1
-    # threshold, which needs a second pass
+    # threshold, which needs a second pass (not for the classwise scorers: they are for coverage)
     best = {n: m["best_threshold"] for n, m in ood.items()
-            if n not in val_thresholds and m.get("best_threshold") == m.get("best_threshold")}
+            if n in SCORERS and n not in val_thresholds and m.get("best_threshold") == m.get("best_threshold")}
     if best and has_ood:
         second = evaluate(model, data, names, batch_size, scorers=tuple(best), component_thresholds=best,
-                          component_sizes=component_sizes, progress=progress, what="component metrics",
-                          class_cdfs={n: c for n, c in cdfs.items() if n in best})
+                          component_sizes=component_sizes, progress=progress, what="component metrics")
         for name, acc in second.components.items():
             ood[name]["components"] = {**acc.result(),
                                        "threshold_from": "test best F1 threshold (SegmentMeIfYouCan's protocol)"}

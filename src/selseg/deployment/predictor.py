@@ -62,6 +62,8 @@ class Predictor:
         if self._base is not None and class_cdf is None:
             raise ValueError(f"score {score!r} ranks within the predicted classes: give its class_cdf (from the "
                              "calibration: Calibration.class_cdfs())")
+        if self._base is None and class_cdf is not None:
+            raise ValueError(f"class_cdf is for a classwise score (NAME_classwise), not {score!r}")
         self.class_cdf = class_cdf
         if upsample not in ("logits", "outputs"):
             raise ValueError(f"upsample {upsample!r} is not 'logits' or 'outputs'")
@@ -130,6 +132,9 @@ class Predictor:
         if self._base is None:
             score = SCORERS[self.score_name](outputs)[0].numpy().astype(np.float32)
         else:  # the base score ranked among the validation pixels of the same predicted class
+            if self.class_cdf.shape[0] != outputs["seg_logits"].shape[1]:
+                raise ValueError(f"class_cdf has {self.class_cdf.shape[0]} classes, {self.path} segments "
+                                 f"{outputs['seg_logits'].shape[1]}: a calibration of another model")
             score = classwise_scores(SCORERS[self._base](outputs)[0], torch.from_numpy(ids),
                                      self.class_cdf).numpy().astype(np.float32)
         if resize and self.upsample == "outputs":

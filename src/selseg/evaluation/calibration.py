@@ -94,9 +94,11 @@ class Calibration:
         return out
 
     def has_classwise(self) -> bool:
-        """Whether every scorer with a classwise form has its classwise entry (calibrations
-        written before the classwise scorers existed have none)."""
-        return all(classwise_name(b) in self.scorers for b in CLASSWISE_BASES if b in self.scorers)
+        """Whether every scorer with a classwise form has its classwise entry with its counts
+        (calibrations written before the classwise scorers existed have none, published ones
+        no counts)."""
+        return all("class_counts" in self.scorers.get(classwise_name(b), {}) for b in CLASSWISE_BASES
+                   if b in self.scorers)
 
     def settings(self) -> dict:
         """What the thresholds depend on besides the checkpoint."""

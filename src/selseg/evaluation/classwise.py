@@ -12,11 +12,10 @@ pixels). It needs the validation set: the CDFs are part of the calibration file,
 classwise scorer without them is refused.
 
 ``F_c`` is a step function over the bins of the coverage histogram (:class:`CoverageHistogram`,
-4096 equal bins of the base score: the CDF at the upper edge of the bin a score falls in), so a
-classwise score is a function of (bin, predicted class) alone, it ties exactly where the base
-scorer's own coverage curve ties, and the classwise coverage histogram of the validation set
-follows exactly from the base scorer's (:func:`classwise_histogram`): calibrating it costs no
-second pass. The calibration keeps the per-class counts (``class_counts``, K x 4096 integers);
+4096 equal bins of the base score: the mid-rank of the bin a score falls in), so a classwise
+score is constant within each (bin, predicted class), and the classwise coverage histogram of
+the validation set follows exactly from the base scorer's (:func:`classwise_histogram`):
+calibrating it costs no second pass. The calibration keeps the per-class counts (``class_counts``, K x 4096 integers);
 a class the validation set never predicts takes the CDF of all pixels.
 """
 
@@ -45,14 +44,15 @@ def class_counts(hist: CoverageHistogram) -> torch.Tensor:
 
 
 def cdf_from_counts(counts: torch.Tensor) -> torch.Tensor:
-    """[K, bins] float32: per predicted class, the share of its pixels in bins 0..b; a class
-    without pixels takes the pooled CDF."""
+    """[K, bins] float32: per predicted class, the mid-rank of each bin among its pixels (the
+    share in bins below b plus half the share in b, so a class's most certain bin is not
+    tied with the threshold at its own share); a class without pixels takes the pooled CDF."""
     counts = torch.as_tensor(counts, dtype=torch.float64)
     pooled = counts.sum(0, keepdim=True)
     if not float(pooled.sum()) > 0:
         raise ValueError("no labelled pixels to rank the scores by")
     counts = torch.where(counts.sum(1, keepdim=True) > 0, counts, pooled)
-    return (torch.cumsum(counts, 1) / counts.sum(1, keepdim=True)).clamp(0, 1).float()
+    return ((torch.cumsum(counts, 1) - counts / 2) / counts.sum(1, keepdim=True)).clamp(0, 1).float()
 
 
 def classwise_scores(scores: torch.Tensor, prediction: torch.Tensor, cdf: torch.Tensor) -> torch.Tensor:

@@ -92,6 +92,7 @@ def train_run(run: RowRun, log=print) -> None:
             raise ConfigError(f"row {run.row.name!r} takes its {stage} from row {run.row.stages_of[stage]!r} seed "
                               f"{run.seed}, which has not finished it ({checkpoint}): run that row first")
     resume = folder.config_path.is_file()
+    drop_restored(run.path)
     log(f"selseg experiment: {'resuming' if resume else 'training'} {run.row.name} seed {run.seed} -> {run.path}")
     train_config(config, overrides=run.overrides, resume=resume, evaluate=False)
     log(f"selseg experiment: run folder {run.path}")
@@ -219,7 +220,7 @@ def _calibration_to_use(spec, task, checkpoint, path: Path, images, labels, resi
         fresh = make()
         changed = fresh.thresholds() != recorded.thresholds()
         print(f"selseg experiment: {path} gained its validation numbers and classwise scorers"
-              + ("; its thresholds changed: re-evaluating" if changed else ""))
+              + ("; its thresholds or scorers changed: re-evaluating" if changed else ""))
         return changed, fresh
     return False, recorded
 
@@ -246,13 +247,7 @@ def evaluate_run(spec: ExperimentSpec, run: RowRun, test_sets: dict, reevaluate:
         calibration, metrics = folder / "calibration.json", folder / "metrics.json"
         test_ts = spec.test_sets[task.test]
         images, labels = test_sets[task.test]
-        restored = folder / RESTORED_MARK
-        if restored.is_file():  # published numbers of an earlier training of this run, never this training's
-            print(f"selseg experiment: {folder} held restored numbers ({json.loads(restored.read_text())['from']}): "
-                  "re-evaluating")
-            calibration.unlink(missing_ok=True)
-            metrics.unlink(missing_ok=True)
-            restored.unlink()
+        drop_restored(run.path)  # (train_run did, unless the run was trained before they were restored)
         redo, _ = _calibration_to_use(spec, task, checkpoint, calibration, *test_sets[task.calibrate], resize,
                                       reevaluate, progress)
         if not redo and metrics.is_file():  # an evaluation made under other settings is redone, not reused
@@ -354,8 +349,11 @@ def restore(spec: ExperimentSpec, published: Path, schedule: str | None = None) 
     evaluation is redone, never taken from the published files. Returns the files written."""
     if not published.is_dir():
         raise ConfigError(f"{published} is not a folder of published results (see selseg experiment --publish)")
-    summary = published / "summary.json"
-    summary = json.loads(summary.read_text()) if summary.is_file() else {}
+    if schedule is not None and schedule not in spec.schedules:
+        raise ConfigError(f"schedule {schedule!r} is not one of {sorted(spec.schedules)}")
+    schedule = schedule or (next(iter(spec.schedules)) if spec.schedules else None)
+    resize = evaluation_size(spec, schedule)
+    summary = _read_json(published / "summary.json") if (published / "summary.json").is_file() else {}
     written = []
     for row in spec.rows:
         if not row.config:
@@ -369,15 +367,40 @@ def restore(spec: ExperimentSpec, published: Path, schedule: str | None = None) 
                 folder = run.path / "eval" / task
                 if not metrics.is_file() or (folder / "metrics.json").is_file():
                     continue
-                EvaluationResult.read(metrics)  # refuses a file that is not an evaluation, naming it
+                recorded = EvaluationResult.read(metrics).settings()  # refuses a non-evaluation, naming it
+                if recorded.get("resize") != (list(resize) if resize else None):
+                    raise ConfigError(f"{metrics} was evaluated at resize {recorded.get('resize')}, the experiment's "
+                                      f"schedule {schedule!r} evaluates at {list(resize) if resize else None}")
                 folder.mkdir(parents=True, exist_ok=True)
+                # the mark first: an interrupted restore never leaves published numbers unmarked
+                (folder / RESTORED_MARK).write_text(json.dumps({"from": str(metrics),
+                                                                "wall_time_s": _published_wall_time(summary, row, run)}))
                 calibration = source / f"{task}.calibration.json"
                 if calibration.is_file():
                     written.append(Path(shutil.copy2(calibration, folder / "calibration.json")))
                 written.append(Path(shutil.copy2(metrics, folder / "metrics.json")))
-                (folder / RESTORED_MARK).write_text(json.dumps({"from": str(metrics),
-                                                                "wall_time_s": _published_wall_time(summary, row, run)}))
     return written
+
+
+def _read_json(path: Path):
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError as err:
+        raise ConfigError(f"{path}: not valid JSON ({err})") from None
+
+
+def is_restored(task_folder: Path) -> bool:
+    """Whether a run's ``eval/TASK`` folder holds published numbers put back by :func:`restore`."""
+    return (task_folder / RESTORED_MARK).is_file()
+
+
+def drop_restored(run_path: Path) -> None:
+    """Removes every restored evaluation of a run (its metrics, calibration and mark): they
+    belong to an earlier training, never to the one this run holds or is about to."""
+    for mark in sorted(run_path.glob(f"eval/*/{RESTORED_MARK}")):
+        for name in ("metrics.json", "calibration.json"):
+            (mark.parent / name).unlink(missing_ok=True)
+        mark.unlink()
 
 
 def _published_wall_time(summary: dict, row: RowSpec, run: RowRun) -> float | None:
@@ -395,7 +418,7 @@ def _published_wall_time(summary: dict, row: RowSpec, run: RowRun) -> float | No
 def restored_wall_time(run_path: Path) -> float | None:
     """The training time a restored run's published summary recorded (its run folder holds none)."""
     for mark in sorted(run_path.glob(f"eval/*/{RESTORED_MARK}")):
-        wall = json.loads(mark.read_text()).get("wall_time_s")
+        wall = (_read_json(mark) or {}).get("wall_time_s")
         if wall is not None:
             return wall
     return None

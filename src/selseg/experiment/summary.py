@@ -9,7 +9,7 @@ from pathlib import Path
 
 from selseg.evaluation.calibration import Calibration
 from selseg.evaluation.result import EvaluationResult
-from selseg.experiment.run import restored_wall_time
+from selseg.experiment.run import is_restored, restored_wall_time
 
 OOD_KEYS = ("best_iou", "val_iou", "auroc", "ap", "fpr95", "siou_gt", "ppv", "mean_f1", "validation.best_iou",
             "validation.ap")
@@ -116,8 +116,10 @@ def _table(spec, evaluations: _Evaluations, task_name: str, task, group: str | N
         evaluated = evaluations.of(row, task_name)
         if group is not None:  # the group's numbers (no validation numbers, no intervals: the set is pooled)
             evaluated = [(run, m.group(group)) for run, m in evaluated if group in (m.groups or {})]
-        # an evaluation made before the row's scorer existed (a classwise one) has no numbers for it
-        evaluated = [(run, m) for run, m in evaluated if row.score in m.scorers]
+        # an evaluation made before the row's scorer existed (a classwise one) has no numbers for
+        # it; restored published numbers count only while the run holds no training of its own
+        evaluated = [(run, m) for run, m in evaluated if row.score in m.scorers
+                     and not (run.folder.config_path.is_file() and is_restored(run.path / "eval" / task_name))]
         if not evaluated:
             continue
         per_seed = [row_numbers(m, row.score, task.kind,
