@@ -18,6 +18,7 @@ from selseg.config import ConfigError, load_config
 from selseg.data.formats import format_class_table
 from selseg.evaluation.calibration import Calibration
 from selseg.evaluation.result import EvaluationResult
+from selseg.experiment.restored import RESTORED_MARK, drop_restored, read_json
 from selseg.experiment.spec import ExperimentSpec, RowSpec, TestSetSpec
 from selseg.progress import ProgressCallback
 from selseg.training.run_folder import RunFolder
@@ -336,9 +337,6 @@ def run_experiment(spec: ExperimentSpec, schedule: str | None = None, rows: list
     return summary
 
 
-RESTORED_MARK = "restored-from"
-
-
 def restore(spec: ExperimentSpec, published: Path, schedule: str | None = None) -> list[Path]:
     """The inverse of :func:`publish`: puts the evaluations published in ``published``
     (``ROW/seedS/TASK.json`` and its calibration) back into the run folders of the schedule's
@@ -353,7 +351,7 @@ def restore(spec: ExperimentSpec, published: Path, schedule: str | None = None) 
         raise ConfigError(f"schedule {schedule!r} is not one of {sorted(spec.schedules)}")
     schedule = schedule or (next(iter(spec.schedules)) if spec.schedules else None)
     resize = evaluation_size(spec, schedule)
-    summary = _read_json(published / "summary.json") if (published / "summary.json").is_file() else {}
+    summary = read_json(published / "summary.json") if (published / "summary.json").is_file() else {}
     written = []
     for row in spec.rows:
         if not row.config:
@@ -382,27 +380,6 @@ def restore(spec: ExperimentSpec, published: Path, schedule: str | None = None) 
     return written
 
 
-def _read_json(path: Path):
-    try:
-        return json.loads(path.read_text())
-    except json.JSONDecodeError as err:
-        raise ConfigError(f"{path}: not valid JSON ({err})") from None
-
-
-def is_restored(task_folder: Path) -> bool:
-    """Whether a run's ``eval/TASK`` folder holds published numbers put back by :func:`restore`."""
-    return (task_folder / RESTORED_MARK).is_file()
-
-
-def drop_restored(run_path: Path) -> None:
-    """Removes every restored evaluation of a run (its metrics, calibration and mark): they
-    belong to an earlier training, never to the one this run holds or is about to."""
-    for mark in sorted(run_path.glob(f"eval/*/{RESTORED_MARK}")):
-        for name in ("metrics.json", "calibration.json"):
-            (mark.parent / name).unlink(missing_ok=True)
-        mark.unlink()
-
-
 def _published_wall_time(summary: dict, row: RowSpec, run: RowRun) -> float | None:
     """The run's training time as the published summary gives it (any task's entry of the row)."""
     for table in summary.values():
@@ -412,15 +389,6 @@ def _published_wall_time(summary: dict, row: RowSpec, run: RowRun) -> float | No
             index = entry["seeds"].index(run.seed)
             if index < len(walls) and walls[index] is not None:
                 return walls[index]
-    return None
-
-
-def restored_wall_time(run_path: Path) -> float | None:
-    """The training time a restored run's published summary recorded (its run folder holds none)."""
-    for mark in sorted(run_path.glob(f"eval/*/{RESTORED_MARK}")):
-        wall = (_read_json(mark) or {}).get("wall_time_s")
-        if wall is not None:
-            return wall
     return None
 
 

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from selseg.evaluation.calibration import Calibration
 from selseg.evaluation.result import EvaluationResult
-from selseg.experiment.run import is_restored, restored_wall_time
+from selseg.experiment.restored import is_restored, restored_wall_time
 
 OOD_KEYS = ("best_iou", "val_iou", "auroc", "ap", "fpr95", "siou_gt", "ppv", "mean_f1", "validation.best_iou",
             "validation.ap")
