@@ -117,7 +117,8 @@ rows:
   - {name: oodcon-cutmix-failure-corrupted+combined, scores_of: oodcon-cutmix-failure-corrupted, score: combined}
   # ours, for the coverage task: each score ranked within its predicted class by the validation
   # set's per-class CDFs (selseg.evaluation.classwise; no new training), so that one threshold
-  # rejects about the same share of every class instead of the rare classes whole
+  # rejects about the same share of every class instead of the rare classes whole (from scratch:
+  # no coverage gain, more pixel risk; docs/results.md)
   - {name: baseline+classwise, scores_of: baseline, score: max_softmax_classwise}
   - {name: oodcon-cutmix+combined-classwise, scores_of: oodcon-cutmix, score: combined_classwise}
   - {name: oodcon-cutmix-failure+classwise, scores_of: oodcon-cutmix-failure, score: ood_decoder_classwise}
