@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from numbers import Integral, Real
 
-from selseg.evaluation.classwise import CLASSWISE_BASES, base_of
+from selseg.evaluation.classwise import CLASSWISE_BASES, is_classwise
 from selseg.evaluation.scores import SCORERS
 
 
@@ -16,7 +16,7 @@ class ArgumentError(ValueError):
 def check_scorer(score: str, name: str = "score", classwise: bool = False) -> str:
     """``score`` if it names a scorer (with ``classwise``, also ``NAME_classwise`` of a scorer
     that has a classwise form: the calibration ranks it within each predicted class)."""
-    if score in SCORERS or (classwise and base_of(score) in CLASSWISE_BASES):
+    if score in SCORERS or (classwise and is_classwise(score)):
         return score
     more = f", or NAME_classwise for NAME in {list(CLASSWISE_BASES)}" if classwise else ""
     raise ArgumentError(f"{name}={score!r} is not a scorer; known: {sorted(SCORERS)}{more}")

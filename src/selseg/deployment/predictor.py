@@ -16,7 +16,7 @@ from selseg.conventions import DEFAULT_SCORER
 from selseg.data.class_table import ClassTable
 from selseg.data.image_io import resized
 from selseg.deployment.graph_metadata import GraphError, graph_class_table
-from selseg.evaluation.classwise import CLASSWISE_BASES, base_of, classwise_scores
+from selseg.evaluation.classwise import CLASSWISE_BASES, base_of, classwise_scores, is_classwise
 from selseg.evaluation.scores import SCORERS
 
 
@@ -55,10 +55,10 @@ class Predictor:
     def __init__(self, model: str | Path, *, score: str = DEFAULT_SCORER, threshold: float | None = None,
                  size: tuple[int, int] | None = None, threads: int | None = None, upsample: str = "logits",
                  class_cdf: torch.Tensor | None = None) -> None:
-        self._base = base_of(score)
-        if score not in SCORERS and self._base not in CLASSWISE_BASES:
+        if score not in SCORERS and not is_classwise(score):
             raise ValueError(f"score {score!r} is not one of {sorted(SCORERS)}, or NAME_classwise for NAME in "
                              f"{list(CLASSWISE_BASES)}")
+        self._base = base_of(score) if is_classwise(score) else None
         if self._base is not None and class_cdf is None:
             raise ValueError(f"score {score!r} ranks within the predicted classes: give its class_cdf (from the "
                              "calibration: Calibration.class_cdfs())")

@@ -38,6 +38,11 @@ def base_of(name: str) -> str | None:
     return name[: -len(SUFFIX)] if name.endswith(SUFFIX) else None
 
 
+def is_classwise(name: str) -> bool:
+    """Whether ``name`` is the classwise form of a scorer that has one (``max_softmax_classwise``...)."""
+    return base_of(name) in CLASSWISE_BASES
+
+
 def class_counts(hist: CoverageHistogram) -> torch.Tensor:
     """[K, bins] int64: per predicted class, its labelled pixels in each score bin."""
     return hist.counts.view(hist.bins, hist.k, hist.k).sum(1).T.contiguous()

@@ -240,6 +240,7 @@ def evaluate_run(spec: ExperimentSpec, run: RowRun, test_sets: dict, reevaluate:
     resize = evaluation_size(spec, schedule)
     table = format_class_table(run_cfg.data.in_dist.format, run_cfg.data.in_dist.class_table).name
     out = {}
+    drop_restored(run.path)  # (train_run did, unless the run was trained before they were restored)
     for task_name, task in spec.tasks.items():
         if tasks is not None and task_name not in tasks:
             continue
@@ -248,7 +249,6 @@ def evaluate_run(spec: ExperimentSpec, run: RowRun, test_sets: dict, reevaluate:
         calibration, metrics = folder / "calibration.json", folder / "metrics.json"
         test_ts = spec.test_sets[task.test]
         images, labels = test_sets[task.test]
-        drop_restored(run.path)  # (train_run did, unless the run was trained before they were restored)
         redo, _ = _calibration_to_use(spec, task, checkpoint, calibration, *test_sets[task.calibrate], resize,
                                       reevaluate, progress)
         if not redo and metrics.is_file():  # an evaluation made under other settings is redone, not reused

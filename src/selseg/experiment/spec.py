@@ -13,7 +13,7 @@ from omegaconf.errors import OmegaConfBaseException
 from selseg.config import ConfigError, load_config, read_yaml_mapping
 from selseg.conventions import COMPONENT_SIZES, DEFAULT_SCORER, IGNORE_INDEX, OOD_LABEL
 from selseg.data.object_sources import CocoSource, ShapeSource
-from selseg.evaluation.classwise import CLASSWISE_BASES, base_of
+from selseg.evaluation.classwise import CLASSWISE_BASES, is_classwise
 from selseg.evaluation.scores import SCORERS
 
 
@@ -138,7 +138,7 @@ def load_experiment(path: str | Path) -> ExperimentSpec:
             if set(row.seeds) - set(source.seeds):
                 raise ConfigError(f"{path}: row {row.name!r} takes {stage} from {other!r}, which has no seeds "
                                   f"{sorted(set(row.seeds) - set(source.seeds))}")
-        if row.score not in SCORERS and base_of(row.score) not in CLASSWISE_BASES:
+        if row.score not in SCORERS and not is_classwise(row.score):
             raise ConfigError(f"{path}: row {row.name!r}: score {row.score!r} is not one of {sorted(SCORERS)} or "
                               f"NAME_classwise for NAME in {list(CLASSWISE_BASES)}")
         if row.config:
