@@ -80,6 +80,14 @@ def test_predict_and_calibrate_through_the_api(test_set, tmp_path):
     run = selseg.predict(ckpt, [test_set / "images"], out=tmp_path / "p", coverage=0.8)
     assert run.threshold == cal.coverage_threshold("ood_decoder", 0.8) and len(run.images) == 5
     assert len(list((tmp_path / "p").glob("*_rejected.png"))) == 5
+    # the calibration holds for its own resolution and class table only
+    with pytest.raises(ArgumentError, match=r"calibrated at resize None, predicting at \[32, 32\]"):
+        selseg.predict(ckpt, [test_set / "images"], out=tmp_path / "p2", coverage=0.8, resize=(32, 32))
+    data = json.loads(cal.path.read_text())
+    cal.path.write_text(json.dumps({**data, "class_table": "cityscapes"}))
+    with pytest.raises(ArgumentError, match="calibrated for class table 'cityscapes'"):
+        selseg.predict(ckpt, [test_set / "images"], out=tmp_path / "p2", coverage=0.8)
+    assert not (tmp_path / "p2").exists()  # refused before anything is written
 
 
 class FakeTerminal(io.StringIO):

@@ -224,6 +224,10 @@ def test_restore_brings_published_rows_back_and_a_later_training_reevaluates(exp
     import shutil
 
     shutil.rmtree(tmp_path / "exp")  # the run folders are lost; the published folder is all that is left
+    # a typo in the selection is refused before anything is restored
+    for typo in (["--rows", "nope"], ["--tasks", "nope"], ["--schedule", "nope"]):
+        assert main(["experiment", str(experiment), *typo, "--quiet", "--restore", str(tmp_path / "pub")]) == 2
+        assert not (tmp_path / "exp").exists()
     # a new row is added beside the restored one: the summary shows both, the restored numbers unchanged
     assert main(["experiment", str(experiment), "--rows", "two-stage", "--seeds", "0", "--tasks", "coverage", "--quiet",
                  "--restore", str(tmp_path / "pub")]) == 0

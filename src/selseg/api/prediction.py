@@ -103,20 +103,43 @@ def _told_apart(paths: list[Path]) -> list[str]:
     return [p.stem for p in paths]
 
 
-def resolve_threshold(checkpoint: str | Path, threshold: float | None, coverage: float | None, score: str) -> float | None:
-    """The rejection threshold: ``threshold`` itself, or the one the checkpoint's calibration
-    file gives ``score`` for ``coverage``."""
+def read_calibration(checkpoint: str | Path, coverage: float | None, score: str) -> Calibration | None:
+    """The checkpoint's calibration file (``CHECKPOINT.calibration.json``) when a calibrated
+    ``coverage`` or a classwise ``score`` needs it; None when neither does."""
+    if coverage is None and score in SCORERS:
+        return None
+    path = calibration_path(checkpoint)
+    if not path.is_file():
+        need = (f"coverage={coverage}" if coverage is not None else
+                f"score={score!r} (ranked within the predicted classes by a validation set)")
+        raise ArgumentError(f"{need} needs {path}: run selseg calibrate on a validation set first")
+    return Calibration.read(path)
+
+
+def resolve_threshold(calibration: Calibration | None, threshold: float | None, coverage: float | None,
+                      score: str) -> float | None:
+    """The rejection threshold: ``threshold`` itself, or the one ``calibration`` gives ``score``
+    for ``coverage``."""
     if threshold is not None and coverage is not None:
         raise ArgumentError("give threshold or coverage, not both")
     if coverage is None:
         return threshold
-    path = calibration_path(checkpoint)
-    if not path.is_file():
-        raise ArgumentError(f"coverage needs {path}: run selseg calibrate on a validation set first")
     try:
-        return Calibration.read(path).coverage_threshold(score, coverage)
+        return calibration.coverage_threshold(score, coverage)
     except KeyError as err:
         raise ArgumentError(err.args[0]) from None
+
+
+def check_calibration_matches(calibration: Calibration, predictor: Predictor) -> None:
+    """A calibration's thresholds and class CDFs hold for the network, class table and
+    resolution they were measured at: refuses another class table or another resize."""
+    if calibration.class_table != predictor.class_table.name:
+        raise ArgumentError(f"{calibration.path}: calibrated for class table {calibration.class_table!r}, "
+                            f"{predictor.path} has {predictor.class_table.name!r}")
+    size = list(predictor.size) if predictor.size else None
+    if calibration.resize != size:
+        raise ArgumentError(f"{calibration.path}: calibrated at resize {calibration.resize}, predicting at {size}: "
+                            f"thresholds do not transfer across resolutions (predict at the calibration's resize)")
 
 
 def predict(checkpoint: str | Path, inputs: list[str | Path], *, out: str | Path, threshold: float | None = None,
@@ -295,14 +318,19 @@ def _predictor(checkpoint, *, threshold, coverage, score, resize, threads) -> tu
         check_fraction(coverage, "coverage", zero=False)
     if threads is not None:
         check_positive(threads, "threads")
-    t = resolve_threshold(checkpoint, threshold, coverage, score)
+    if threshold is not None and coverage is not None:
+        raise ArgumentError("give threshold or coverage, not both")
+    calibration = read_calibration(checkpoint, coverage, score)  # once, for the threshold and the CDFs
+    t = resolve_threshold(calibration, threshold, coverage, score)
     cdf = None
     if score not in SCORERS:  # a classwise scorer: its CDFs come from the calibration
-        path = calibration_path(checkpoint)
-        cdfs = Calibration.read(path).class_cdfs() if path.is_file() else {}
+        cdfs = calibration.class_cdfs()
         if score not in cdfs:
-            raise ArgumentError(f"score={score!r} ranks within the predicted classes by a validation set: it needs "
-                                f"{path} holding it (run selseg calibrate)")
+            raise ArgumentError(f"score={score!r} ranks within the predicted classes by a validation set: "
+                                f"{calibration.path} does not hold its class counts (run selseg calibrate again)")
         cdf = cdfs[score]
-    return t, Predictor(checkpoint, score=score, threshold=t, size=tuple(resize) if resize else None, threads=threads,
-                        class_cdf=cdf)
+    predictor = Predictor(checkpoint, score=score, threshold=t, size=tuple(resize) if resize else None,
+                          threads=threads, class_cdf=cdf)
+    if calibration is not None:
+        check_calibration_matches(calibration, predictor)
+    return t, predictor

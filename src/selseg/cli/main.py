@@ -474,8 +474,9 @@ def _cmd_experiment(args) -> int:
     check_non_negative(args.examples, "--examples")
     spec = load_experiment(args.file)
     if args.restore:
-        from selseg.experiment.run import restore
+        from selseg.experiment.run import check_selection, restore
 
+        check_selection(spec, args.schedule, args.rows, args.tasks)  # a typo writes nothing
         files = restore(spec, Path(args.restore), args.schedule)
         print(f"selseg: {len(files)} published files restored from {args.restore}")
     with progress_bar(args.quiet) as progress:

@@ -275,6 +275,21 @@ def evaluate_run(spec: ExperimentSpec, run: RowRun, test_sets: dict, reevaluate:
     return out
 
 
+def check_selection(spec: ExperimentSpec, schedule: str | None = None, rows: list[str] | None = None,
+                    tasks: list[str] | None = None) -> str | None:
+    """Refuses a schedule, row or task the experiment does not have (before anything is
+    written); returns the schedule to use (the file's first when none is named)."""
+    if schedule is not None and schedule not in spec.schedules:
+        raise ConfigError(f"schedule {schedule!r} is not one of {sorted(spec.schedules)}")
+    unknown = sorted(set(rows or ()) - {r.name for r in spec.rows})
+    if unknown:
+        raise ConfigError(f"no rows named {unknown}; the experiment has {[r.name for r in spec.rows]}")
+    unknown = sorted(set(tasks or ()) - set(spec.tasks))
+    if unknown:
+        raise ConfigError(f"no tasks named {unknown}; the experiment has {list(spec.tasks)}")
+    return schedule or (next(iter(spec.schedules)) if spec.schedules else None)
+
+
 def run_experiment(spec: ExperimentSpec, schedule: str | None = None, rows: list[str] | None = None,
                    train: bool = True, reevaluate: bool = False, examples: int = 0, log=print,
                    progress: ProgressCallback | None = None, seeds: list[int] | None = None,
@@ -285,17 +300,9 @@ def run_experiment(spec: ExperimentSpec, schedule: str | None = None, rows: list
     others' cells stay empty until evaluated)."""
     from selseg.experiment.summary import write_summary
 
-    if schedule is not None and schedule not in spec.schedules:
-        raise ConfigError(f"schedule {schedule!r} is not one of {sorted(spec.schedules)}")
-    schedule = schedule or (next(iter(spec.schedules)) if spec.schedules else None)
+    schedule = check_selection(spec, schedule, rows, tasks)
     out = output_folder(spec, schedule)
     out.mkdir(parents=True, exist_ok=True)
-    unknown = sorted(set(rows or ()) - {r.name for r in spec.rows})
-    if unknown:
-        raise ConfigError(f"no rows named {unknown}; the experiment has {[r.name for r in spec.rows]}")
-    unknown = sorted(set(tasks or ()) - set(spec.tasks))
-    if unknown:
-        raise ConfigError(f"no tasks named {unknown}; the experiment has {list(spec.tasks)}")
     test_sets = TestSets(spec, out, schedule, progress)
     # a scores_of row is run by running the row it scores
     wanted = {next((r.scores_of for r in spec.rows if r.name == n and r.scores_of), n) for n in rows or ()}
@@ -347,9 +354,7 @@ def restore(spec: ExperimentSpec, published: Path, schedule: str | None = None) 
     evaluation is redone, never taken from the published files. Returns the files written."""
     if not published.is_dir():
         raise ConfigError(f"{published} is not a folder of published results (see selseg experiment --publish)")
-    if schedule is not None and schedule not in spec.schedules:
-        raise ConfigError(f"schedule {schedule!r} is not one of {sorted(spec.schedules)}")
-    schedule = schedule or (next(iter(spec.schedules)) if spec.schedules else None)
+    schedule = check_selection(spec, schedule)
     resize = evaluation_size(spec, schedule)
     summary = read_json(published / "summary.json") if (published / "summary.json").is_file() else {}
     written = []
