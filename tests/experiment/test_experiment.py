@@ -228,6 +228,15 @@ def test_restore_brings_published_rows_back_and_a_later_training_reevaluates(exp
     for typo in (["--rows", "nope"], ["--tasks", "nope"], ["--schedule", "nope"]):
         assert main(["experiment", str(experiment), *typo, "--quiet", "--restore", str(tmp_path / "pub")]) == 2
         assert not (tmp_path / "exp").exists()
+    # a row changed since it was published is not restored: its numbers are another config's
+    changed = yaml.safe_load(experiment.read_text())
+    changed["rows"][0]["set"] = [*changed["rows"][0]["set"], "loss.temperature=0.3"]
+    (tmp_path / "changed.yaml").write_text(yaml.safe_dump(changed))
+    from selseg.experiment.run import restore
+
+    lines = []
+    assert restore(load_experiment(tmp_path / "changed.yaml"), tmp_path / "pub", log=lines.append) == []
+    assert len(lines) == 1 and "not restored: seg-only seed 0" in lines[0] and "loss.temperature" in lines[0]
     # a new row is added beside the restored one: the summary shows both, the restored numbers unchanged
     assert main(["experiment", str(experiment), "--rows", "two-stage", "--seeds", "0", "--tasks", "coverage", "--quiet",
                  "--restore", str(tmp_path / "pub")]) == 0
@@ -240,8 +249,6 @@ def test_restore_brings_published_rows_back_and_a_later_training_reevaluates(exp
     # a run that holds a training is never overwritten: the two-stage run's own evaluation stays
     two_stage = row_runs(spec, spec.rows[1])[0].path / "eval" / "coverage" / "metrics.json"
     stamp = two_stage.stat().st_mtime_ns
-    from selseg.experiment.run import restore
-
     (tmp_path / "pub" / "two-stage" / "seed0").mkdir(parents=True)
     for name in ("coverage.json", "coverage.calibration.json", "shapes.json"):
         shutil.copy2(tmp_path / "pub" / "seg-only" / "seed0" / name, tmp_path / "pub" / "two-stage" / "seed0" / name)

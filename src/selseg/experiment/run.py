@@ -21,7 +21,7 @@ from selseg.evaluation.result import EvaluationResult
 from selseg.experiment.restored import RESTORED_MARK, drop_restored, read_json
 from selseg.experiment.spec import ExperimentSpec, RowSpec, TestSetSpec
 from selseg.progress import ProgressCallback
-from selseg.training.run_folder import RunFolder
+from selseg.training.run_folder import RunFolder, config_differences
 from selseg.training.runner import is_global_zero
 
 
@@ -344,14 +344,16 @@ def run_experiment(spec: ExperimentSpec, schedule: str | None = None, rows: list
     return summary
 
 
-def restore(spec: ExperimentSpec, published: Path, schedule: str | None = None) -> list[Path]:
+def restore(spec: ExperimentSpec, published: Path, schedule: str | None = None, log=print) -> list[Path]:
     """The inverse of :func:`publish`: puts the evaluations published in ``published``
     (``ROW/seedS/TASK.json`` and its calibration) back into the run folders of the schedule's
     output folder, so that a summary written after the run folders were lost (a fresh clone, a
     cleaned disk) still shows those rows while new rows are added. Only runs that hold no
     training are filled (a run trained here is never overwritten by published numbers), and
     each restored task gets a ``restored-from`` mark: if the run is trained later, its
-    evaluation is redone, never taken from the published files. Returns the files written."""
+    evaluation is redone, never taken from the published files. A run whose published
+    evaluations record another config than the row's (the row was changed since) is left out,
+    with a line to ``log`` naming the keys. Returns the files written."""
     if not published.is_dir():
         raise ConfigError(f"{published} is not a folder of published results (see selseg experiment --publish)")
     schedule = check_selection(spec, schedule)
@@ -364,6 +366,11 @@ def restore(spec: ExperimentSpec, published: Path, schedule: str | None = None) 
         for run in row_runs(spec, row, schedule):
             source = published / row.name / f"seed{run.seed}"
             if not source.is_dir() or run.folder.config_path.is_file():
+                continue
+            differing = _published_config_differences(source, spec, run)
+            if differing:
+                log(f"selseg experiment: not restored: {row.name} seed {run.seed} ({source}) was trained with "
+                    f"another config than the row's: {differing}")
                 continue
             for task in spec.tasks:
                 metrics = source / f"{task}.json"
@@ -383,6 +390,24 @@ def restore(spec: ExperimentSpec, published: Path, schedule: str | None = None) 
                     written.append(Path(shutil.copy2(calibration, folder / "calibration.json")))
                 written.append(Path(shutil.copy2(metrics, folder / "metrics.json")))
     return written
+
+
+def _published_config_differences(source: Path, spec: ExperimentSpec, run: RowRun) -> list[str]:
+    """Where the config the published evaluations of ``run`` record differs from the row's
+    (every task's evaluation of one run records the same training config)."""
+    cfg = None
+    differing: set[str] = set()
+    for task in spec.tasks:
+        metrics = source / f"{task}.json"
+        if not metrics.is_file():
+            continue
+        data = read_json(metrics)
+        saved = data.get("manifest", {}).get("config") if isinstance(data, dict) else None
+        if not isinstance(saved, dict):
+            raise ConfigError(f"{metrics}: its manifest records no training config")
+        cfg = cfg if cfg is not None else load_config(run.row.config, run.overrides)
+        differing |= set(config_differences(saved, cfg, str(metrics)))
+    return sorted(differing)
 
 
 def _published_wall_time(summary: dict, row: RowSpec, run: RowRun) -> float | None:

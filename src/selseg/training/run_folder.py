@@ -193,8 +193,8 @@ class RunFolder:
     def check_config(self, cfg) -> None:
         """Refuses a config whose resolved values differ from the run's ``config.yaml``,
         naming the keys."""
-        saved = with_schema_defaults(OmegaConf.to_container(OmegaConf.load(self.config_path)), str(self.config_path))
-        differing = _differing_keys(_tables_by_name(saved), _tables_by_name(OmegaConf.to_container(cfg, resolve=True)))
+        differing = config_differences(OmegaConf.to_container(OmegaConf.load(self.config_path)), cfg,
+                                       str(self.config_path))
         if differing:
             raise RunFolderError(f"{self.path}: the config differs from the run's {self.config_path} at {differing}")
 
@@ -213,6 +213,14 @@ class RunFolder:
         self.path.mkdir(parents=True, exist_ok=True)
         atomic_write_text(self.config_path, resolved)
         self.write_status(state="running", pid=os.getpid(), host=socket.gethostname())
+
+
+def config_differences(saved: dict, cfg, source: str = "config") -> list[str]:
+    """The keys at which a resolved config written by a run (``saved``: its ``config.yaml``, or
+    the one an evaluation's manifest records) differs from ``cfg``; keys added to the schema
+    since ``saved`` was written compare at their defaults."""
+    saved = with_schema_defaults(saved, source)
+    return _differing_keys(_tables_by_name(saved), _tables_by_name(OmegaConf.to_container(cfg, resolve=True)))
 
 
 def _tables_by_name(cfg: dict) -> dict:
