@@ -56,12 +56,9 @@ def check_component_sizes(sizes, name: str = "component_sizes") -> tuple[int, in
 
 def _read_matching_calibration(calibration: str | Path, meta: CheckpointMeta, resize) -> Calibration:
     cal = Calibration.read(calibration)
-    if cal.class_table != meta.class_table.name:
-        raise ArgumentError(f"{calibration}: calibrated for class table {cal.class_table!r}, "
-                            f"the checkpoint has {meta.class_table.name!r}")
-    if cal.resize != (list(resize) if resize else None):
-        raise ArgumentError(f"{calibration}: calibrated at resize {cal.resize}, evaluating at "
-                            f"{list(resize) if resize else None}: thresholds do not transfer across resolutions")
+    reason = cal.mismatch(meta.class_table.name, resize, "evaluating")
+    if reason is not None:
+        raise ArgumentError(f"{calibration}: {reason}")
     return cal
 
 

@@ -103,9 +103,13 @@ def _told_apart(paths: list[Path]) -> list[str]:
     return [p.stem for p in paths]
 
 
-def read_calibration(checkpoint: str | Path, coverage: float | None, score: str) -> Calibration | None:
+def read_calibration(checkpoint: str | Path, threshold: float | None, coverage: float | None,
+                     score: str) -> Calibration | None:
     """The checkpoint's calibration file (``CHECKPOINT.calibration.json``) when a calibrated
-    ``coverage`` or a classwise ``score`` needs it; None when neither does."""
+    ``coverage`` or a classwise ``score`` needs it; None when neither does. Refuses a
+    ``threshold`` beside a ``coverage`` first: the two name the operating point twice."""
+    if threshold is not None and coverage is not None:
+        raise ArgumentError("give threshold or coverage, not both")
     if coverage is None and score in SCORERS:
         return None
     path = calibration_path(checkpoint)
@@ -118,28 +122,14 @@ def read_calibration(checkpoint: str | Path, coverage: float | None, score: str)
 
 def resolve_threshold(calibration: Calibration | None, threshold: float | None, coverage: float | None,
                       score: str) -> float | None:
-    """The rejection threshold: ``threshold`` itself, or the one ``calibration`` gives ``score``
-    for ``coverage``."""
-    if threshold is not None and coverage is not None:
-        raise ArgumentError("give threshold or coverage, not both")
+    """The rejection threshold: ``threshold`` itself, or the one ``calibration`` (from
+    :func:`read_calibration`, which refused both) gives ``score`` for ``coverage``."""
     if coverage is None:
         return threshold
     try:
         return calibration.coverage_threshold(score, coverage)
     except KeyError as err:
         raise ArgumentError(err.args[0]) from None
-
-
-def check_calibration_matches(calibration: Calibration, predictor: Predictor) -> None:
-    """A calibration's thresholds and class CDFs hold for the network, class table and
-    resolution they were measured at: refuses another class table or another resize."""
-    if calibration.class_table != predictor.class_table.name:
-        raise ArgumentError(f"{calibration.path}: calibrated for class table {calibration.class_table!r}, "
-                            f"{predictor.path} has {predictor.class_table.name!r}")
-    size = list(predictor.size) if predictor.size else None
-    if calibration.resize != size:
-        raise ArgumentError(f"{calibration.path}: calibrated at resize {calibration.resize}, predicting at {size}: "
-                            f"thresholds do not transfer across resolutions (predict at the calibration's resize)")
 
 
 def predict(checkpoint: str | Path, inputs: list[str | Path], *, out: str | Path, threshold: float | None = None,
@@ -318,9 +308,7 @@ def _predictor(checkpoint, *, threshold, coverage, score, resize, threads) -> tu
         check_fraction(coverage, "coverage", zero=False)
     if threads is not None:
         check_positive(threads, "threads")
-    if threshold is not None and coverage is not None:
-        raise ArgumentError("give threshold or coverage, not both")
-    calibration = read_calibration(checkpoint, coverage, score)  # once, for the threshold and the CDFs
+    calibration = read_calibration(checkpoint, threshold, coverage, score)  # once, for the threshold and the CDFs
     t = resolve_threshold(calibration, threshold, coverage, score)
     cdf = None
     if score not in SCORERS:  # a classwise scorer: its CDFs come from the calibration
@@ -331,6 +319,7 @@ def _predictor(checkpoint, *, threshold, coverage, score, resize, threads) -> tu
         cdf = cdfs[score]
     predictor = Predictor(checkpoint, score=score, threshold=t, size=tuple(resize) if resize else None,
                           threads=threads, class_cdf=cdf)
-    if calibration is not None:
-        check_calibration_matches(calibration, predictor)
+    reason = calibration.mismatch(predictor.class_table.name, predictor.size, "predicting") if calibration else None
+    if reason is not None:
+        raise ArgumentError(f"{calibration.path}: {reason}")
     return t, predictor

@@ -100,6 +100,18 @@ class Calibration:
         return all("class_counts" in self.scorers.get(classwise_name(b), {}) for b in CLASSWISE_BASES
                    if b in self.scorers)
 
+    def mismatch(self, class_table: str, resize, doing: str) -> str | None:
+        """Why the thresholds and class CDFs do not hold for a network of ``class_table`` run
+        at ``resize`` ((H, W) or None) for ``doing`` (e.g. "predicting"), or None when they do:
+        they were measured for one class table at one resolution."""
+        size = list(resize) if resize else None
+        if self.class_table != class_table:
+            return f"calibrated for class table {self.class_table!r}, the checkpoint has {class_table!r}"
+        if self.resize != size:
+            return (f"calibrated at resize {self.resize}, {doing} at {size}: thresholds do not transfer across "
+                    f"resolutions ({doing} at the calibration's resize)")
+        return None
+
     def settings(self) -> dict:
         """What the thresholds depend on besides the checkpoint."""
         return {"resize": self.resize, "validation_images": self.validation_images}

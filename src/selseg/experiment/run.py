@@ -367,17 +367,20 @@ def restore(spec: ExperimentSpec, published: Path, schedule: str | None = None, 
             source = published / row.name / f"seed{run.seed}"
             if not source.is_dir() or run.folder.config_path.is_file():
                 continue
-            differing = _published_config_differences(source, spec, run)
+            # each published evaluation read once: its config for the comparison, its settings
+            results = {task: EvaluationResult.read(source / f"{task}.json") for task in spec.tasks  # refuses a
+                       if (source / f"{task}.json").is_file()}                                      # non-evaluation
+            differing = _published_config_differences(results, source, run)
             if differing:
                 log(f"selseg experiment: not restored: {row.name} seed {run.seed} ({source}) was trained with "
                     f"another config than the row's: {differing}")
                 continue
-            for task in spec.tasks:
+            for task, result in results.items():
                 metrics = source / f"{task}.json"
                 folder = run.path / "eval" / task
-                if not metrics.is_file() or (folder / "metrics.json").is_file():
+                if (folder / "metrics.json").is_file():
                     continue
-                recorded = EvaluationResult.read(metrics).settings()  # refuses a non-evaluation, naming it
+                recorded = result.settings()
                 if recorded.get("resize") != (list(resize) if resize else None):
                     raise ConfigError(f"{metrics} was evaluated at resize {recorded.get('resize')}, the experiment's "
                                       f"schedule {schedule!r} evaluates at {list(resize) if resize else None}")
@@ -392,17 +395,15 @@ def restore(spec: ExperimentSpec, published: Path, schedule: str | None = None, 
     return written
 
 
-def _published_config_differences(source: Path, spec: ExperimentSpec, run: RowRun) -> list[str]:
-    """Where the config the published evaluations of ``run`` record differs from the row's
-    (every task's evaluation of one run records the same training config)."""
+def _published_config_differences(results: dict[str, EvaluationResult], source: Path, run: RowRun) -> list[str]:
+    """Where the training config that the published evaluations of ``run`` (by task, read
+    from ``source``) record differs from the row's (every task's evaluation of one run records
+    the same training config)."""
     cfg = None
     differing: set[str] = set()
-    for task in spec.tasks:
+    for task, result in results.items():
         metrics = source / f"{task}.json"
-        if not metrics.is_file():
-            continue
-        data = read_json(metrics)
-        saved = data.get("manifest", {}).get("config") if isinstance(data, dict) else None
+        saved = result.manifest.get("config")
         if not isinstance(saved, dict):
             raise ConfigError(f"{metrics}: its manifest records no training config")
         cfg = cfg if cfg is not None else load_config(run.row.config, run.overrides)
