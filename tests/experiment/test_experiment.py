@@ -3,6 +3,7 @@ reuses finished work, refuses a changed config, and summarises what metrics.json
 
 import json
 from importlib import resources
+from pathlib import Path
 
 import pytest
 import yaml
@@ -351,6 +352,45 @@ def test_shifted_and_hardest_test_sets_with_a_grouped_task(experiment, tmp_path)
     stamp = (out / "test_sets" / "test-shifted" / "manifest.json").stat().st_mtime_ns
     run_experiment(spec, train=False)
     assert (out / "test_sets" / "test-shifted" / "manifest.json").stat().st_mtime_ns == stamp
+    # an evaluation made on another build of its test set (another listing) is redone
+    hardest = run.path / "eval" / "hardest" / "metrics.json"
+    listing = json.loads(hardest.read_text())["manifest"]["listing_sha256"]
+    from selseg.api.evaluation import test_set_checksum
+
+    assert listing == test_set_checksum(out / "test_sets" / "test-hardest" / "images",
+                                        out / "test_sets" / "test-hardest" / "labels")
+    other = json.loads(hardest.read_text())
+    other["manifest"]["listing_sha256"] = "0" * 64
+    hardest.write_text(json.dumps(other))
+    run_experiment(spec, train=False)
+    assert json.loads(hardest.read_text())["manifest"]["listing_sha256"] == listing
+    # ... and a restored one is left out of the summary, with a line: it has no checkpoint to redo it
+    from selseg.experiment.run import TestSets, drop_restored_of_other_builds
+
+    for task, listed in (("hardest", "0" * 64), ("shifted", None)):
+        folder = run.path / "eval" / task
+        (folder / "restored-from").write_text(json.dumps({"from": "pub", "wall_time_s": None}))
+        if listed is not None:
+            other = json.loads((folder / "metrics.json").read_text())
+            other["manifest"]["listing_sha256"] = listed
+            (folder / "metrics.json").write_text(json.dumps(other))
+    lines = []
+    dropped = drop_restored_of_other_builds(spec, TestSets(spec, out, None), [run], lines.append)
+    assert dropped == [run.path / "eval" / "hardest"] and not list(dropped[0].glob("*"))
+    assert len(lines) == 1 and "restored seg-only seed 0 hardest left out" in lines[0] and "'test-hardest'" in lines[0]
+    assert (run.path / "eval" / "shifted" / "metrics.json").is_file()  # same listing: kept
+    (run.path / "eval" / "shifted" / "restored-from").unlink()
+    # the selection records the selecting checkpoint's bytes, not only its path: a retrained
+    # row (same path, other weights) is refused until the set is rebuilt
+    from selseg.files import file_sha256
+
+    recorded = json.loads((out / "test_sets" / "test-hardest" / "spec.json").read_text())
+    checkpoint = Path(recorded["selected_by"])
+    assert recorded["selected_by_sha256"] == file_sha256(checkpoint)
+    with checkpoint.open("ab") as f:
+        f.write(b"another training")
+    with pytest.raises(ConfigError, match="test set 'test-hardest'.*delete the folder"):
+        run_experiment(spec, train=False)
     raw["test_sets"]["test-shifted"]["shift"]["seed"] = 9
     experiment.write_text(yaml.safe_dump(raw))
     with pytest.raises(ConfigError, match="test set 'test-shifted'.*delete the folder"):

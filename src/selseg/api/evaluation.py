@@ -12,6 +12,7 @@ from selseg.api.arguments import (ArgumentError, check_fraction, check_label_ids
 from selseg.conventions import COMPONENT_SIZES, DEFAULT_SCORER, DEFAULT_TPR, IGNORE_INDEX, OOD_LABEL, REPORTED_COVERAGES
 from selseg.data.class_table import ClassTable, get_class_table, same_classes
 from selseg.data.labelled_ood_folder import LabelledOoDFolder
+from selseg.data.segnet_layout import find_pairs
 from selseg.evaluation.calibration import Calibration, calibrate_evaluator, calibrated_metrics, calibration_path
 from selseg.evaluation.evaluate import evaluate
 from selseg.evaluation.examples import write_worst_best
@@ -30,6 +31,16 @@ def listing_checksum(paths: list[Path]) -> str:
     for p in sorted(paths):
         h.update(f"{p.name}\t{p.stat().st_size}\n".encode())
     return h.hexdigest()
+
+
+def test_set_checksum(images: str | Path, labels: str | Path) -> str:
+    """The ``listing_sha256`` an evaluation of the folder pair records: what tells two builds
+    of a test set apart (a rebuilt selection, other frames)."""
+    return _pairs_checksum(find_pairs(Path(images), Path(labels)))
+
+
+def _pairs_checksum(pairs) -> str:
+    return listing_checksum([p.image for p in pairs] + [p.label for p in pairs])
 
 
 def check_class_table(meta: CheckpointMeta, wanted: str | None, images: Path) -> None:
@@ -148,8 +159,7 @@ def evaluate_checkpoint(checkpoint: str | Path, *, images: str | Path, labels: s
         groups=ev.group_results() if groups is not None else None,
         manifest={"group_by": group_by, "checkpoint": str(checkpoint), "class_table": meta.class_table.name, "config": meta.config,
                   "git_commit": git_commit(), "images": str(images), "labels": str(labels),
-                  "image_count": len(data), "listing_sha256": listing_checksum([p.image for p in data.pairs]
-                                                                                + [p.label for p in data.pairs]),
+                  "image_count": len(data), "listing_sha256": _pairs_checksum(data.pairs),
                   "ood_id": ood_id, "ignore_id": ignore_id, "ood_only": ood_only,
                   "resize": list(resize) if resize else None, "seed": meta.config.get("seed"),
                   "calibration": str(calibration) if calibration is not None else None, "command": command_line(),

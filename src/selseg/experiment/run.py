@@ -12,13 +12,14 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from selseg.api.evaluation import calibrate, evaluate_checkpoint
+from selseg.api.evaluation import calibrate, evaluate_checkpoint, test_set_checksum
 from selseg.api.training import train as train_config
 from selseg.config import ConfigError, load_config
 from selseg.data.formats import format_class_table
 from selseg.evaluation.calibration import Calibration
 from selseg.evaluation.result import EvaluationResult
-from selseg.experiment.restored import RESTORED_MARK, drop_restored, read_json
+from selseg.files import file_sha256
+from selseg.experiment.restored import RESTORED_MARK, drop_restored, is_restored, read_json
 from selseg.experiment.spec import ExperimentSpec, RowSpec, TestSetSpec
 from selseg.progress import ProgressCallback
 from selseg.training.run_folder import RunFolder, config_differences
@@ -119,7 +120,10 @@ def build_test_set(spec: ExperimentSpec, name: str, ts: TestSetSpec, out: Path,
         wanted["built_from"] = [str(p) for p in sets[ts.source]]
         wanted["resize"] = list(sets.resize) if sets.resize else None
         if ts.hardest is not None:
-            wanted["selected_by"] = str(sets.hardest_checkpoint(ts.hardest))
+            checkpoint = sets.hardest_checkpoint(ts.hardest)
+            # the path alone stays the same when the selecting run is trained again
+            wanted["selected_by"] = str(checkpoint)
+            wanted["selected_by_sha256"] = sets.checkpoint_sha256(checkpoint)
     if (folder / "manifest.json").is_file():
         recorded = folder / "spec.json"
         built = json.loads(recorded.read_text()) if recorded.is_file() else None
@@ -170,11 +174,36 @@ class TestSets:
         self.spec, self.out, self.schedule, self.progress = spec, out, schedule, progress
         self.resize = evaluation_size(spec, schedule)
         self._built: dict[str, tuple[Path, Path]] = {}
+        self._checksums: dict[str, str] = {}
+        self._digests: dict[Path, str] = {}
 
     def __getitem__(self, name: str) -> tuple[Path, Path]:
         if name not in self._built:
             self._built[name] = build_test_set(self.spec, name, self.spec.test_sets[name], self.out, self)
         return self._built[name]
+
+    def _paths(self, name: str) -> tuple[Path, Path]:
+        ts = self.spec.test_sets[name]
+        if ts.images is not None:
+            return Path(ts.images), Path(ts.labels)
+        return self.out / "test_sets" / name / "images", self.out / "test_sets" / name / "labels"
+
+    def is_built(self, name: str) -> bool:
+        """Whether test set ``name`` is there to read (given, or built under ``OUT/test_sets``)."""
+        ts = self.spec.test_sets[name]
+        return ts.images is not None or (self.out / "test_sets" / name / "manifest.json").is_file()
+
+    def checksum(self, name: str) -> str:
+        """The listing checksum an evaluation on the built test set ``name`` records (read
+        from its folders as they are: a set whose selecting run is gone still has one)."""
+        if name not in self._checksums:
+            self._checksums[name] = test_set_checksum(*self._paths(name))
+        return self._checksums[name]
+
+    def checkpoint_sha256(self, checkpoint: Path) -> str:
+        if checkpoint not in self._digests:
+            self._digests[checkpoint] = file_sha256(checkpoint)
+        return self._digests[checkpoint]
 
     def hardest_checkpoint(self, hardest) -> Path:
         row = next(r for r in self.spec.rows if r.name == hardest.row)
@@ -226,7 +255,7 @@ def _calibration_to_use(spec, task, checkpoint, path: Path, images, labels, resi
     return False, recorded
 
 
-def evaluate_run(spec: ExperimentSpec, run: RowRun, test_sets: dict, reevaluate: bool = False,
+def evaluate_run(spec: ExperimentSpec, run: RowRun, test_sets: TestSets, reevaluate: bool = False,
                  examples: int = 0, schedule: str | None = None, progress: ProgressCallback | None = None,
                  tasks: list[str] | None = None) -> dict[str, Path]:
     """Calibrates on each task's validation set (only ``tasks``, when given) and evaluates on
@@ -255,6 +284,8 @@ def evaluate_run(spec: ExperimentSpec, run: RowRun, test_sets: dict, reevaluate:
             recorded = EvaluationResult.read(metrics).settings()
             expected = {"score": run.row.score, "resize": list(resize) if resize else None, "images": str(images),
                         "calibration": str(calibration), "bootstrap": spec.bootstrap if spec.bootstrap else None}
+            if recorded["listing_sha256"] is not None:  # a test set rebuilt since (another selection)
+                expected["listing_sha256"] = test_sets.checksum(task.test)
             if task.group_by is not None:
                 expected["group_by"] = task.group_by
             if task.kind == "ood" and recorded["component_sizes"] is not None:
@@ -273,6 +304,28 @@ def evaluate_run(spec: ExperimentSpec, run: RowRun, test_sets: dict, reevaluate:
                                 group_by=task.group_by, progress=progress)
         out[task_name] = metrics
     return out
+
+
+def drop_restored_of_other_builds(spec: ExperimentSpec, test_sets: TestSets, runs: list[RowRun], log=print) -> list[Path]:
+    """Removes the restored evaluations made on another build of their test set than the one
+    here (another listing: e.g. a hardest selection made again by a retrained row), with a line
+    to ``log`` each: their numbers are not comparable with the evaluations on this build. A
+    test set not built yet is not built for this. Returns the task folders emptied."""
+    dropped = []
+    for run in runs:
+        for task_name, task in spec.tasks.items():
+            folder = run.path / "eval" / task_name
+            if not is_restored(folder) or not test_sets.is_built(task.test):
+                continue
+            recorded = EvaluationResult.read(folder / "metrics.json").manifest.get("listing_sha256")
+            if recorded is not None and recorded != test_sets.checksum(task.test):
+                for name in ("metrics.json", "calibration.json", RESTORED_MARK):
+                    (folder / name).unlink(missing_ok=True)
+                log(f"selseg experiment: restored {run.row.name} seed {run.seed} {task_name} left out: it was "
+                    f"evaluated on another build of test set {task.test!r} (another listing of frames) than the one in "
+                    f"{test_sets.out / 'test_sets'}; its numbers would not compare")
+                dropped.append(folder)
+    return dropped
 
 
 def check_selection(spec: ExperimentSpec, schedule: str | None = None, rows: list[str] | None = None,
@@ -339,6 +392,8 @@ def run_experiment(spec: ExperimentSpec, schedule: str | None = None, rows: list
         for row, run in selected:
             if run.folder.is_finished():
                 evaluate(row, run)
+    drop_restored_of_other_builds(spec, test_sets, [run for r in spec.rows if r.config for run in row_runs(spec, r, schedule)],
+                                  log)
     summary = write_summary(spec, out, {r.name: row_runs(spec, r, schedule) for r in spec.rows})
     (out / "experiment.json").write_text(json.dumps({"schedule": schedule, "rows": [r.name for r in spec.rows]}, indent=2))
     return summary

@@ -32,7 +32,6 @@ Typical use::
 from __future__ import annotations
 
 import functools
-import hashlib
 import re
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -42,6 +41,7 @@ from pathlib import Path, PurePosixPath
 import torch
 from torch import Tensor, nn
 
+from selseg.files import file_sha256
 from selseg.model.preprocessing import IMAGENET_MEAN, IMAGENET_STD
 
 __all__ = [
@@ -400,12 +400,3 @@ def available_weights() -> list[dict]:
                      "std": tuple(entry.std), "input_size": entry.input_size,
                      "source": entry.source})
     return rows
-
-
-def file_sha256(path: str | Path) -> str:
-    """SHA-256 (hex) of a file, to compare with :attr:`WeightsEntry.sha256`."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            digest.update(chunk)
-    return digest.hexdigest()
