@@ -2,6 +2,7 @@
 reuses finished work, refuses a changed config, and summarises what metrics.json holds."""
 
 import json
+import os
 from importlib import resources
 from pathlib import Path
 
@@ -387,6 +388,18 @@ def test_shifted_and_hardest_test_sets_with_a_grouped_task(experiment, tmp_path)
     recorded = json.loads((out / "test_sets" / "test-hardest" / "spec.json").read_text())
     checkpoint = Path(recorded["selected_by"])
     assert recorded["selected_by_sha256"] == file_sha256(checkpoint)
+    # a set selected before the digest was recorded gains it when the checkpoint is older
+    # than the selection, and is refused when the checkpoint was written after it
+    legacy = {k: v for k, v in recorded.items() if k != "selected_by_sha256"}
+    (out / "test_sets" / "test-hardest" / "spec.json").write_text(json.dumps(legacy))
+    run_experiment(spec, train=False)
+    assert json.loads((out / "test_sets" / "test-hardest" / "spec.json").read_text()) == recorded
+    (out / "test_sets" / "test-hardest" / "spec.json").write_text(json.dumps(legacy))
+    later = (out / "test_sets" / "test-hardest" / "spec.json").stat().st_mtime + 60
+    os.utime(checkpoint, (later, later))
+    with pytest.raises(ConfigError, match="test set 'test-hardest'.*delete the folder"):
+        run_experiment(spec, train=False)
+    (out / "test_sets" / "test-hardest" / "spec.json").write_text(json.dumps(recorded))
     with checkpoint.open("ab") as f:
         f.write(b"another training")
     with pytest.raises(ConfigError, match="test set 'test-hardest'.*delete the folder"):

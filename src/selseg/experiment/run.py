@@ -127,6 +127,13 @@ def build_test_set(spec: ExperimentSpec, name: str, ts: TestSetSpec, out: Path,
     if (folder / "manifest.json").is_file():
         recorded = folder / "spec.json"
         built = json.loads(recorded.read_text()) if recorded.is_file() else None
+        if (ts.hardest is not None and isinstance(built, dict) and "selected_by_sha256" not in built
+                and {**built, "selected_by_sha256": wanted["selected_by_sha256"]} == wanted
+                and checkpoint.stat().st_mtime <= recorded.stat().st_mtime):
+            # selected before selections recorded the checkpoint's digest, by a checkpoint
+            # written before the selection and untouched since: these weights; record them
+            built = wanted
+            recorded.write_text(json.dumps(wanted, indent=2))
         if built != wanted:
             raise ConfigError(f"test set {name!r} in {folder} was built from {built}, the experiment now says "
                               f"{wanted}: delete the folder (and the evaluations on it) to rebuild it")
