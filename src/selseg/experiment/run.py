@@ -18,9 +18,9 @@ from selseg.config import ConfigError, load_config
 from selseg.data.formats import format_class_table
 from selseg.evaluation.calibration import Calibration
 from selseg.evaluation.result import EvaluationResult
-from selseg.files import file_sha256
 from selseg.experiment.restored import RESTORED_MARK, drop_restored, is_restored, read_json
 from selseg.experiment.spec import ExperimentSpec, RowSpec, TestSetSpec
+from selseg.files import file_sha256
 from selseg.progress import ProgressCallback
 from selseg.training.run_folder import RunFolder, config_differences
 from selseg.training.runner import is_global_zero
@@ -189,7 +189,8 @@ class TestSets:
             self._built[name] = build_test_set(self.spec, name, self.spec.test_sets[name], self.out, self)
         return self._built[name]
 
-    def _paths(self, name: str) -> tuple[Path, Path]:
+    def paths(self, name: str) -> tuple[Path, Path]:
+        """Where test set ``name``'s images and labels are (or will be, once built)."""
         ts = self.spec.test_sets[name]
         if ts.images is not None:
             return Path(ts.images), Path(ts.labels)
@@ -204,7 +205,7 @@ class TestSets:
         """The listing checksum an evaluation on the built test set ``name`` records (read
         from its folders as they are: a set whose selecting run is gone still has one)."""
         if name not in self._checksums:
-            self._checksums[name] = test_set_checksum(*self._paths(name))
+            self._checksums[name] = test_set_checksum(*self.paths(name))
         return self._checksums[name]
 
     def checkpoint_sha256(self, checkpoint: Path) -> str:
@@ -329,8 +330,8 @@ def drop_restored_of_other_builds(spec: ExperimentSpec, test_sets: TestSets, run
                 for name in ("metrics.json", "calibration.json", RESTORED_MARK):
                     (folder / name).unlink(missing_ok=True)
                 log(f"selseg experiment: restored {run.row.name} seed {run.seed} {task_name} left out: it was "
-                    f"evaluated on another build of test set {task.test!r} (another listing of frames) than the one in "
-                    f"{test_sets.out / 'test_sets'}; its numbers would not compare")
+                    f"evaluated on another build of test set {task.test!r} than the one in {test_sets.paths(task.test)[0]} "
+                    f"(their image or label files differ in name or size); its numbers would not compare")
                 dropped.append(folder)
     return dropped
 
