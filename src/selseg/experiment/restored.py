@@ -28,9 +28,14 @@ def drop_restored(run_path: Path) -> None:
     """Removes every restored evaluation of a run (its metrics, calibration and mark): they
     belong to an earlier training, never to the one this run holds or is about to."""
     for mark in sorted(run_path.glob(f"eval/*/{RESTORED_MARK}")):
-        for name in ("metrics.json", "calibration.json"):
-            (mark.parent / name).unlink(missing_ok=True)
-        mark.unlink()
+        drop_restored_task(mark.parent)
+
+
+def drop_restored_task(task_folder: Path) -> None:
+    """Removes one restored evaluation (``eval/TASK``: its metrics, calibration and mark; the
+    mark last, so that an interrupted removal never leaves published numbers unmarked)."""
+    for name in ("metrics.json", "calibration.json", RESTORED_MARK):
+        (task_folder / name).unlink(missing_ok=True)
 
 
 def restored_wall_time(run_path: Path) -> float | None:

@@ -18,7 +18,7 @@ from selseg.config import ConfigError, load_config
 from selseg.data.formats import format_class_table
 from selseg.evaluation.calibration import Calibration
 from selseg.evaluation.result import EvaluationResult
-from selseg.experiment.restored import RESTORED_MARK, drop_restored, is_restored, read_json
+from selseg.experiment.restored import RESTORED_MARK, drop_restored, drop_restored_task, is_restored, read_json
 from selseg.experiment.spec import ExperimentSpec, RowSpec, TestSetSpec
 from selseg.files import file_sha256
 from selseg.progress import ProgressCallback
@@ -198,8 +198,7 @@ class TestSets:
 
     def is_built(self, name: str) -> bool:
         """Whether test set ``name`` is there to read (given, or built under ``OUT/test_sets``)."""
-        ts = self.spec.test_sets[name]
-        return ts.images is not None or (self.out / "test_sets" / name / "manifest.json").is_file()
+        return self.spec.test_sets[name].images is not None or (self.paths(name)[0].parent / "manifest.json").is_file()
 
     def checksum(self, name: str) -> str:
         """The listing checksum an evaluation on the built test set ``name`` records (read
@@ -327,8 +326,7 @@ def drop_restored_of_other_builds(spec: ExperimentSpec, test_sets: TestSets, run
                 continue
             recorded = EvaluationResult.read(folder / "metrics.json").manifest.get("listing_sha256")
             if recorded is not None and recorded != test_sets.checksum(task.test):
-                for name in ("metrics.json", "calibration.json", RESTORED_MARK):
-                    (folder / name).unlink(missing_ok=True)
+                drop_restored_task(folder)
                 log(f"selseg experiment: restored {run.row.name} seed {run.seed} {task_name} left out: it was "
                     f"evaluated on another build of test set {task.test!r} than the one in {test_sets.paths(task.test)[0]} "
                     f"(their image or label files differ in name or size); its numbers would not compare")
