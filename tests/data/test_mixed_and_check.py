@@ -64,7 +64,7 @@ def test_mixed_datamodule_counts_both_datasets_and_samples_by_weight(mixed):
     assert [ds.transform.pipeline.transforms[0].size for ds in dm.train_sets] == [[32, 64], [24, 48]]
     items = dm.training_items()
     assert len(items) == 7 and items[5]["seg"].shape == (16, 16) and "ood_image" in items[5]
-    sampler = dm.train_dataloader().sampler
+    sampler = dm.train_dataloader().sampler.base  # inside the loader's RecordedOrder
     assert isinstance(sampler, WeightedRandomSampler) and len(sampler) == 7
     assert dm.sample_weights[:4].sum().item() == pytest.approx(0.75)
 

@@ -78,6 +78,37 @@ def test_a_killed_run_resumes_to_the_weights_of_an_uninterrupted_one(tmp_path, t
         assert_same_weights(run / "checkpoints" / f"{stage}.ckpt", uninterrupted / "checkpoints" / f"{stage}.ckpt")
 
 
+@pytest.fixture(scope="module")
+def trees_of_3_step_epochs(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("fault-data-12")
+    return write_segnet_tree(tmp / "id", {"train": 12, "val": 3, "test": 3}), write_ood_folder(tmp / "ood")
+
+
+@pytest.fixture(scope="module")
+def uninterrupted_3_step_epochs(tmp_path_factory, trees_of_3_step_epochs):
+    run = tmp_path_factory.mktemp("fault-ref-12") / "run"
+    code, err = drive(run, trees_of_3_step_epochs)
+    assert code == 0, err[-2000:]
+    return run
+
+
+# 12 frames in batches of 4 make epochs of 3 steps: the step-4 checkpoint falls inside the second
+# epoch, where a loader without a state would start the epoch again with a new shuffle (every
+# CamVid checkpoint is of this kind: 45 steps an epoch, a checkpoint every 100)
+@pytest.mark.slow
+def test_a_run_killed_after_a_checkpoint_inside_an_epoch_resumes_to_the_uninterrupted_weights(
+        tmp_path, trees_of_3_step_epochs, uninterrupted_3_step_epochs):
+    run = tmp_path / "run"
+    code, _ = drive(run, trees_of_3_step_epochs, "--kill-at-step", "5")
+    assert code == -signal.SIGKILL
+    code, err = drive(run, trees_of_3_step_epochs, "--resume")
+    assert code == 0, err[-2000:]
+    assert "dataloader is not resumable" not in err
+    for stage in ("stage1", "stage2"):
+        assert_same_weights(run / "checkpoints" / f"{stage}.ckpt",
+                            uninterrupted_3_step_epochs / "checkpoints" / f"{stage}.ckpt")
+
+
 @pytest.mark.slow
 def test_a_kill_inside_a_checkpoint_write_leaves_the_previous_checkpoint(tmp_path, trees, uninterrupted):
     run = tmp_path / "run"

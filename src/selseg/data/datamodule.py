@@ -7,13 +7,14 @@ from pathlib import Path
 
 import lightning as L
 import torch
-from torch.utils.data import ConcatDataset, DataLoader, WeightedRandomSampler
+from torch.utils.data import ConcatDataset, DataLoader, RandomSampler, WeightedRandomSampler
 
 from selseg.data.class_table import ClassTable, same_classes
 from selseg.data.errors import DatasetError
 from selseg.data.formats import format_class_table, labelled_dataset
 from selseg.data.image_folder import UnlabelledImageFolder
 from selseg.data.paired_with_ood import WithOoDImage
+from selseg.data.resumable_loader import ResumableLoader
 from selseg.data.scan_cache import ScanRecords
 from selseg.data.transforms import OoDImageTransform, PairedTransform
 
@@ -116,12 +117,17 @@ class SelSegDataModule(L.LightningDataModule):
 
     def train_dataloader(self) -> DataLoader:
         # mixed: an epoch draws as many samples as the datasets hold, in the configured shares
-        # (under DDP, Lightning shards this sampler across processes)
-        sampler = None if self.sample_weights is None else WeightedRandomSampler(
+        items = self.training_items()
+        sampler = RandomSampler(items) if self.sample_weights is None else WeightedRandomSampler(
             self.sample_weights, len(self.sample_weights), replacement=True)
-        return DataLoader(self.training_items(), batch_size=self.cfg.batch_size, shuffle=sampler is None,
-                          sampler=sampler, drop_last=True, num_workers=self.cfg.num_workers,
-                          persistent_workers=self.cfg.num_workers > 0, pin_memory=torch.cuda.is_available())
+        options = dict(batch_size=self.cfg.batch_size, drop_last=True, num_workers=self.cfg.num_workers,
+                       persistent_workers=self.cfg.num_workers > 0, pin_memory=torch.cuda.is_available())
+        if self.trainer is not None and self.trainer.world_size > 1:
+            # under DDP Lightning shards the sampler across processes (a checkpoint holds rank 0's
+            # loader only, so a resumed DDP run starts its interrupted epoch afresh)
+            return DataLoader(items, sampler=sampler, **options)
+        # a checkpoint in the middle of an epoch continues it (selseg.data.resumable_loader)
+        return ResumableLoader(items, sampler=sampler, **options)
 
     def val_dataloader(self) -> DataLoader:
         return DataLoader(self.val_set, batch_size=self.cfg.val_batch_size, shuffle=False,
