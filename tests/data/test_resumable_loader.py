@@ -91,3 +91,49 @@ def test_a_state_of_another_training_set_is_refused():
         loader(n=20).load_state_dict(state)
     with pytest.raises(ValueError, match="batches of 8"):
         loader(n=23, batch_size=8).load_state_dict(state)
+
+
+@pytest.mark.parametrize("trainer, resumable", [
+    (None, True),
+    (dict(world_size=1, limit_train_batches=1.0, overfit_batches=0), True),
+    (dict(world_size=2, limit_train_batches=1.0, overfit_batches=0), False),  # DDP shards the sampler
+    (dict(world_size=1, limit_train_batches=0.5, overfit_batches=0), False),  # epochs end before the loader's
+    (dict(world_size=1, limit_train_batches=1, overfit_batches=0), False),  # an int: one batch
+    (dict(world_size=1, limit_train_batches=1.0, overfit_batches=2), False),
+])
+def test_the_datamodule_gives_a_resumable_loader_where_its_epochs_are_lightnings(tmp_path, trainer, resumable):
+    from types import SimpleNamespace
+
+    from selseg.config import load_config
+    from selseg.data.datamodule import SelSegDataModule
+    from tests.fakedata import write_ood_folder, write_segnet_tree
+
+    cfg = load_config(None, [f"data.in_dist.root={write_segnet_tree(tmp_path / 'id')}",
+                             f"data.ood.root={write_ood_folder(tmp_path / 'ood')}", "data.in_dist.class_table=synthetic_streets",
+                             "data.crop_size=[32,32]", "data.batch_size=4", "stages.s1.losses={ce: 1.0}"])
+    dm = SelSegDataModule(cfg.data)
+    dm.trainer = None if trainer is None else SimpleNamespace(**trainer)
+    got = dm.train_dataloader()
+    assert isinstance(got, ResumableLoader) == resumable
+    assert isinstance(got.sampler, RandomSampler) != resumable  # DDP: Lightning replaces a RandomSampler
+
+
+def test_a_one_device_checkpoint_resumed_under_ddp_drops_the_loader_state():
+    from types import SimpleNamespace
+
+    from selseg.losses.criterion import Criterion
+    from selseg.model.segmenter import build_model
+    from selseg.training.module import SelSegModule
+
+    def checkpoint():
+        return {"state_dict": {f"model.{k}": v for k, v in module.model.state_dict().items()},
+                "selseg_checkpoint_version": 2,
+                "loops": {"fit_loop": {"state_dict": {"combined_loader": [{"order": torch.arange(4)}]}}}}
+
+    module = SelSegModule(build_model(5, "test_resnet"), Criterion({"ce": 1.0}), None, ["encoder"], lr=1e-3,
+                          weight_decay=0.0, max_steps=1, lr_schedule="constant", void_is_ood=True, num_classes=5)
+    for world_size, kept in ((1, True), (2, False)):
+        module._trainer = SimpleNamespace(world_size=world_size)
+        ckpt = checkpoint()
+        module.on_load_checkpoint(ckpt)
+        assert ("combined_loader" in ckpt["loops"]["fit_loop"]["state_dict"]) == kept

@@ -122,12 +122,22 @@ class SelSegDataModule(L.LightningDataModule):
             self.sample_weights, len(self.sample_weights), replacement=True)
         options = dict(batch_size=self.cfg.batch_size, drop_last=True, num_workers=self.cfg.num_workers,
                        persistent_workers=self.cfg.num_workers > 0, pin_memory=torch.cuda.is_available())
-        if self.trainer is not None and self.trainer.world_size > 1:
-            # under DDP Lightning shards the sampler across processes (a checkpoint holds rank 0's
-            # loader only, so a resumed DDP run starts its interrupted epoch afresh)
+        if not self._epochs_are_whole_and_on_one_device():
+            # under DDP Lightning shards the sampler across processes; its checkpoints hold no
+            # loader state, so a resumed DDP run starts its interrupted epoch afresh
             return DataLoader(items, sampler=sampler, **options)
         # a checkpoint in the middle of an epoch continues it (selseg.data.resumable_loader)
         return ResumableLoader(items, sampler=sampler, **options)
+
+    def _epochs_are_whole_and_on_one_device(self) -> bool:
+        """Whether the trainer runs in one process and trains on every batch of an epoch: what
+        :class:`ResumableLoader` records (with ``limit_train_batches`` or ``overfit_batches`` a
+        Lightning epoch ends before the loader's)."""
+        t = self.trainer
+        if t is None:
+            return True
+        whole = isinstance(t.limit_train_batches, float) and t.limit_train_batches == 1.0 and not t.overfit_batches
+        return whole and t.world_size == 1
 
     def val_dataloader(self) -> DataLoader:
         return DataLoader(self.val_set, batch_size=self.cfg.val_batch_size, shuffle=False,

@@ -84,16 +84,16 @@ class ResumableLoader(DataLoader):
         self._handed_out, self._resuming = state["handed_out"], True
 
     def __iter__(self) -> Iterator[Any]:
-        if self._resuming:
-            self._resuming = False
-            # creating DataLoader's iterator draws a base seed from torch's stream; the
-            # uninterrupted run drew it at the epoch's start, before the checkpoint
-            state = torch.get_rng_state()
-            batches = super().__iter__()
-            torch.set_rng_state(state)
-        else:
+        resuming, self._resuming = self._resuming, False
+        if not resuming:
             self._handed_out = 0
-            batches = super().__iter__()
+        # creating DataLoader's iterator draws a base seed from torch's stream, used only to seed
+        # workers; the uninterrupted run drew it at the epoch's start, before the checkpoint, so
+        # without workers a resumed epoch puts the stream back (with workers the draw seeds them)
+        state = torch.get_rng_state() if resuming and self.num_workers == 0 else None
+        batches = super().__iter__()
+        if state is not None:
+            torch.set_rng_state(state)
         return self._counted(batches)
 
     def _counted(self, batches: Iterator[Any]) -> Iterator[Any]:
