@@ -141,7 +141,7 @@ class SelSegModule(L.LightningModule):
                                                       MODEL_PREFIX)
         if "selseg_rng" in checkpoint:
             restore_rng_states(checkpoint["selseg_rng"])
-        if self._trainer is not None and self.trainer.world_size > 1:
+        if getattr(self, "_trainer", None) is not None and self.trainer.world_size > 1:
             # a checkpoint of one device holds its training loader's epoch; DDP's loaders keep no
             # state (selseg.data.datamodule), so the interrupted epoch starts afresh there
             checkpoint.get("loops", {}).get("fit_loop", {}).get("state_dict", {}).pop("combined_loader", None)
