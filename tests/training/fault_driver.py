@@ -3,7 +3,7 @@ stages on tiny generated data and can kill itself (SIGKILL, no cleanup) before a
 in the middle of the N-th checkpoint write, or send itself SIGTERM before a given step.
 
     python -m tests.training.fault_driver RUN ID_ROOT OOD_ROOT [--resume] [--kill-at-step K]
-        [--kill-in-save N] [--sigterm-at-step K]
+        [--kill-in-save N] [--sigterm-at-step K] [--wait-at-step K --go FILE]
 """
 
 from __future__ import annotations
@@ -13,6 +13,7 @@ import io
 import os
 import signal
 import sys
+import time
 from importlib import resources
 from pathlib import Path
 
@@ -27,6 +28,18 @@ class SignalAt(L.Callback):
         if trainer.global_step == self.step and trainer.state.stage == "train" and self.signum:
             signum, self.signum = self.signum, 0  # once
             os.kill(os.getpid(), signum)
+
+
+class WaitAt(L.Callback):
+    """Holds the training before ``step`` until ``path`` exists (at most 600 s)."""
+
+    def __init__(self, step: int, path: Path) -> None:
+        self.step, self.path = step, path
+
+    def on_train_batch_start(self, trainer, *args) -> None:
+        deadline = time.time() + 600
+        while trainer.global_step == self.step and not self.path.exists() and time.time() < deadline:
+            time.sleep(0.1)
 
 
 def kill_in_save(n: int) -> None:
@@ -59,6 +72,8 @@ def main() -> int:
     p.add_argument("--kill-at-step", type=int)
     p.add_argument("--kill-in-save", type=int)
     p.add_argument("--sigterm-at-step", type=int)
+    p.add_argument("--wait-at-step", type=int, help="hold the training before this step until --go exists")
+    p.add_argument("--go", type=Path)
     args = p.parse_args()
     from selseg.config import load_config
     from selseg.training.runner import TrainingInterrupted, train
@@ -73,6 +88,8 @@ def main() -> int:
         callbacks.append(SignalAt(args.kill_at_step, signal.SIGKILL))
     if args.sigterm_at_step is not None:
         callbacks.append(SignalAt(args.sigterm_at_step, signal.SIGTERM))
+    if args.wait_at_step is not None:
+        callbacks.append(WaitAt(args.wait_at_step, args.go))
     if args.kill_in_save is not None:
         kill_in_save(args.kill_in_save)
     try:

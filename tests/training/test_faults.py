@@ -156,13 +156,17 @@ def test_sigterm_saves_the_step_and_marks_the_run_interrupted(tmp_path, trees):
 @pytest.mark.slow
 def test_a_second_process_cannot_train_into_a_running_folder(tmp_path, trees):
     run = tmp_path / "run"
-    first = drive(run, trees, "--kill-at-step", "99", wait=False)  # runs to the end
-    deadline = time.time() + 120
+    go = tmp_path / "go"
+    # the first process holds its training at step 2 until the second has tried (on a loaded
+    # machine it could otherwise finish first)
+    first = drive(run, trees, "--wait-at-step", "2", "--go", str(go), wait=False)
+    deadline = time.time() + 300
     while not (run / ".lock").exists() and time.time() < deadline:
         time.sleep(0.2)
     try:
         code, err = drive(run, trees, "--resume")
         assert code != 0 and "another selseg process" in err and f"pid {first.pid}" in err
     finally:
+        go.touch()
         first.communicate(timeout=300)
     assert first.returncode == 0 and not (run / ".lock").exists()
