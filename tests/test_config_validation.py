@@ -30,6 +30,8 @@ BAD = [
     ("data.ood.scale=[0.5,1.5]", "data.ood.scale"),
     ("data.resize=[0,0]", "data.resize"), ("data.resize=[-5,100]", "data.resize"), ("data.resize=[64,64]", "data.resize"),
     ("data.crop_size=[0,96]", "data.crop_size"), ("data.crop_size=[96,[96]]", "data.crop_size"),
+    ("data.random_scale=[0,1]", "data.random_scale"), ("data.random_scale=[1.5,0.5]", "data.random_scale"),
+    ("data.random_scale=[0.5]", "data.random_scale"),
     ("data.batch_size=1", "data.batch_size"), ("data.val_batch_size=0", "data.val_batch_size"),
     ("data.num_workers=-1", "data.num_workers"),
     ("augmentation.probability=1.5", "augmentation.probability"),
@@ -71,6 +73,7 @@ BAD = [
 
 # values at the ends of the ranges: accepted
 EDGES = ["data.resize=[96,96]", "data.resize=null", "data.in_dist.resize=[96,200]", "data.crop_size=[1,1]",
+         "data.random_scale=[1,1]", "data.random_scale=[1e-3,10]", "data.random_scale=null",
          "data.ood.scale=[1,1]", "data.ood.holdout_fraction=0.999", "data.batch_size=2", "data.val_batch_size=1",
          "data.num_workers=0", "augmentation.probability=0", "augmentation.crop_area=[1,1]",
          "augmentation.crop_aspect=[0.01,0.01]", "augmentation.blend_sigma=[0,0]", "augmentation.jitter=[0,1,1,0.5]",

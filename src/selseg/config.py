@@ -78,6 +78,9 @@ class DataConfig:
     resize: Optional[tuple[int, int]] = (180, 240)  # (H, W) every frame is resized to first
     crop_size: tuple[int, int] = (128, 128)  # (H, W) random training crop
     hflip: bool = True
+    # [min, max]: each training frame is resized by a factor drawn uniformly from it, after
+    # resize and before the crop (DeepLab's scale jitter; never below the crop); null: none
+    random_scale: Optional[tuple[float, float]] = None
     batch_size: int = 8
     val_batch_size: int = 4
     num_workers: int = 2
@@ -426,6 +429,8 @@ def _validate_data(data: DictConfig, check: _Checks) -> None:
         check.require(not OmegaConf.is_missing(d, "root"), f"{key}.root", "must be set")
     check.numbers("data.resize", data.resize, 2, AT_LEAST_1, integer=True, nullable=True, what="(H, W)")
     check.numbers("data.crop_size", data.crop_size, 2, AT_LEAST_1, integer=True, what="(H, W)")
+    check.numbers("data.random_scale", data.random_scale, 2, POSITIVE, ordered="<=", nullable=True,
+                  what="[min, max] resize factors")
     for key, d in datasets:
         check.number(f"{key}.weight", d.weight, POSITIVE)
         check.numbers(f"{key}.resize", d.resize, 2, AT_LEAST_1, integer=True, nullable=True, what="(H, W)")

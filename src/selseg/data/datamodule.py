@@ -75,7 +75,8 @@ class SelSegDataModule(L.LightningDataModule):
         self.class_table: ClassTable = format_class_table(data_cfg.in_dist.format, data_cfg.in_dist.class_table)
         sources = [data_cfg.in_dist, *data_cfg.extra_in_dist]
         self.train_sets = [labelled_dataset(d.format, d.root, d.train_split, d.class_table, PairedTransform(
-            resize=d.resize or data_cfg.resize, crop=data_cfg.crop_size, hflip=data_cfg.hflip)) for d in sources]
+            resize=d.resize or data_cfg.resize, crop=data_cfg.crop_size, hflip=data_cfg.hflip,
+            scale=data_cfg.random_scale)) for d in sources]
         for d, ds in zip(sources[1:], self.train_sets[1:]):
             if not same_classes(ds.class_table, self.class_table):
                 raise DatasetError(f"{d.root}: its class table {ds.class_table.name!r} has other classes than "

@@ -6,17 +6,45 @@ from __future__ import annotations
 import torch
 from torchvision import tv_tensors
 from torchvision.transforms import v2
+from torchvision.transforms.v2 import functional as F
+from torchvision.transforms.v2._utils import query_size
+
+
+class RandomScale(v2.Transform):
+    """Resizes image and label by one factor drawn uniformly from ``scale`` (the scale jitter
+    of DeepLab's training recipe), raised where needed so that the result is at least
+    ``min_size`` (H, W), aspect kept: a random crop of ``min_size`` then always fits, and no
+    padding (which would need a label of its own) is ever added. Labels are resized with
+    nearest neighbour."""
+
+    def __init__(self, scale: tuple[float, float], min_size: tuple[int, int] = (1, 1)) -> None:
+        super().__init__()
+        if not 0 < scale[0] <= scale[1]:
+            raise ValueError(f"scale must be 0 < min <= max, got {list(scale)}")
+        self.scale = (float(scale[0]), float(scale[1]))
+        self.min_size = (int(min_size[0]), int(min_size[1]))
+
+    def make_params(self, flat_inputs: list) -> dict:
+        h, w = query_size(flat_inputs)
+        factor = max(float(torch.empty(()).uniform_(*self.scale)), self.min_size[0] / h, self.min_size[1] / w)
+        return {"size": [max(self.min_size[0], round(h * factor)), max(self.min_size[1], round(w * factor))]}
+
+    def transform(self, inpt, params: dict):
+        return self._call_kernel(F.resize, inpt, params["size"], antialias=True)
 
 
 class PairedTransform:
-    """Resize (optional) -> random crop (optional) -> random horizontal flip (optional), the
-    same draw applied to the uint8 image [3, H, W] and the label map [H, W]."""
+    """Resize (optional) -> random rescale (optional, :class:`RandomScale`, never below the
+    crop) -> random crop (optional) -> random horizontal flip (optional), the same draw applied
+    to the uint8 image [3, H, W] and the label map [H, W]."""
 
     def __init__(self, resize: tuple[int, int] | None = None, crop: tuple[int, int] | None = None,
-                 hflip: bool = False) -> None:
+                 hflip: bool = False, scale: tuple[float, float] | None = None) -> None:
         steps: list = []
         if resize is not None:
             steps.append(v2.Resize(tuple(resize), antialias=True))
+        if scale is not None:
+            steps.append(RandomScale(tuple(scale), tuple(crop) if crop is not None else (1, 1)))
         if crop is not None:
             steps.append(v2.RandomCrop(tuple(crop)))
         if hflip:
