@@ -84,6 +84,16 @@ schedules:
   # encoder, chosen in docs/performance.md), same schedule; out: runs/experiments/camvid-table1-cpu-imagenet
   cpu-imagenet:
     set: [model.backbone=tf_efficientnet_lite0, model.pretrained=true, model.output_stride=8]
+  # issue 15's best baseline recipe on the CPU (docs/performance.md, "Encoders": test mIoU 0.554
+  # for the baseline config, one seed): the ImageNet encoder on 360x480 frames with DeepLab's
+  # scale jitter, lr 2e-3, twice the steps (1200 stage-1 steps of batch 8, 128x128 crops),
+  # evaluated at 360x480; defined 2026-12-17, no row run on it yet
+  cpu-imagenet-long:
+    set: [model.backbone=tf_efficientnet_lite0, model.pretrained=true, model.output_stride=8,
+          "data.resize=[360,480]", "data.random_scale=[0.5,1.5]", stages.stage1.lr=2e-3]
+    step_factor: 2
+    resize: [360, 480]
+    component_sizes: [200, 40]  # ObstacleTrack's 50 / 10 scaled by the 4x pixel count
   # 360x480 frames, 352x352 crops, bf16, 20x the steps (12000 stage-1 steps of batch 8)
   gpu:
     set: ["data.resize=[360,480]", "data.crop_size=[352,352]", data.num_workers=8, trainer.accelerator=gpu,
