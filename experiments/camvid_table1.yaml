@@ -84,8 +84,8 @@ schedules:
   # encoder, chosen in docs/performance.md), same schedule; out: runs/experiments/camvid-table1-cpu-imagenet
   cpu-imagenet:
     set: [model.backbone=tf_efficientnet_lite0, model.pretrained=true, model.output_stride=8]
-  # issue 15's best baseline recipe on the CPU (docs/performance.md, "Encoders": test mIoU 0.554
-  # for the baseline config, one seed): the ImageNet encoder on 360x480 frames with DeepLab's
+  # issue 15's best baseline recipe on the CPU (docs/performance.md, "Encoders": test mIoU 0.550
+  # for the baseline config, two seeds): the ImageNet encoder on 360x480 frames with DeepLab's
   # scale jitter, lr 2e-3, twice the steps (1200 stage-1 steps of batch 8, 128x128 crops),
   # evaluated at 360x480; defined 2026-12-17, no row run on it yet
   cpu-imagenet-long:
