@@ -7,7 +7,6 @@ import torch
 from torchvision import tv_tensors
 from torchvision.transforms import v2
 from torchvision.transforms.v2 import functional as F
-from torchvision.transforms.v2._utils import query_size
 
 
 class RandomScale(v2.Transform):
@@ -25,7 +24,7 @@ class RandomScale(v2.Transform):
         self.min_size = (int(min_size[0]), int(min_size[1]))
 
     def make_params(self, flat_inputs: list) -> dict:
-        h, w = query_size(flat_inputs)
+        h, w = v2.query_size(flat_inputs)
         factor = max(float(torch.empty(()).uniform_(*self.scale)), self.min_size[0] / h, self.min_size[1] / w)
         return {"size": [max(self.min_size[0], round(h * factor)), max(self.min_size[1], round(w * factor))]}
 
