@@ -12,10 +12,16 @@ from selseg.experiment.spec import load_experiment
 SPEC = load_experiment("experiments/camvid_table1.yaml")
 
 
+@pytest.fixture(scope="module")
+def plain():
+    """Every trained row's config without a schedule: the steps each schedule scales (loaded
+    once for all schedules, not at collection)."""
+    return {r.name: load_config(r.config, r.set) for r in SPEC.rows if r.config}
+
+
 @pytest.mark.parametrize("schedule", list(SPEC.schedules))
-def test_every_row_config_loads_under_every_schedule(schedule):
+def test_every_row_config_loads_under_every_schedule(schedule, plain):
     sched = SPEC.schedules[schedule]
-    plain = {r.name: load_config(r.config, r.set) for r in SPEC.rows if r.config}
     for row in SPEC.rows:
         if not row.config:
             continue
