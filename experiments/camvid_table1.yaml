@@ -115,6 +115,11 @@ rows:
   # beyond the paper: the OoD decoder combined with the segmenter's confidence (no new training)
   - {name: oodcon-domainmix+combined, scores_of: oodcon-domainmix, score: combined}
   - {name: oodcon-cutmix+combined, scores_of: oodcon-cutmix, score: combined}
+  # beyond the paper: the field's post-hoc scores of the baseline's segmenter (no new training),
+  # free energy (Liu et al., NeurIPS 2020) and MaxLogit (Hendrycks et al., ICML 2022); every
+  # evaluation already computes them beside the row's own score, these rows put them in the tables
+  - {name: baseline+energy, scores_of: baseline, score: energy}
+  - {name: baseline+max-logit, scores_of: baseline, score: max_logit}
   # ours, for the coverage task: stage 2 also learns where the frozen segmenter is wrong (failure
   # prediction on the OoD decoder; configs/camvid/*_failure.yaml); stage 1 is the named row's, reused
   - {name: oodcon-domainmix-failure, config: configs/camvid/oodcon_domainmix_failure.yaml, score: ood_decoder, stages_of: {stage1: oodcon-domainmix}, seeds: [0, 1]}

@@ -1,0 +1,62 @@
+"""Every post-hoc score of one row's published evaluations side by side, for docs/results.md.
+
+    .venv/bin/python experiments/scores_table.py docs/results-imagenet --row baseline [--tasks coverage coverage-shifted]
+
+Every evaluation computes all the scorers of ``selseg.evaluation.scores`` (and the classwise
+ones) beside the row's own score; this prints, per coverage task and seed, the mIoU of the
+accepted pixels at 60% coverage [95% bootstrap interval over test images] and the AURC of each
+scorer, from ``DIR/ROW/seedS/TASK.json`` (written by ``selseg experiment --publish``), and each
+scorer's gain over max-softmax at 60% with whether the two intervals are disjoint.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from selseg.evaluation.result import EvaluationResult
+
+SCORERS = ["max_softmax", "entropy", "max_logit", "energy", "max_softmax_classwise"]
+REFERENCE = "max_softmax"
+
+
+def at_60(result: EvaluationResult, scorer: str) -> tuple[float, list[float] | None, float]:
+    """(mIoU at 60% coverage, its interval or None, AURC) of one scorer."""
+    coverage = result.block(scorer)["coverage"]
+    interval = ((result.bootstrap or {}).get("coverage") or {}).get(scorer, {}).get("miou@0.6")
+    return coverage["miou_at"]["0.6"], interval, coverage["aurc"]
+
+
+def rows(folder: Path, row: str, tasks: list[str]) -> list[str]:
+    lines = ["| task | seed | score | mIoU@60% [interval] | AURC | gain over max-softmax | intervals disjoint |",
+             "|---|---|---|---|---|---|---|"]
+    for task in tasks:
+        for path in sorted((folder / row).glob(f"seed*/{task}.json")):
+            result = EvaluationResult.read(path)
+            ref, ref_interval, _ = at_60(result, REFERENCE)
+            for scorer in SCORERS:
+                if scorer not in result.scorers:
+                    continue
+                value, interval, aurc = at_60(result, scorer)
+                shown = f"{value:.3f}" + (f" [{interval[0]:.3f}, {interval[1]:.3f}]" if interval else "")
+                if scorer == REFERENCE:
+                    gain = disjoint = ""
+                else:
+                    gain = f"{value - ref:+.3f}"
+                    disjoint = ("n/a" if not (interval and ref_interval)
+                                else "yes" if interval[0] > ref_interval[1] or interval[1] < ref_interval[0] else "no")
+                lines.append(f"| {task} | {path.parent.name[4:]} | {scorer} | {shown} | {aurc:.3f} | {gain} | {disjoint} |")
+    return lines
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("folder", type=Path, help="a published folder, e.g. docs/results-imagenet")
+    parser.add_argument("--row", default="baseline")
+    parser.add_argument("--tasks", nargs="+", default=["coverage", "coverage-shifted", "coverage-hardest"])
+    args = parser.parse_args()
+    print("\n".join(rows(args.folder, args.row, args.tasks)))
+
+
+if __name__ == "__main__":
+    main()
