@@ -87,7 +87,7 @@ schedules:
   # issue 15's best baseline recipe on the CPU (docs/performance.md, "Encoders": test mIoU 0.550
   # for the baseline config, two seeds): the ImageNet encoder on 360x480 frames with DeepLab's
   # scale jitter, lr 2e-3, twice the steps (1200 stage-1 steps of batch 8, 128x128 crops),
-  # evaluated at 360x480; defined 2026-12-17, no row run on it yet
+  # evaluated at 360x480; defined 2026-12-17; only the baseline has run on it (docs/results.md)
   cpu-imagenet-long:
     set: [model.backbone=tf_efficientnet_lite0, model.pretrained=true, model.output_stride=8,
           "data.resize=[360,480]", "data.random_scale=[0.5,1.5]", stages.stage1.lr=2e-3]
