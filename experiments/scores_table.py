@@ -12,9 +12,11 @@ scorer's gain over max-softmax at 60% with whether the two intervals are disjoin
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
-from selseg.evaluation.result import EvaluationResult
+from selseg.evaluation.result import EvaluationResult, ResultFileError
+from selseg.experiment.summary import bootstrap_interval, row_numbers
 
 SCORERS = ["max_softmax", "entropy", "max_logit", "energy", "max_softmax_classwise"]
 REFERENCE = "max_softmax"
@@ -22,9 +24,8 @@ REFERENCE = "max_softmax"
 
 def at_60(result: EvaluationResult, scorer: str) -> tuple[float, list[float] | None, float]:
     """(mIoU at 60% coverage, its interval or None, AURC) of one scorer."""
-    coverage = result.block(scorer)["coverage"]
-    interval = ((result.bootstrap or {}).get("coverage") or {}).get(scorer, {}).get("miou@0.6")
-    return coverage["miou_at"]["0.6"], interval, coverage["aurc"]
+    numbers = row_numbers(result, scorer, "coverage")
+    return numbers["miou@0.6"], bootstrap_interval(result, scorer, "miou@0.6", "coverage"), numbers["aurc"]
 
 
 def rows(folder: Path, row: str, tasks: list[str]) -> list[str]:
@@ -55,7 +56,16 @@ def main() -> None:
     parser.add_argument("--row", default="baseline")
     parser.add_argument("--tasks", nargs="+", default=["coverage", "coverage-shifted", "coverage-hardest"])
     args = parser.parse_args()
-    print("\n".join(rows(args.folder, args.row, args.tasks)))
+    try:
+        lines = rows(args.folder, args.row, args.tasks)
+    except (ResultFileError, FileNotFoundError) as err:
+        print(f"scores_table: {err}", file=sys.stderr)
+        sys.exit(2)
+    if len(lines) == 2:
+        print(f"scores_table: no {args.folder / args.row}/seed*/TASK.json for the tasks {' '.join(args.tasks)}",
+              file=sys.stderr)
+        sys.exit(2)
+    print("\n".join(lines))
 
 
 if __name__ == "__main__":

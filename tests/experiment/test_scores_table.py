@@ -4,6 +4,8 @@ import importlib.util
 import json
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).parents[2]
 SCRIPT = ROOT / "experiments" / "scores_table.py"
 PUBLISHED = ROOT / "docs" / "results-imagenet" / "baseline" / "seed0" / "coverage-shifted.json"
@@ -52,3 +54,12 @@ def test_intervals_are_called_disjoint_only_when_they_do_not_meet(tmp_path):
 
     folder, _ = published(tmp_path, apart)
     assert line(load().rows(folder, "baseline", ["coverage-shifted"]), "energy")[6] == "yes |"
+
+
+def test_a_folder_without_the_rows_evaluations_exits_2_with_one_line(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr("sys.argv", ["scores_table.py", str(tmp_path), "--row", "baseline"])
+    with pytest.raises(SystemExit) as stop:
+        load().main()
+    assert stop.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and str(tmp_path / "baseline") in err

@@ -59,7 +59,8 @@ def _cell(mean, values, interval) -> str:
     return text
 
 
-def _interval(metrics: EvaluationResult, score: str, key: str, kind: str):
+def bootstrap_interval(metrics: EvaluationResult, score: str, key: str, kind: str):
+    """The 95% bootstrap interval of one of :func:`row_numbers`' keys for one scorer, or None."""
     boot = metrics.bootstrap or {}
     if kind == "ood":
         return ((boot.get("ood") or {}).get(score) or {}).get(key)
@@ -132,7 +133,7 @@ def _table(spec, evaluations: _Evaluations, task_name: str, task, group: str | N
             "numbers": {k: None if k.startswith("validation.") and any(p[k] is None for p in per_seed)
                         else _mean([p[k] for p in per_seed]) for k in keys},
             "per_seed": {k: [p[k] for p in per_seed] for k in keys},
-            "interval_seed0": {k: _interval(first, row.score, k, task.kind) for k in keys},
+            "interval_seed0": {k: bootstrap_interval(first, row.score, k, task.kind) for k in keys},
             "wall_time_s": [(run.folder.status() or {}).get("wall_time_s") or restored_wall_time(run.path)
                             for run, _ in evaluated],
             "curve": first.block(row.score)["coverage"].get("curve") if task.kind == "coverage" else None,
