@@ -1,6 +1,7 @@
 """The experiment command on tiny fake data: trains each row once, evaluates every task,
 reuses finished work, refuses a changed config, and summarises what metrics.json holds."""
 
+import contextlib
 import json
 import os
 from importlib import resources
@@ -213,6 +214,16 @@ def test_tasks_evaluate_only_the_named_tasks(experiment, tmp_path):
     assert not (run.path / "eval" / "shapes").exists()
     summary = json.loads((tmp_path / "exp" / "summary.json").read_text())
     assert "seg-only" in summary["coverage"] and "seg-only" not in summary.get("shapes", {})
+    # a summary alone (here published) starts none of the tasks the run lacks
+    assert main(["experiment", str(experiment), "--rows", "seg-only", "--summary-only", "--quiet",
+                 "--publish", str(tmp_path / "pub")]) == 0
+    assert not (run.path / "eval" / "shapes").exists()
+    assert json.loads((tmp_path / "pub" / "summary.json").read_text()) == summary
+    assert (tmp_path / "pub" / "seg-only" / "seed0" / "coverage.json").is_file()
+    for conflicting in (["--tasks", "shapes"], ["--reevaluate"], ["--examples", "1"], ["--no-train"]):
+        with pytest.raises(SystemExit) if conflicting == ["--no-train"] else contextlib.nullcontext():
+            assert main(["experiment", str(experiment), "--summary-only", *conflicting, "--quiet"]) == 2
+    assert not (run.path / "eval" / "shapes").exists()
     # the rest later, from the finished run
     assert main(["experiment", str(experiment), "--rows", "seg-only", "--no-train", "--tasks", "shapes", "--quiet"]) == 0
     assert (run.path / "eval" / "shapes" / "metrics.json").is_file()

@@ -455,7 +455,12 @@ def _add_experiment(sub) -> None:
                    help="only these seeds of the rows (e.g. --seeds 0: every row's first run)")
     p.add_argument("--tasks", nargs="+", metavar="TASK",
                    help="evaluate only these tasks (the summary still shows every task evaluated so far)")
-    p.add_argument("--no-train", action="store_true", help="evaluate and summarise the finished runs only")
+    only = p.add_mutually_exclusive_group()
+    only.add_argument("--no-train", action="store_true",
+                      help="evaluate (every task a finished run lacks, or --tasks) and summarise the finished runs only")
+    only.add_argument("--summary-only", action="store_true",
+                      help="neither train nor evaluate: summarise what is evaluated already (with --publish: publish "
+                           "it without starting a run's missing tasks)")
     p.add_argument("--reevaluate", action="store_true", help="redo calibrations and evaluations (after a metric change)")
     p.add_argument("--examples", type=int, default=0, metavar="N",
                    help="worst/best N images of each row's first seed on its OoD tasks")
@@ -472,6 +477,8 @@ def _cmd_experiment(args) -> int:
     from selseg.experiment.spec import load_experiment
 
     check_non_negative(args.examples, "--examples")
+    if args.summary_only and (args.tasks or args.reevaluate or args.examples):
+        raise ConfigError("--summary-only evaluates nothing: drop --tasks, --reevaluate and --examples")
     spec = load_experiment(args.file)
     if args.restore:
         from selseg.experiment.run import check_selection, restore
@@ -480,7 +487,8 @@ def _cmd_experiment(args) -> int:
         files = restore(spec, Path(args.restore), args.schedule)
         print(f"selseg: {len(files)} published files restored from {args.restore}")
     with progress_bar(args.quiet) as progress:
-        summary = run_experiment(spec, args.schedule, args.rows, train=not args.no_train,
+        summary = run_experiment(spec, args.schedule, args.rows, train=not (args.no_train or args.summary_only),
+                                 evaluate=not args.summary_only,
                                  reevaluate=args.reevaluate, examples=args.examples, progress=progress,
                                  seeds=args.seeds, tasks=args.tasks)
     print(f"selseg: summary {summary}")

@@ -352,13 +352,17 @@ def check_selection(spec: ExperimentSpec, schedule: str | None = None, rows: lis
 def run_experiment(spec: ExperimentSpec, schedule: str | None = None, rows: list[str] | None = None,
                    train: bool = True, reevaluate: bool = False, examples: int = 0, log=print,
                    progress: ProgressCallback | None = None, seeds: list[int] | None = None,
-                   tasks: list[str] | None = None) -> Path:
+                   tasks: list[str] | None = None, evaluate: bool = True) -> Path:
     """Every (selected) row: train, evaluate; then the summary of every row that has results.
     ``seeds``: only the runs of these seeds (of rows that list them; a row without any of them
     runs nothing, and none at all is an error). ``tasks``: evaluate only these tasks (the
-    others' cells stay empty until evaluated)."""
+    others' cells stay empty until evaluated). ``evaluate=False`` (which needs ``train=False``):
+    neither train nor evaluate, only summarise what is evaluated already (e.g. to publish it
+    without starting a run's missing tasks)."""
     from selseg.experiment.summary import write_summary
 
+    if not evaluate and (train or reevaluate or examples):
+        raise ConfigError("a summary alone neither trains, re-evaluates nor draws examples")
     schedule = check_selection(spec, schedule, rows, tasks)
     out = output_folder(spec, schedule)
     out.mkdir(parents=True, exist_ok=True)
@@ -376,14 +380,14 @@ def run_experiment(spec: ExperimentSpec, schedule: str | None = None, rows: list
     # (a rank waiting in a collective while rank 0 evaluated would time out).
     distributed = not leader or any(spawns.values())
 
-    def evaluate(row, run) -> None:
+    def evaluate_one(row, run) -> None:
         start = time.time()
         # the example figures of a row come from its first seed
         evaluate_run(spec, run, test_sets, reevaluate, examples if run.seed == row.seeds[0] else 0, schedule, progress,
                      tasks)
         log(f"selseg experiment: {row.name} seed {run.seed} evaluated ({time.time() - start:.0f} s)")
 
-    for row, run in selected:
+    for row, run in selected if evaluate else ():
         if not leader and not spawns[run.path]:
             continue  # a one-process run is rank 0's alone
         if train:
@@ -391,13 +395,13 @@ def run_experiment(spec: ExperimentSpec, schedule: str | None = None, rows: list
         elif run.folder.is_finished():
             run.folder.check_config(load_config(row.config, run.overrides))
         if not distributed and run.folder.is_finished():
-            evaluate(row, run)
+            evaluate_one(row, run)
     if not leader:
         return out / "summary.md"
-    if distributed:
+    if distributed and evaluate:
         for row, run in selected:
             if run.folder.is_finished():
-                evaluate(row, run)
+                evaluate_one(row, run)
     drop_restored_of_other_builds(spec, test_sets, [run for r in spec.rows if r.config for run in row_runs(spec, r, schedule)],
                                   log)
     summary = write_summary(spec, out, {r.name: row_runs(spec, r, schedule) for r in spec.rows})
