@@ -1,0 +1,84 @@
+"""experiments/object_recall.py: per-object recall of pasted OoD objects, binned by height."""
+
+import importlib.util
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+ROOT = Path(__file__).parents[2]
+SCRIPT = ROOT / "experiments" / "object_recall.py"
+CHECKPOINT = ROOT / "tests" / "fixtures" / "legacy_v1" / "stage2.ckpt"
+OOD = 254
+
+
+def load():
+    spec = importlib.util.spec_from_file_location("object_recall", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def obj(top, left, height, width, in_distribution=False):
+    return {"object": "x", "in_distribution": in_distribution, "top": top, "left": left, "height": height,
+            "width": width, "pixels": height * width}
+
+
+def test_an_objects_recall_counts_its_ood_pixels_in_its_box_at_the_threshold():
+    rng = np.random.default_rng(0)
+    score = rng.random((20, 30)).astype(np.float32)
+    label = np.zeros((20, 30), np.uint8)
+    label[2:8, 3:7] = OOD
+    label[4, 4] = 255  # an ignored pixel inside the box is not the object's
+    label[10:16, 10:20] = 3  # an in-distribution paste: no recall line
+    objects = [obj(2, 3, 6, 4), obj(10, 10, 6, 10, in_distribution=True)]
+    (height, pixels, hit), = load().object_recalls(score, label, objects, 0.4, OOD)
+    expected = [score[y, x] >= 0.4 for y in range(2, 8) for x in range(3, 7) if (y, x) != (4, 4)]
+    assert (height, pixels, hit) == (6, 23, sum(expected))
+
+
+def test_bins_weigh_pixels_and_objects_as_documented():
+    recalls = [(30, 100, 50), (40, 300, 300), (70, 200, 20), (200, 10, 10), (50, 0, 0)]  # the last: no pixels
+    rows = load().bin_rows(recalls, [64, 128])
+    assert [r["bin"] for r in rows] == ["0-63", "64-127", ">= 128"]  # an empty bin has no row
+    small = rows[0]
+    assert small["objects"] == 2 and small["median_height"] == 35
+    assert small["pixel_recall"] == pytest.approx(350 / 400)
+    assert small["mean_recall"] == pytest.approx((0.5 + 1.0) / 2)
+    assert small["found"] == 1.0  # 0.5 counts as found
+    assert rows[1]["found"] == 0.0 and rows[1]["pixel_recall"] == pytest.approx(0.1)
+
+
+def test_the_script_reads_a_test_set_folder_and_scores_it_with_the_checkpoint(tmp_path, monkeypatch, capsys):
+    from selseg.deployment.predictor import Predictor
+
+    folder = tmp_path / "test-set"
+    (folder / "images").mkdir(parents=True)
+    (folder / "labels").mkdir()
+    rng = np.random.default_rng(1)
+    frames = {}
+    for stem in ("a", "b"):
+        image = rng.integers(0, 256, (32, 48, 3), dtype=np.uint8)
+        label = np.zeros((32, 48), np.uint8)
+        label[4:20, 6:30] = OOD
+        Image.fromarray(image).save(folder / "images" / f"{stem}.png")
+        Image.fromarray(label).save(folder / "labels" / f"{stem}.png")
+        frames[stem] = [obj(4, 6, 16, 24)]
+    (folder / "manifest.json").write_text(json.dumps({"ood_id": OOD, "frames": frames}))
+    predictor = Predictor(CHECKPOINT, score="ood_decoder")
+    scores = [predictor(np.asarray(Image.open(folder / "images" / f"{s}.png").convert("RGB"))).score[4:20, 6:30]
+              for s in ("a", "b")]
+    threshold = float(np.median(np.concatenate([s.ravel() for s in scores])))
+    monkeypatch.setattr(sys, "argv", ["object_recall.py", str(CHECKPOINT), str(folder), "--threshold",
+                                      str(threshold), "--bins", "64"])
+    load().main()
+    row = next(l for l in capsys.readouterr().out.splitlines() if l.startswith("| test-set |")).split(" | ")
+    hits = sum(int((s >= threshold).sum()) for s in scores)
+    assert row[1:4] == ["0-63", "2", "16"]
+    assert float(row[4]) == pytest.approx(hits / (2 * 16 * 24), abs=5e-4)
+    monkeypatch.setattr(sys, "argv", ["object_recall.py", str(CHECKPOINT), str(folder)])
+    with pytest.raises(SystemExit, match="one of --calibration and --threshold"):
+        load().main()
