@@ -7,7 +7,8 @@ TEST_SET is a folder written by ``selseg make-ood-testset`` or an experiment (``
 ``labels/`` and ``manifest.json`` with every frame's pasted objects and their boxes). An
 object's pixels are the OoD-labelled pixels inside its box (two overlapping OoD objects share
 theirs); its recall is the share of them whose score reaches the threshold: the calibration's
-``iou_threshold`` (the validation set's best-IoU threshold of ``--score``), or ``--threshold``.
+``iou_threshold`` (the validation set's best-IoU threshold of ``--score``; the frames must be
+at the size it was chosen at, as an experiment's built sets are), or ``--threshold``.
 Prints a markdown table: per test set and object-height bin (pixels of the evaluated frame),
 the objects, their median height, the pixel-weighted recall, the mean per-object recall and
 the share of objects found (recall >= 0.5).
@@ -20,9 +21,29 @@ import json
 from pathlib import Path
 
 import numpy as np
-from PIL import Image
 
 from selseg.conventions import OOD_LABEL
+
+
+OBJECT_KEYS = ("in_distribution", "top", "left", "height", "width")
+
+
+def frames_of(manifest: dict, path: Path) -> dict[str, list[dict]]:
+    """The manifest's frames -> pasted objects, checked: a shifted or hardest set's manifest
+    (frames -> corruption records, or a list) is not a pasted-object test set."""
+    frames = manifest.get("frames")
+    if not isinstance(frames, dict) or not all(
+            isinstance(objects, list) and all(isinstance(o, dict) and all(k in o for k in OBJECT_KEYS) for o in objects)
+            for objects in frames.values()):
+        raise SystemExit(f"{path}: not a pasted-object test set (its frames must list objects with "
+                         f"{', '.join(OBJECT_KEYS)}: a make-ood-testset folder)")
+    return frames
+
+
+def check_edges(edges: list[int]) -> list[int]:
+    if not edges or edges[0] <= 0 or any(b <= a for a, b in zip(edges, edges[1:])):
+        raise SystemExit(f"--bins {edges}: give positive, strictly increasing heights in pixels")
+    return edges
 
 
 def object_recalls(score: np.ndarray, label: np.ndarray, objects: list[dict], threshold: float,
@@ -67,13 +88,16 @@ def main() -> None:
     args = parser.parse_args()
     if (args.calibration is None) == (args.threshold is None):
         raise SystemExit("give one of --calibration and --threshold")
-    threshold = args.threshold
+    check_edges(args.bins)
+    threshold, size = args.threshold, None
     if args.calibration is not None:
         try:
-            threshold = json.loads(args.calibration.read_text())["scorers"][args.score]["iou_threshold"]
+            calibration = json.loads(args.calibration.read_text())
+            threshold = calibration["scorers"][args.score]["iou_threshold"]
         except (OSError, ValueError, KeyError) as err:
             raise SystemExit(f"{args.calibration}: no iou_threshold of {args.score!r} ({err})")
-    from selseg.data.image_io import read_rgb
+        size = calibration.get("resize")  # a threshold holds at the size it was chosen at
+    from selseg.data.image_io import read_label, read_rgb
     from selseg.deployment.predictor import Predictor
 
     predictor = Predictor(args.checkpoint, score=args.score)
@@ -81,17 +105,33 @@ def main() -> None:
     print("| test set | object height (px) | objects | median height | pixel recall | mean recall | found (>= 0.5) |")
     print("|---|---|---|---|---|---|---|")
     for folder in args.test_sets:
-        manifest = json.loads((folder / "manifest.json").read_text())
+        try:
+            manifest = json.loads((folder / "manifest.json").read_text())
+        except (OSError, ValueError) as err:
+            raise SystemExit(f"{folder / 'manifest.json'}: not readable ({err})")
         ood_id = manifest.get("ood_id", OOD_LABEL)
         recalls = []
-        for stem, objects in sorted(manifest["frames"].items()):
+        for stem, objects in sorted(frames_of(manifest, folder / "manifest.json").items()):
             images = [p for p in (folder / "images").glob(f"{stem}.*")]
             if len(images) != 1:
                 raise SystemExit(f"{folder / 'images'}: {len(images)} images named {stem}.* (expected one)")
-            label = np.asarray(Image.open(folder / "labels" / f"{stem}.png"))
-            score = predictor(read_rgb(images[0])).score
+            label_path = folder / "labels" / f"{stem}.png"
+            if not label_path.is_file():
+                raise SystemExit(f"{label_path}: missing (the label of {images[0].name})")
+            frame, label = read_rgb(images[0]), read_label(label_path)
+            if label.shape != frame.shape[:2]:
+                raise SystemExit(f"{label_path}: {label.shape[1]}x{label.shape[0]}, its image "
+                                 f"{frame.shape[1]}x{frame.shape[0]}")
+            if size is not None and list(frame.shape[:2]) != list(size):
+                raise SystemExit(f"{images[0]}: {frame.shape[0]}x{frame.shape[1]}, but the threshold of "
+                                 f"{args.calibration} was chosen at {size[0]}x{size[1]}: use a test set built at "
+                                 "that size (an experiment builds its sets at its evaluation size)")
+            score = predictor(frame).score
             recalls += object_recalls(score, label, objects, threshold, ood_id)
-        for row in bin_rows(recalls, args.bins):
+        rows = bin_rows(recalls, args.bins)
+        if not rows:
+            print(f"| {folder.name} | (no OoD object with pixels) | 0 | | | | |")
+        for row in rows:
             print(f"| {folder.name} | {row['bin']} | {row['objects']} | {row['median_height']:.0f} | "
                   f"{row['pixel_recall']:.3f} | {row['mean_recall']:.3f} | {row['found']:.3f} |")
 

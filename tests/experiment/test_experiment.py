@@ -224,6 +224,13 @@ def test_tasks_evaluate_only_the_named_tasks(experiment, tmp_path):
         with pytest.raises(SystemExit) if conflicting == ["--no-train"] else contextlib.nullcontext():
             assert main(["experiment", str(experiment), "--summary-only", *conflicting, "--quiet"]) == 2
     assert not (run.path / "eval" / "shapes").exists()
+    # ... nor summarises a finished run whose row's config changed since it was trained
+    changed = yaml.safe_load(experiment.read_text())
+    changed["rows"][0]["set"] = [*changed["rows"][0]["set"], "loss.temperature=0.3"]
+    (tmp_path / "changed.yaml").write_text(yaml.safe_dump(changed))
+    assert main(["experiment", str(tmp_path / "changed.yaml"), "--summary-only", "--quiet"]) == 2
+    with pytest.raises(ConfigError, match="train=False"):
+        run_experiment(spec, evaluate=False)
     # the rest later, from the finished run
     assert main(["experiment", str(experiment), "--rows", "seg-only", "--no-train", "--tasks", "shapes", "--quiet"]) == 0
     assert (run.path / "eval" / "shapes" / "metrics.json").is_file()

@@ -82,3 +82,29 @@ def test_the_script_reads_a_test_set_folder_and_scores_it_with_the_checkpoint(tm
     monkeypatch.setattr(sys, "argv", ["object_recall.py", str(CHECKPOINT), str(folder)])
     with pytest.raises(SystemExit, match="one of --calibration and --threshold"):
         load().main()
+
+
+def test_the_script_refuses_other_manifests_bad_bins_and_frames_of_another_size(tmp_path, monkeypatch):
+    folder = tmp_path / "shifted"
+    (folder / "images").mkdir(parents=True)
+    (folder / "labels").mkdir()
+    run = lambda *extra: (monkeypatch.setattr(sys, "argv", ["object_recall.py", str(CHECKPOINT), str(folder), *extra]),
+                          load().main())
+    # a shifted set's manifest: frames -> corruption records, not pasted objects
+    (folder / "manifest.json").write_text(json.dumps({"frames": {"a": {"source": "x", "corruption": "fog"}}}))
+    with pytest.raises(SystemExit, match="not a pasted-object test set"):
+        run("--threshold", "0.5")
+    for bins in (["128", "64"], ["0", "64"]):
+        with pytest.raises(SystemExit, match="strictly increasing"):
+            run("--threshold", "0.5", "--bins", *bins)
+    # frames at another size than the calibration's threshold was chosen at
+    Image.fromarray(np.zeros((32, 48, 3), np.uint8)).save(folder / "images" / "a.png")
+    Image.fromarray(np.zeros((32, 48), np.uint8)).save(folder / "labels" / "a.png")
+    (folder / "manifest.json").write_text(json.dumps({"frames": {"a": [obj(0, 0, 4, 4)]}}))
+    cal = tmp_path / "calibration.json"
+    cal.write_text(json.dumps({"resize": [16, 24], "scorers": {"ood_decoder": {"iou_threshold": 0.5}}}))
+    with pytest.raises(SystemExit, match="chosen at 16x24"):
+        run("--calibration", str(cal))
+    (folder / "labels" / "a.png").unlink()
+    with pytest.raises(SystemExit, match="missing"):
+        run("--threshold", "0.5")

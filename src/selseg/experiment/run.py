@@ -361,8 +361,8 @@ def run_experiment(spec: ExperimentSpec, schedule: str | None = None, rows: list
     without starting a run's missing tasks)."""
     from selseg.experiment.summary import write_summary
 
-    if not evaluate and (train or reevaluate or examples):
-        raise ConfigError("a summary alone neither trains, re-evaluates nor draws examples")
+    if not evaluate and (train or reevaluate or examples or tasks):
+        raise ConfigError("evaluate=False summarises only: pass train=False, and no reevaluate, examples or tasks")
     schedule = check_selection(spec, schedule, rows, tasks)
     out = output_folder(spec, schedule)
     out.mkdir(parents=True, exist_ok=True)
@@ -387,14 +387,14 @@ def run_experiment(spec: ExperimentSpec, schedule: str | None = None, rows: list
                      tasks)
         log(f"selseg experiment: {row.name} seed {run.seed} evaluated ({time.time() - start:.0f} s)")
 
-    for row, run in selected if evaluate else ():
+    for row, run in selected:
         if not leader and not spawns[run.path]:
             continue  # a one-process run is rank 0's alone
         if train:
             train_run(run, log if leader else (lambda *a: None))
         elif run.folder.is_finished():
             run.folder.check_config(load_config(row.config, run.overrides))
-        if not distributed and run.folder.is_finished():
+        if evaluate and not distributed and run.folder.is_finished():
             evaluate_one(row, run)
     if not leader:
         return out / "summary.md"
