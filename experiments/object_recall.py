@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -76,7 +77,8 @@ def bin_rows(recalls: list[tuple[int, int, int]], edges: list[int]) -> list[dict
     return rows
 
 
-def main() -> None:
+def run() -> None:
+    """The command; a problem with its input is a SystemExit carrying one line."""
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("checkpoint", type=Path)
     parser.add_argument("test_sets", type=Path, nargs="+")
@@ -100,7 +102,15 @@ def main() -> None:
     from selseg.data.image_io import read_label, read_rgb
     from selseg.deployment.predictor import Predictor
 
-    predictor = Predictor(args.checkpoint, score=args.score)
+    for folder in args.test_sets:  # every folder checked before the first frame is scored
+        if not (folder / "manifest.json").is_file():
+            raise SystemExit(f"{folder}: no manifest.json (not a test set folder)")
+    from selseg.model.checkpoint import CheckpointError
+
+    try:
+        predictor = Predictor(args.checkpoint, score=args.score)
+    except (FileNotFoundError, CheckpointError, ValueError) as err:
+        raise SystemExit(str(err))
     print(f"threshold {threshold:.4f} ({args.score})\n")
     print("| test set | object height (px) | objects | median height | pixel recall | mean recall | found (>= 0.5) |")
     print("|---|---|---|---|---|---|---|")
@@ -134,6 +144,17 @@ def main() -> None:
         for row in rows:
             print(f"| {folder.name} | {row['bin']} | {row['objects']} | {row['median_height']:.0f} | "
                   f"{row['pixel_recall']:.3f} | {row['mean_recall']:.3f} | {row['found']:.3f} |")
+
+
+def main() -> None:
+    """:func:`run`, its input problems as one line on stderr and exit status 2."""
+    try:
+        run()
+    except SystemExit as stop:
+        if isinstance(stop.code, str):
+            print(f"object_recall: {stop.code}", file=sys.stderr)
+            sys.exit(2)
+        raise
 
 
 if __name__ == "__main__":

@@ -81,7 +81,7 @@ def test_the_script_reads_a_test_set_folder_and_scores_it_with_the_checkpoint(tm
     assert float(row[4]) == pytest.approx(hits / (2 * 16 * 24), abs=5e-4)
     monkeypatch.setattr(sys, "argv", ["object_recall.py", str(CHECKPOINT), str(folder)])
     with pytest.raises(SystemExit, match="one of --calibration and --threshold"):
-        load().main()
+        load().run()
 
 
 def test_the_script_refuses_other_manifests_bad_bins_and_frames_of_another_size(tmp_path, monkeypatch):
@@ -89,7 +89,7 @@ def test_the_script_refuses_other_manifests_bad_bins_and_frames_of_another_size(
     (folder / "images").mkdir(parents=True)
     (folder / "labels").mkdir()
     run = lambda *extra: (monkeypatch.setattr(sys, "argv", ["object_recall.py", str(CHECKPOINT), str(folder), *extra]),
-                          load().main())
+                          load().run())
     # a shifted set's manifest: frames -> corruption records, not pasted objects
     (folder / "manifest.json").write_text(json.dumps({"frames": {"a": {"source": "x", "corruption": "fog"}}}))
     with pytest.raises(SystemExit, match="not a pasted-object test set"):
