@@ -13,8 +13,8 @@ $(BIN)/python:
 	$(BIN)/pip install --quiet --upgrade pip
 
 $(VENV)/.installed-test: $(BIN)/python pyproject.toml
-	$(BIN)/pip install --quiet $(TORCH_PINS)
-	$(BIN)/pip install --quiet -e ".[test]"
+	$(BIN)/pip install --quiet --no-cache-dir $(TORCH_PINS)
+	$(BIN)/pip install --quiet --no-cache-dir -e ".[test]"
 	touch $@
 
 install: $(VENV)/.installed-test
