@@ -91,16 +91,21 @@ def run() -> None:
     if (args.calibration is None) == (args.threshold is None):
         raise SystemExit("give one of --calibration and --threshold")
     check_edges(args.bins)
-    threshold, size = args.threshold, None
-    if args.calibration is not None:
-        try:
-            calibration = json.loads(args.calibration.read_text())
-            threshold = calibration["scorers"][args.score]["iou_threshold"]
-        except (OSError, ValueError, KeyError) as err:
-            raise SystemExit(f"{args.calibration}: no iou_threshold of {args.score!r} ({err})")
-        size = calibration.get("resize")  # a threshold holds at the size it was chosen at
     from selseg.data.image_io import read_label, read_rgb
     from selseg.deployment.predictor import Predictor
+    from selseg.evaluation.calibration import Calibration
+    from selseg.evaluation.result import ResultFileError
+
+    threshold, calibration = args.threshold, None
+    if args.calibration is not None:
+        try:
+            calibration = Calibration.read(args.calibration)
+        except (FileNotFoundError, ResultFileError) as err:
+            raise SystemExit(str(err))
+        threshold = calibration.scorers.get(args.score, {}).get("iou_threshold")
+        if threshold is None:
+            raise SystemExit(f"{args.calibration}: no iou_threshold of {args.score!r} "
+                             f"(it has the scorers {sorted(calibration.scorers)})")
 
     for folder in args.test_sets:  # every folder checked before the first frame is scored
         if not (folder / "manifest.json").is_file():
@@ -111,6 +116,10 @@ def run() -> None:
         predictor = Predictor(args.checkpoint, score=args.score)
     except (FileNotFoundError, CheckpointError, ValueError) as err:
         raise SystemExit(str(err))
+    if calibration is not None and calibration.class_table != predictor.class_table.name:
+        raise SystemExit(f"{args.calibration}: calibrated for class table {calibration.class_table!r}, "
+                         f"{args.checkpoint} has {predictor.class_table.name!r}")
+    size = calibration.resize if calibration is not None else None  # a threshold holds at its size
     print(f"threshold {threshold:.4f} ({args.score})\n")
     print("| test set | object height (px) | objects | median height | pixel recall | mean recall | found (>= 0.5) |")
     print("|---|---|---|---|---|---|---|")

@@ -101,9 +101,26 @@ def test_the_script_refuses_other_manifests_bad_bins_and_frames_of_another_size(
     Image.fromarray(np.zeros((32, 48, 3), np.uint8)).save(folder / "images" / "a.png")
     Image.fromarray(np.zeros((32, 48), np.uint8)).save(folder / "labels" / "a.png")
     (folder / "manifest.json").write_text(json.dumps({"frames": {"a": [obj(0, 0, 4, 4)]}}))
+    from selseg.deployment.predictor import Predictor
+    from selseg.evaluation.calibration import Calibration
+
+    table = Predictor(CHECKPOINT).class_table.name
     cal = tmp_path / "calibration.json"
-    cal.write_text(json.dumps({"resize": [16, 24], "scorers": {"ood_decoder": {"iou_threshold": 0.5}}}))
+    calibration = lambda **kw: Calibration(**{"checkpoint": str(CHECKPOINT), "class_table": table,
+                                               "validation_images": "val", "validation_labels": "val",
+                                               "image_count": 1, "tpr": 0.95, "resize": [16, 24],
+                                               "scorers": {"ood_decoder": {"iou_threshold": 0.5}}, **kw}).write(cal)
+    calibration()
     with pytest.raises(SystemExit, match="chosen at 16x24"):
+        run("--calibration", str(cal))
+    calibration(class_table="another")  # the class table is checked against the checkpoint's
+    with pytest.raises(SystemExit, match="calibrated for class table 'another'"):
+        run("--calibration", str(cal))
+    calibration(scorers={"max_softmax": {"iou_threshold": 0.5}})
+    with pytest.raises(SystemExit, match="no iou_threshold of 'ood_decoder'.*max_softmax"):
+        run("--calibration", str(cal))
+    cal.write_text("{}")
+    with pytest.raises(SystemExit, match="not a selseg calibration file"):
         run("--calibration", str(cal))
     (folder / "labels" / "a.png").unlink()
     with pytest.raises(SystemExit, match="missing"):
