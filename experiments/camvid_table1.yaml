@@ -120,6 +120,10 @@ rows:
   # evaluation already computes them beside the row's own score, these rows put them in the tables
   - {name: baseline+energy, scores_of: baseline, score: energy}
   - {name: baseline+max-logit, scores_of: baseline, score: max_logit}
+  # ours, for the coverage task under shift (issue 16): the baseline's max-softmax weighted by the
+  # frame's mean max-softmax, so that one threshold rejects more of the frames the segmenter is
+  # unsure of throughout (selseg.evaluation.scores.frame_max_softmax_score; no new training)
+  - {name: baseline+frame, scores_of: baseline, score: frame_max_softmax}
   # ours, for the coverage task: stage 2 also learns where the frozen segmenter is wrong (failure
   # prediction on the OoD decoder; configs/camvid/*_failure.yaml); stage 1 is the named row's, reused
   - {name: oodcon-domainmix-failure, config: configs/camvid/oodcon_domainmix_failure.yaml, score: ood_decoder, stages_of: {stage1: oodcon-domainmix}, seeds: [0, 1]}

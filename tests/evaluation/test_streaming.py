@@ -123,6 +123,24 @@ def test_scorers_are_in_unit_range_and_monotone():
     assert SCORERS["combined"]({**hi, "ood_logits": two["ood_logits"]}).item() < SCORERS["combined"](two).item()
 
 
+def test_the_frame_score_weights_max_softmax_by_the_frames_mean_confidence():
+    logits = torch.randn(2, 4, 5, 6, generator=torch.Generator().manual_seed(0)) * 3
+    logits[1] /= 10  # a frame segmented with low confidence throughout
+    p_max = torch.softmax(logits, dim=1).amax(dim=1).double()
+    score = SCORERS["frame_max_softmax"]({"seg_logits": logits})
+    for i in range(2):  # by hand, one frame at a time
+        mean = sum(float(p_max[i, y, x]) for y in range(5) for x in range(6)) / 30
+        torch.testing.assert_close(score[i].double(), 1 - p_max[i] * mean, rtol=0, atol=1e-6)
+    # within a frame the ranking is max-softmax's
+    msp = SCORERS["max_softmax"]({"seg_logits": logits})
+    assert torch.equal(score[0].flatten().argsort(), msp[0].flatten().argsort())
+    # a pixel as confident as one of the familiar frame scores higher in the unfamiliar frame
+    same = logits.clone()
+    same[1, :, 0, 0] = same[0, :, 0, 0]
+    s = SCORERS["frame_max_softmax"]({"seg_logits": same})
+    assert s[1, 0, 0] > s[0, 0, 0]
+
+
 def test_evaluator_refuses_labels_outside_the_class_table():
     ev = Evaluator(("a", "b"))
     out = {"seg_logits": torch.randn(1, 2, 4, 4), "ood_logits": torch.randn(1, 1, 4, 4)}

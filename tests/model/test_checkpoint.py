@@ -27,8 +27,9 @@ def test_a_format_1_checkpoint_loads_and_predicts_what_it_predicted():
         out_uint8 = model((expected["input"] * 255).round().to(torch.uint8))
     torch.testing.assert_close(out["seg_logits"], expected["seg_logits"], rtol=0, atol=1e-6)
     torch.testing.assert_close(out["ood_logits"], expected["ood_logits"], rtol=0, atol=1e-6)
-    for name, fn in SCORERS.items():
-        torch.testing.assert_close(fn(out), expected["scores"][name], rtol=0, atol=1e-6)
+    assert set(expected["scores"]) <= set(SCORERS)  # scorers added after the fixture have no record
+    for name, want in expected["scores"].items():
+        torch.testing.assert_close(SCORERS[name](out), want, rtol=0, atol=1e-6)
     # uint8 input is the same image to within its quantisation
     assert (out_uint8["seg_logits"].argmax(1) == out["seg_logits"].argmax(1)).float().mean() > 0.95
 

@@ -52,5 +52,16 @@ def combined_score(outputs: dict[str, torch.Tensor]) -> torch.Tensor:
     return 1.0 - p_in * torch.softmax(outputs["seg_logits"].float(), dim=1).amax(dim=1)
 
 
+def frame_max_softmax_score(outputs: dict[str, torch.Tensor]) -> torch.Tensor:
+    """1 - max p x the frame's mean max p: max-softmax weighted by how confident the segmenter
+    is over the whole frame, so that one threshold rejects more of a frame it segments with low
+    confidence throughout (a corrupted or otherwise shifted frame) than of a familiar frame;
+    within a frame it ranks pixels as max-softmax does. The mean is over each item of the batch,
+    so the score needs the whole frame in one forward pass; [B, H, W]."""
+    p_max = torch.softmax(outputs["seg_logits"].float(), dim=1).amax(dim=1)
+    return 1.0 - p_max * p_max.mean(dim=(1, 2), keepdim=True)
+
+
 SCORERS = {"ood_decoder": ood_decoder_score, "max_softmax": max_softmax_score, "entropy": entropy_score,
-           "max_logit": max_logit_score, "energy": energy_score, "combined": combined_score}
+           "max_logit": max_logit_score, "energy": energy_score, "combined": combined_score,
+           "frame_max_softmax": frame_max_softmax_score}
