@@ -18,7 +18,7 @@ from pathlib import Path
 from selseg.evaluation.result import EvaluationResult, ResultFileError
 from selseg.experiment.summary import bootstrap_interval, row_numbers
 
-SCORERS = ["max_softmax", "entropy", "max_logit", "energy", "max_softmax_classwise"]
+SCORERS = ["max_softmax", "entropy", "max_logit", "energy", "max_softmax_classwise", "frame_max_softmax"]
 REFERENCE = "max_softmax"
 
 

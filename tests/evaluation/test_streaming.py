@@ -133,7 +133,8 @@ def test_the_frame_score_weights_max_softmax_by_the_frames_mean_confidence():
         torch.testing.assert_close(score[i].double(), 1 - p_max[i] * mean, rtol=0, atol=1e-6)
     # within a frame the ranking is max-softmax's
     msp = SCORERS["max_softmax"]({"seg_logits": logits})
-    assert torch.equal(score[0].flatten().argsort(), msp[0].flatten().argsort())
+    order = msp[0].flatten().argsort()
+    assert bool((score[0].flatten()[order].diff() >= 0).all())
     # a pixel as confident as one of the familiar frame scores higher in the unfamiliar frame
     same = logits.clone()
     same[1, :, 0, 0] = same[0, :, 0, 0]
