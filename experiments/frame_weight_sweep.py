@@ -20,10 +20,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
 import torch
+
+from selseg.cli.script import one_line_errors
 
 
 def frame_weighted(p_max: torch.Tensor, gamma: float) -> torch.Tensor:
@@ -90,13 +91,7 @@ def run() -> None:
 
 def main() -> None:
     """:func:`run`, its input problems as one line on stderr and exit status 2."""
-    try:
-        run()
-    except SystemExit as stop:
-        if isinstance(stop.code, str):
-            print(f"frame_weight_sweep: {stop.code}", file=sys.stderr)
-            sys.exit(2)
-        raise
+    one_line_errors(run, "frame_weight_sweep")
 
 
 if __name__ == "__main__":

@@ -18,11 +18,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
 
+from selseg.cli.script import one_line_errors
 from selseg.conventions import OOD_LABEL
 
 
@@ -157,13 +157,7 @@ def run() -> None:
 
 def main() -> None:
     """:func:`run`, its input problems as one line on stderr and exit status 2."""
-    try:
-        run()
-    except SystemExit as stop:
-        if isinstance(stop.code, str):
-            print(f"object_recall: {stop.code}", file=sys.stderr)
-            sys.exit(2)
-        raise
+    one_line_errors(run, "object_recall")
 
 
 if __name__ == "__main__":

@@ -1,27 +1,21 @@
 """experiments/frame_weight_sweep.py: the pooled coverage mIoU of max-softmax weighted by the
 frame's mean confidence, for each weight."""
 
-import importlib.util
 import json
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 from PIL import Image
 
-ROOT = Path(__file__).parents[2]
-SCRIPT = ROOT / "experiments" / "frame_weight_sweep.py"
-CHECKPOINT = ROOT / "tests" / "fixtures" / "legacy_v1" / "stage2.ckpt"
+from tests.experiment.scripts import CHECKPOINT, load_script
+
 IGNORE = 11
 
 
 def load():
-    spec = importlib.util.spec_from_file_location("frame_weight_sweep", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("frame_weight_sweep")
 
 
 def test_the_weighted_score_is_max_softmax_times_the_frames_mean_to_the_gamma():

@@ -1,25 +1,19 @@
 """experiments/object_recall.py: per-object recall of pasted OoD objects, binned by height."""
 
-import importlib.util
 import json
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 from PIL import Image
 
-ROOT = Path(__file__).parents[2]
-SCRIPT = ROOT / "experiments" / "object_recall.py"
-CHECKPOINT = ROOT / "tests" / "fixtures" / "legacy_v1" / "stage2.ckpt"
+from tests.experiment.scripts import CHECKPOINT, load_script
+
 OOD = 254
 
 
 def load():
-    spec = importlib.util.spec_from_file_location("object_recall", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("object_recall")
 
 
 def obj(top, left, height, width, in_distribution=False):

@@ -1,21 +1,18 @@
 """experiments/scores_table.py: every scorer of a published evaluation, against max-softmax."""
 
-import importlib.util
 import json
 from pathlib import Path
 
 import pytest
 
+from tests.experiment.scripts import load_script
+
 ROOT = Path(__file__).parents[2]
-SCRIPT = ROOT / "experiments" / "scores_table.py"
 PUBLISHED = ROOT / "docs" / "results-imagenet" / "baseline" / "seed0" / "coverage-shifted.json"
 
 
 def load():
-    spec = importlib.util.spec_from_file_location("scores_table", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("scores_table")
 
 
 def published(tmp_path, edit=None):

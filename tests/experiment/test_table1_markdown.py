@@ -1,16 +1,12 @@
 """experiments/table1_markdown.py: the docs' compact table from a summary.json."""
 
-import importlib.util
 from pathlib import Path
 
-SCRIPT = Path(__file__).parents[2] / "experiments" / "table1_markdown.py"
+from tests.experiment.scripts import load_script
 
 
 def load():
-    spec = importlib.util.spec_from_file_location("table1_markdown", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("table1_markdown")
 
 
 def entry(group, numbers, per_seed, interval, wall):
