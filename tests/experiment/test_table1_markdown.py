@@ -1,7 +1,5 @@
 """experiments/table1_markdown.py: the docs' compact table from a summary.json."""
 
-from pathlib import Path
-
 from tests.experiment.scripts import load_script
 
 
