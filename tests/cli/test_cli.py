@@ -33,7 +33,8 @@ def test_train_end_to_end(tmp_path, overrides, capsys):
     assert list((run / "logs" / "stage1").glob("events.out.tfevents.*"))
     metrics = EvaluationResult.read(run / "metrics.json")  # the one layout, as selseg evaluate writes it
     assert json.loads((run / "metrics.json").read_text())["layout"] == 2
-    assert set(metrics.scorers) == {"ood_decoder", "max_softmax", "entropy", "max_logit", "energy", "combined"}
+    assert set(metrics.scorers) == {"ood_decoder", "max_softmax", "entropy", "max_logit", "energy", "combined",
+                                   "frame_max_softmax"}
     for block in metrics.scorers.values():
         m = block["ood"]
         assert 0 <= m["auroc"] <= 1 and 0 <= m["ap"] <= 1 and 0 <= m["best_iou"] <= 1
