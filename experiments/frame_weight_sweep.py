@@ -25,11 +25,7 @@ from pathlib import Path
 import torch
 
 from selseg.cli.script import one_line_errors
-
-
-def frame_weighted(p_max: torch.Tensor, gamma: float) -> torch.Tensor:
-    """``1 - p_max x mean(p_max) ** gamma`` of one frame's [H, W] max-softmax."""
-    return 1.0 - p_max * p_max.mean() ** gamma
+from selseg.evaluation.scores import frame_weighted
 
 
 def run() -> None:

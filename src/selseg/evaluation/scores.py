@@ -58,8 +58,13 @@ def frame_max_softmax_score(outputs: dict[str, torch.Tensor]) -> torch.Tensor:
     confidence throughout (a corrupted or otherwise shifted frame) than of a familiar frame;
     within a frame it ranks pixels as max-softmax does. The mean is over each item of the batch,
     so the score needs the whole frame in one forward pass; [B, H, W]."""
-    p_max = torch.softmax(outputs["seg_logits"].float(), dim=1).amax(dim=1)
-    return 1.0 - p_max * p_max.mean(dim=(1, 2), keepdim=True)
+    return frame_weighted(torch.softmax(outputs["seg_logits"].float(), dim=1).amax(dim=1))
+
+
+def frame_weighted(p_max: torch.Tensor, gamma: float = 1.0) -> torch.Tensor:
+    """``1 - p_max x mean(p_max) ** gamma`` of max-softmax maps [..., H, W], the mean taken over
+    each frame's H x W (gamma 1: :func:`frame_max_softmax_score`; 0: max-softmax)."""
+    return 1.0 - p_max * p_max.mean(dim=(-2, -1), keepdim=True) ** gamma
 
 
 SCORERS = {"ood_decoder": ood_decoder_score, "max_softmax": max_softmax_score, "entropy": entropy_score,
