@@ -323,6 +323,18 @@ def test_a_classwise_row_scores_an_existing_run_and_old_calibrations_gain_it(exp
     again = json.loads((folder / "metrics.json").read_text())
     assert "max_softmax_classwise" in again["scorers"]
     assert "max_softmax_classwise" in json.loads((folder / "calibration.json").read_text())["scorers"]
+    # an evaluation without the row's scorer is left out of the summary with a line naming it
+    (folder / "metrics.json").write_text(json.dumps(old))
+    lines = []
+    run_experiment(spec, train=False, evaluate=False, log=lines.append)
+    summary = json.loads((tmp_path / "exp" / "summary.json").read_text())["coverage"]
+    assert "seg-only+classwise" not in summary and "seg-only" in summary
+    left = [line for line in lines if "left out of the summary" in line]
+    assert len(left) == 1 and "seg-only+classwise seed 0 coverage" in left[0]
+    assert "'max_softmax_classwise'" in left[0] and "--rows seg-only --seeds 0 --tasks coverage" in left[0]
+    md = (tmp_path / "exp" / "summary.md").read_text()
+    assert "## Left out" in md and str(folder / "metrics.json") in md
+    (folder / "metrics.json").write_text(json.dumps(again))
     # published calibrations leave the per-class counts out (K x 4096 numbers each)
     from selseg.experiment.run import publish
 

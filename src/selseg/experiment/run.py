@@ -404,7 +404,7 @@ def run_experiment(spec: ExperimentSpec, schedule: str | None = None, rows: list
                 evaluate_one(row, run)
     drop_restored_of_other_builds(spec, test_sets, [run for r in spec.rows if r.config for run in row_runs(spec, r, schedule)],
                                   log)
-    summary = write_summary(spec, out, {r.name: row_runs(spec, r, schedule) for r in spec.rows})
+    summary = write_summary(spec, out, {r.name: row_runs(spec, r, schedule) for r in spec.rows}, log)
     (out / "experiment.json").write_text(json.dumps({"schedule": schedule, "rows": [r.name for r in spec.rows]}, indent=2))
     return summary
 

@@ -96,31 +96,47 @@ def _groups(spec, evaluations: _Evaluations, task_name: str) -> list[str]:
     return list(found)
 
 
-def collect(spec, row_runs: dict) -> dict:
+def collect(spec, row_runs: dict, left_out: list[str] | None = None) -> dict:
     """{task: {row: {"numbers": {key: mean}, "seeds": {key: [per seed]}, "interval": {...},
     "wall_time_s": [...], "score": ...}}} over the runs that have been evaluated; a task with
-    ``group_by`` also gives one table per group, as ``TASK/GROUP``."""
+    ``group_by`` also gives one table per group, as ``TASK/GROUP``. ``left_out`` (when given)
+    receives a line for each evaluation that holds no numbers for its row's scorer."""
     out: dict = {}
     evaluations = _Evaluations(row_runs)
     for task_name, task in spec.tasks.items():
-        out[task_name] = _table(spec, evaluations, task_name, task, None)
+        out[task_name] = _table(spec, evaluations, task_name, task, None, left_out)
         if task.group_by is not None:
             for group in _groups(spec, evaluations, task_name):
                 out[f"{task_name}/{group}"] = _table(spec, evaluations, task_name, task, group)
     return out
 
 
-def _table(spec, evaluations: _Evaluations, task_name: str, task, group: str | None) -> dict:
+def _remedy(run, row, task_name: str) -> str:
+    if is_restored(run.path / "eval" / task_name):
+        return "restored from numbers published before the scorer existed: only an evaluation of the trained row has them"
+    return (f"evaluated before the scorer existed: `selseg experiment ... --no-train --reevaluate "
+            f"--rows {row.scores_of or row.name} --seeds {run.seed} --tasks {task_name}` computes them")
+
+
+def _table(spec, evaluations: _Evaluations, task_name: str, task, group: str | None,
+           left_out: list[str] | None = None) -> dict:
     keys = OOD_KEYS if task.kind == "ood" else COVERAGE_KEYS
     table = {}
     for row in spec.rows:
         evaluated = evaluations.of(row, task_name)
+        # restored published numbers count only while the run holds no training of its own (a
+        # trained run's own evaluation replaces them)
+        evaluated = [(run, m) for run, m in evaluated
+                     if not (run.folder.config_path.is_file() and is_restored(run.path / "eval" / task_name))]
+        # an evaluation made before the row's scorer existed (a classwise or frame score, in an
+        # older or restored evaluation) has no numbers for it: named, not silently dropped
+        if left_out is not None:
+            left_out += [f"{row.name} seed {run.seed} {task_name}: {run.path / 'eval' / task_name / 'metrics.json'} "
+                         f"has no numbers for scorer {row.score!r} ({_remedy(run, row, task_name)})"
+                         for run, m in evaluated if row.score not in m.scorers]
+        evaluated = [(run, m) for run, m in evaluated if row.score in m.scorers]
         if group is not None:  # the group's numbers (no validation numbers, no intervals: the set is pooled)
             evaluated = [(run, m.group(group)) for run, m in evaluated if group in (m.groups or {})]
-        # an evaluation made before the row's scorer existed (a classwise one) has no numbers for
-        # it; restored published numbers count only while the run holds no training of its own
-        evaluated = [(run, m) for run, m in evaluated if row.score in m.scorers
-                     and not (run.folder.config_path.is_file() and is_restored(run.path / "eval" / task_name))]
         if not evaluated:
             continue
         per_seed = [row_numbers(m, row.score, task.kind,
@@ -196,8 +212,13 @@ def plot_coverage_panels(table: dict, path: Path, title: str) -> Path:
     return path
 
 
-def write_summary(spec, out: Path, row_runs: dict) -> Path:
-    data = collect(spec, row_runs)
+def write_summary(spec, out: Path, row_runs: dict, log=print) -> Path:
+    """Writes summary.md, summary.json and the coverage plots into ``out``; each evaluation
+    left out for want of its row's scorer gets a line to ``log`` and in summary.md."""
+    left_out: list[str] = []
+    data = collect(spec, row_runs, left_out)
+    for line in left_out:
+        log(f"selseg experiment: left out of the summary: {line}")
     lines = [f"# {spec.name}", "", "Cells: mean over seeds (each seed's value) [95% bootstrap interval over the "
              "test images, first seed]. Lower is better for FPR95 and AURC.", ""]
     for task_name, table in data.items():
@@ -219,6 +240,9 @@ def write_summary(spec, out: Path, row_runs: dict) -> Path:
             figure = f"coverage_{task_name.replace('/', '_')}.png"
             if plot_coverage_panels(table, out / figure, f"{spec.name}: {task_name} ({task.test})").is_file():
                 lines += [f"![coverage]({figure})", ""]
+    if left_out:
+        lines += ["## Left out", "", "Evaluations with no numbers for their row's scorer (no cell above counts them):",
+                  "", *[f"* {line}" for line in left_out], ""]
     (out / "summary.md").write_text("\n".join(lines))
     (out / "summary.json").write_text(json.dumps(data, indent=2))
     return out / "summary.md"
