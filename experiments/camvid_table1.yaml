@@ -65,6 +65,17 @@ test_sets:
   # the OoD task under shift: the COCO pastes, then the whole frame corrupted (one pair per frame)
   val-coco-shifted: {source: val-coco, shift: {copies: 1, seed: 3}}
   test-coco-shifted: {source: test-coco, shift: {copies: 1, seed: 2}}
+  # real shift with real labels (issue 33): IDD Lite (Indian roads, another camera) in its 7 level-1
+  # classes; the networks never train on it. Only its train split is at hand (1403 frames in 309
+  # sequences): divided by sequence into a fixed validation part (526 frames: thresholds and every
+  # choice) and a disjoint test part (877 frames), selseg.data.labelled.part_of; 320x227 frames
+  # evaluated at the experiment's size (a 6% vertical stretch to CamVid's 4:3). No OoD labels: the
+  # OoD task is not defined on it, only the coverage task, through the class map camvid:idd_level1
+  val-idd: {split: train, dataset: {format: idd_lite, root: ../shared/data/idd-lite}, part: val, objects: [0, 0]}
+  test-idd: {split: train, dataset: {format: idd_lite, root: ../shared/data/idd-lite}, part: test, objects: [0, 0]}
+  # the paper's protocol on it: the quarter of each part the baseline's first seed segments worst
+  val-idd-hardest: {source: val-idd, hardest: {row: baseline, count: 131, label_map: "camvid:idd_level1"}}
+  test-idd-hardest: {source: test-idd, hardest: {row: baseline, count: 219, label_map: "camvid:idd_level1"}}
 tasks:
   coco: {test: test-coco, calibrate: val-coco, kind: ood}
   shapes: {test: test-shapes, calibrate: val-shapes, kind: ood}
@@ -74,6 +85,8 @@ tasks:
   coverage-shifted: {test: test-shifted, calibrate: val-shifted, kind: coverage, group_by: family}
   coverage-hardest: {test: test-shifted-hardest, calibrate: val-shifted-hardest, kind: coverage}
   coco-shifted: {test: test-coco-shifted, calibrate: val-coco-shifted, kind: ood}
+  coverage-idd: {test: test-idd, calibrate: val-idd, kind: coverage, label_map: "camvid:idd_level1"}
+  coverage-idd-hardest: {test: test-idd-hardest, calibrate: val-idd-hardest, kind: coverage, label_map: "camvid:idd_level1"}
 schedules:
   # the paper's encoder, from scratch (no ResNet-18 ImageNet weights load offline): every table of
   # docs/results.md before the ImageNet section; pinned here, since the shipped configs now

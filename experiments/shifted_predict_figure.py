@@ -19,14 +19,10 @@ from PIL import Image
 
 
 def main() -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     import selseg
     from selseg.evaluation.calibration import Calibration
     from selseg.evaluation.corruptions import corrupt
+    from selseg.evaluation.plots import plot_image_grid
 
     p = argparse.ArgumentParser()
     p.add_argument("--run", required=True, help="an experiment run folder (its eval/coverage/calibration.json)")
@@ -53,20 +49,10 @@ def main() -> None:
             selseg.predict(checkpoint, [path], out=Path(tmp) / "pred", threshold=threshold, score=args.score)
             read = [np.asarray(Image.open(Path(tmp) / "pred" / f"{name}{s}.png")) for s in ("_seg", "_ood", "_overlay")]
             rows.append((name, shifted, *read))
-    fig, axes = plt.subplots(len(rows), 4, figsize=(12, 2.3 * len(rows)), squeeze=False)
     titles = ("frame", "segmentation", f"OoD score ({args.score})", f"rejected at the val {args.coverage:.0%}-coverage threshold")
-    for r, (name, *panels) in enumerate(rows):
-        for c, panel in enumerate(panels):
-            axes[r, c].imshow(panel)
-            axes[r, c].set_xticks([])
-            axes[r, c].set_yticks([])
-            if r == 0:
-                axes[r, c].set_title(titles[c], fontsize=9)
-        axes[r, 0].set_ylabel("clean" if name == "none" else f"{name} s{args.severity}", fontsize=9)
-    fig.suptitle(f"{run} ({args.score}; threshold {threshold:.3f} from CamVid val)", fontsize=8)
-    fig.tight_layout()
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(args.out, dpi=80)
+    plot_image_grid([panels for _, *panels in rows], list(titles),
+                    ["clean" if name == "none" else f"{name} s{args.severity}" for name, *_ in rows],
+                    f"{run} ({args.score}; threshold {threshold:.3f} from CamVid val)", Path(args.out), (3.0, 2.3))
     print(f"wrote {args.out}")
 
 

@@ -129,3 +129,38 @@ def write_coco(root: Path, split: str = "val2017") -> tuple[Path, Path]:
     path = root / "annotations" / f"instances_{split}.json"
     path.write_text(json.dumps(data))
     return path, root / split
+
+
+# the synthetic classes in IDD's level-1 ids (IDD Lite) and level-3 ids (the full release)
+IDD_LEVEL1_ID = {SKY: 6, BUILDING: 5, ROAD: 0, VEGETATION: 5, CAR: 3, VOID: 255}
+IDD_LEVEL3_ID = {SKY: 25, BUILDING: 22, ROAD: 0, VEGETATION: 24, CAR: 9, VOID: 255}
+
+
+def write_idd(root: Path, sequences: dict[str, list[str]] | None = None, full: bool = False,
+              size: tuple[int, int] = (28, 40), seed: int = 0) -> tuple[Path, dict[str, np.ndarray]]:
+    """IDD's ``leftImg8bit/train/SEQ/ID_image.jpg`` + ``gtFine/train/SEQ/ID_label.png`` (the lite
+    release: level-1 ids) or, with ``full``, ``ID_leftImg8bit.png`` + the level-3 id maps IDD's
+    createLabels.py writes (``ID_gtFine_labellevel3Ids.png``, beside the ``_polygons.json`` and
+    a level-1 map that are not read). Frame ids repeat across sequences, as in the release; the
+    written raw maps are keyed ``SEQ_ID``."""
+    rng = np.random.default_rng(seed)
+    written = {}
+    for seq, frames in (sequences or {"0": ["frame0005", "frame0010"], "17": ["frame0005"], "203": ["021987"]}).items():
+        (root / "leftImg8bit" / "train" / seq).mkdir(parents=True, exist_ok=True)
+        (root / "gtFine" / "train" / seq).mkdir(parents=True, exist_ok=True)
+        for frame in frames:
+            image, label = render_scene(rng, *size)
+            if full:
+                raw = _encode(label, IDD_LEVEL3_ID)
+                Image.fromarray(image).save(root / "leftImg8bit" / "train" / seq / f"{frame}_leftImg8bit.png")
+                gt = root / "gtFine" / "train" / seq / f"{frame}_gtFine"
+                Image.fromarray(raw).save(f"{gt}_labellevel3Ids.png")
+                Image.fromarray(_encode(label, IDD_LEVEL1_ID)).save(f"{gt}_labellevel1Ids.png")
+                Path(f"{gt}_polygons.json").write_text(json.dumps({"imgHeight": size[0], "imgWidth": size[1],
+                                                                   "objects": []}))
+            else:
+                raw = _encode(label, IDD_LEVEL1_ID)
+                Image.fromarray(image).save(root / "leftImg8bit" / "train" / seq / f"{frame}_image.jpg", quality=95)
+                Image.fromarray(raw).save(root / "gtFine" / "train" / seq / f"{frame}_label.png")
+            written[f"{seq}_{frame}"] = raw
+    return root, written

@@ -45,7 +45,7 @@ def packaged_config(name: str) -> Path:
 
 @dataclass
 class InDistDataConfig:
-    # segnet ({split}/ + {split}annot/, CamVid) | cityscapes | bdd100k | wilddash: data/formats.py
+    # segnet ({split}/ + {split}annot/, CamVid) | cityscapes | bdd100k | wilddash | idd_lite | idd: data/formats.py
     format: str = "segnet"
     root: str = "???"
     class_table: Optional[str] = None  # null: the format's own (camvid, cityscapes, cityscapes_train_ids)

@@ -136,7 +136,8 @@ def test_unknown_format_and_default_tables():
     with pytest.raises(DatasetError, match=r"unknown dataset format 'kitti'"):
         format_class_table("kitti")
     assert {f: format_class_table(f).name for f in LABELLED_FORMATS} == {
-        "segnet": "camvid", "cityscapes": "cityscapes", "bdd100k": "cityscapes_train_ids", "wilddash": "cityscapes"}
+        "segnet": "camvid", "cityscapes": "cityscapes", "bdd100k": "cityscapes_train_ids", "wilddash": "cityscapes",
+        "idd_lite": "idd_level1", "idd": "idd_level3"}
 
 
 def test_imagenet_tree_is_an_ood_folder(tmp_path):

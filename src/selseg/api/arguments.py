@@ -6,20 +6,22 @@ import math
 from numbers import Integral, Real
 
 from selseg.evaluation.classwise import CLASSWISE_BASES, is_classwise
-from selseg.evaluation.scores import SCORERS
+from selseg.evaluation.scores import ALL_SCORERS, SCORERS
 
 
 class ArgumentError(ValueError):
     """An argument of a selseg API function is invalid; the message names it."""
 
 
-def check_scorer(score: str, name: str = "score", classwise: bool = False) -> str:
+def check_scorer(score: str, name: str = "score", classwise: bool = False, native: bool = True) -> str:
     """``score`` if it names a scorer (with ``classwise``, also ``NAME_classwise`` of a scorer
-    that has a classwise form: the calibration ranks it within each predicted class)."""
-    if score in SCORERS or (classwise and is_classwise(score)):
+    that has a classwise form: the calibration ranks it within each predicted class; with
+    ``native``, also the ``*_native`` scorers of a class-mapped network)."""
+    known = ALL_SCORERS if native else SCORERS
+    if score in known or (classwise and is_classwise(score)):
         return score
     more = f", or NAME_classwise for NAME in {list(CLASSWISE_BASES)}" if classwise else ""
-    raise ArgumentError(f"{name}={score!r} is not a scorer; known: {sorted(SCORERS)}{more}")
+    raise ArgumentError(f"{name}={score!r} is not a scorer{'' if native else ' here'}; known: {sorted(known)}{more}")
 
 
 def _is_real(value) -> bool:

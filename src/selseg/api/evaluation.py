@@ -17,9 +17,11 @@ from selseg.evaluation.calibration import Calibration, calibrate_evaluator, cali
 from selseg.evaluation.evaluate import evaluate
 from selseg.evaluation.examples import write_worst_best
 from selseg.evaluation.result import EvaluationResult
-from selseg.evaluation.scores import SCORERS
+from selseg.evaluation.scores import NATIVE_SCORERS, scorer_names
 from selseg.evaluation.shifted_testset import frame_groups
-from selseg.model.checkpoint import CheckpointMeta, load_checkpoint
+from selseg.api.class_mapping import load_network
+from selseg.data.class_map import ClassMap
+from selseg.model.checkpoint import CheckpointMeta
 from selseg.progress import ProgressCallback
 from selseg.provenance import command_line, git_commit
 
@@ -43,17 +45,21 @@ def _pairs_checksum(pairs) -> str:
     return listing_checksum([p.image for p in pairs] + [p.label for p in pairs])
 
 
-def check_class_table(meta: CheckpointMeta, wanted: str | None, images: Path) -> None:
-    """Refuses a checkpoint whose classes differ from the class table ``wanted`` (a name) or
-    from the one a test set built by ``make-ood-testset`` records in its manifest.json."""
-    have = meta.class_table
+def check_class_table(meta: CheckpointMeta, wanted: str | None, images: Path, have: ClassTable | None = None) -> None:
+    """Refuses a checkpoint whose classes (``have``: the class table its outputs are in, by
+    default its own) differ from the class table ``wanted`` (a name) or from the one a test
+    set built by ``make-ood-testset`` records in its manifest.json."""
+    have = have or meta.class_table
+    trained = (f"trained on class table {have.name!r}" if have.name == meta.class_table.name else
+               f"mapped to class table {have.name!r}")
     if wanted is not None and not same_classes(have, get_class_table(wanted)):
-        raise ArgumentError(f"{meta.path}: trained on class table {have.name!r}, not {wanted!r} (other classes)")
+        raise ArgumentError(f"{meta.path}: {trained}, not {wanted!r} (other classes)")
     manifest = Path(images).parent / "manifest.json"
     recorded = json.loads(manifest.read_text()).get("class_table") if manifest.is_file() else None
     if recorded and not same_classes(have, ClassTable.from_dict(recorded)):
-        raise ArgumentError(f"{meta.path}: trained on class table {have.name!r}, but {manifest} says the test set "
-                            f"is labelled with {recorded['name']!r}: its class ids mean other classes")
+        hint = "" if have.name != meta.class_table.name else " (a class map, label_map, scores it in that table)"
+        raise ArgumentError(f"{meta.path}: {trained}, but {manifest} says the test set "
+                            f"is labelled with {recorded['name']!r}: its class ids mean other classes{hint}")
 
 
 def check_component_sizes(sizes, name: str = "component_sizes") -> tuple[int, int]:
@@ -65,9 +71,9 @@ def check_component_sizes(sizes, name: str = "component_sizes") -> tuple[int, in
     return check_non_negative(pred, f"{name}[0]"), check_non_negative(gt, f"{name}[1]")
 
 
-def _read_matching_calibration(calibration: str | Path, meta: CheckpointMeta, resize) -> Calibration:
+def _read_matching_calibration(calibration: str | Path, table: ClassTable, resize) -> Calibration:
     cal = Calibration.read(calibration)
-    reason = cal.mismatch(meta.class_table.name, resize, "evaluating")
+    reason = cal.mismatch(table.name, resize, "evaluating")
     if reason is not None:
         raise ArgumentError(f"{calibration}: {reason}")
     return cal
@@ -78,7 +84,8 @@ def evaluate_checkpoint(checkpoint: str | Path, *, images: str | Path, labels: s
                         ood_only: bool = False, resize: tuple[int, int] | None = None, score: str = DEFAULT_SCORER,
                         class_table: str | None = None, batch_size: int = 4, calibration: str | Path | None = None,
                         bootstrap: int = 0, examples: int = 0, component_sizes: tuple[int, int] = COMPONENT_SIZES,
-                        group_by: str | None = None, progress: ProgressCallback | None = None) -> EvaluationResult:
+                        group_by: str | None = None, label_map: str | ClassMap | None = None,
+                        progress: ProgressCallback | None = None) -> EvaluationResult:
     """Evaluates a checkpoint on a labelled folder (``images`` + ``labels`` PNGs holding class
     ids, ``ood_id`` for OoD pixels and ``ignore_id`` for void) with every scorer.
 
@@ -95,6 +102,9 @@ def evaluate_checkpoint(checkpoint: str | Path, *, images: str | Path, labels: s
         group_by: a key the test set's manifest records per frame (``family``, ``corruption``,
             ``severity`` of a make-shifted-testset folder): segmentation and coverage metrics per
             group too, in ``result.groups`` (same pass).
+        label_map: a class map ``SOURCE:TARGET`` (e.g. ``camvid:idd_level1``): the network is
+            scored in the target table (labels in its train ids), its probabilities summed per
+            group; the native softmax scores (``*_native``) are reported beside the grouped ones.
         progress: ``progress(what, done, total)`` after each batch.
     """
     start = time.time()
@@ -107,9 +117,9 @@ def evaluate_checkpoint(checkpoint: str | Path, *, images: str | Path, labels: s
     check_label_ids(ood_id, ignore_id)
     if examples and out is None:
         raise ArgumentError("examples > 0 needs out (the folder the figures go to)")
-    model, meta = load_checkpoint(checkpoint)
-    check_class_table(meta, class_table, Path(images))
-    names = meta.class_names
+    model, meta, table = load_network(checkpoint, label_map)
+    check_class_table(meta, class_table, Path(images), table)
+    names = table.class_names
     check_label_ids(ood_id, ignore_id, len(names), ood_only)
     data = LabelledOoDFolder(images, labels, len(names), ood_id, ignore_id, ood_only, resize)
     groups = None
@@ -122,14 +132,18 @@ def evaluate_checkpoint(checkpoint: str | Path, *, images: str | Path, labels: s
         if unlisted:
             raise ArgumentError(f"group_by={group_by!r}: {len(unlisted)} images of {images} are not in its manifest, "
                                 f"e.g. {unlisted[0]}")
-    cal = _read_matching_calibration(calibration, meta, resize) if calibration is not None else None
+    cal = _read_matching_calibration(calibration, table, resize) if calibration is not None else None
     # the classwise scorers rank within the classes by the calibration's validation counts
     cdfs = cal.class_cdfs() if cal is not None else {}
-    if score not in SCORERS and score not in cdfs:
+    base_scorers = scorer_names(class_mapped=label_map is not None)
+    if score in NATIVE_SCORERS and label_map is None:
+        raise ArgumentError(f"score={score!r} is a softmax score on the network's own classes before a class map "
+                            "groups them: it needs label_map")
+    if score not in base_scorers and score not in cdfs:
         raise ArgumentError(f"score={score!r} ranks the scores within each predicted class by a validation set: it "
                             "needs a calibration that holds it" + (f" ({calibration} does not: recalibrate it)"
                                                                    if calibration is not None else ""))
-    scorers = (*SCORERS, *cdfs)
+    scorers = (*base_scorers, *cdfs)
     # component metrics at the validation-chosen best-F1 (= best-IoU) threshold when calibrated
     val_thresholds = {n: e["iou_threshold"] for n, e in (cal.scorers if cal else {}).items() if "iou_threshold" in e}
     ev = evaluate(model, data, names, batch_size, scorers=scorers, per_image=bootstrap > 0,
@@ -143,7 +157,7 @@ def evaluate_checkpoint(checkpoint: str | Path, *, images: str | Path, labels: s
     # the other scorers: SegmentMeIfYouCan's own protocol, the test set's best pixel F1
     # threshold, which needs a second pass (not for the classwise scorers: they are for coverage)
     best = {n: m["best_threshold"] for n, m in ood.items()
-            if n in SCORERS and n not in val_thresholds and m.get("best_threshold") == m.get("best_threshold")}
+            if n in base_scorers and n not in val_thresholds and m.get("best_threshold") == m.get("best_threshold")}
     if best and has_ood:
         second = evaluate(model, data, names, batch_size, scorers=tuple(best), component_thresholds=best,
                           component_sizes=component_sizes, progress=progress, what="component metrics")
@@ -157,7 +171,8 @@ def evaluate_checkpoint(checkpoint: str | Path, *, images: str | Path, labels: s
                         "calibrated": calibrated.get(name)} for name in scorers},
         bootstrap=ev.per_image.bootstrap(bootstrap) if bootstrap > 0 else None,
         groups=ev.group_results() if groups is not None else None,
-        manifest={"group_by": group_by, "checkpoint": str(checkpoint), "class_table": meta.class_table.name, "config": meta.config,
+        manifest={"group_by": group_by, "checkpoint": str(checkpoint), "class_table": table.name, "config": meta.config,
+                  "label_map": None if label_map is None else model.class_map.to_dict(),
                   "git_commit": git_commit(), "images": str(images), "labels": str(labels),
                   "image_count": len(data), "listing_sha256": _pairs_checksum(data.pairs),
                   "ood_id": ood_id, "ignore_id": ignore_id, "ood_only": ood_only,
@@ -167,30 +182,33 @@ def evaluate_checkpoint(checkpoint: str | Path, *, images: str | Path, labels: s
     if out is not None:
         result.write(out)
         if examples > 0:
-            write_worst_best(model, data, meta.class_table, examples, Path(out), progress=progress)
+            write_worst_best(model, data, table, examples, Path(out), progress=progress)
     return result
 
 
 def calibrate(checkpoint: str | Path, *, images: str | Path, labels: str | Path, ood_id: int = OOD_LABEL,
               ignore_id: int = IGNORE_INDEX, ood_only: bool = False, resize: tuple[int, int] | None = None,
               tpr: float = DEFAULT_TPR, coverages: tuple[float, ...] = REPORTED_COVERAGES, batch_size: int = 4,
-              out: str | Path | None = None, progress: ProgressCallback | None = None) -> Calibration:
+              out: str | Path | None = None, label_map: str | ClassMap | None = None,
+              progress: ProgressCallback | None = None) -> Calibration:
     """Chooses every scorer's operating points on a validation folder (same format as
     :func:`evaluate_checkpoint`'s) and writes them to ``out`` (default
-    ``CHECKPOINT.calibration.json``)."""
+    ``CHECKPOINT.calibration.json``); with ``label_map`` in the map's target table (the
+    calibration records that table: it serves evaluations through the same map only)."""
     check_fraction(tpr, "tpr", zero=False)
     if not coverages or not all(0 < c <= 1 for c in coverages):
         raise ArgumentError(f"coverages={list(coverages)} must be in (0, 1]")
     resize = check_resize(resize)
     check_positive(batch_size, "batch_size")
     check_label_ids(ood_id, ignore_id)
-    model, meta = load_checkpoint(checkpoint)
-    check_class_table(meta, None, Path(images))
-    names = meta.class_names
+    model, meta, table = load_network(checkpoint, label_map)
+    check_class_table(meta, None, Path(images), table)
+    names = table.class_names
     check_label_ids(ood_id, ignore_id, len(names), ood_only)
     ev = evaluate(model, LabelledOoDFolder(images, labels, len(names), ood_id, ignore_id, ood_only, resize),
-                  names, batch_size, progress=progress, what="calibrating")
-    cal = Calibration(checkpoint=str(checkpoint), class_table=meta.class_table.name, validation_images=str(images),
+                  names, batch_size, scorers=scorer_names(class_mapped=label_map is not None), progress=progress,
+                  what="calibrating")
+    cal = Calibration(checkpoint=str(checkpoint), class_table=table.name, validation_images=str(images),
                       validation_labels=str(labels), image_count=ev.images, tpr=tpr,
                       resize=list(resize) if resize else None,
                       scorers=calibrate_evaluator(ev, tpr=tpr, coverages=tuple(coverages)))

@@ -134,6 +134,6 @@ def check_parity_inputs(*, images, labels, ood_images=None, ood_labels=None, sco
     for path, what in ((images, "images"), (labels, "labels"), (ood_images, "ood_images"), (ood_labels, "ood_labels")):
         if path is not None and not Path(path).is_dir():
             raise ArgumentError(f"{what}={str(path)!r} is not a folder")
-    check_scorer(score)
+    check_scorer(score, native=False)
     check_resize(resize)
     check_label_ids(OOD_LABEL, ignore_id)

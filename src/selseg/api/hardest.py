@@ -10,24 +10,26 @@ from selseg.api.arguments import ArgumentError, check_label_ids, check_positive,
 from selseg.conventions import IGNORE_INDEX, OOD_LABEL
 from selseg.data.labelled_ood_folder import LabelledOoDFolder
 from selseg.evaluation.per_image import per_image_scores
-from selseg.model.checkpoint import load_checkpoint
+from selseg.api.class_mapping import load_network
+from selseg.data.class_map import ClassMap
 from selseg.progress import ProgressCallback
 
 
 def select_hardest(checkpoint: str | Path, *, images: str | Path, labels: str | Path, count: int,
                    out: str | Path, by: str = "miou", ood_id: int = OOD_LABEL, ignore_id: int = IGNORE_INDEX,
                    resize: tuple[int, int] | None = None, copy_to: str | Path | None = None,
-                   progress: ProgressCallback | None = None) -> list[dict]:
+                   label_map: str | ClassMap | None = None, progress: ProgressCallback | None = None) -> list[dict]:
     """Scores every image of a labelled folder, writes the ``count`` lowest by ``by`` (``miou``
     or ``pixel_accuracy``) to the JSON file ``out`` and, with ``copy_to``, copies them as a new
-    ``images/`` + ``labels/`` test set that keeps its source's class table. Returns their rows."""
+    ``images/`` + ``labels/`` test set that keeps its source's class table. ``label_map``: the
+    network segments in that class map's target table (the labels'). Returns their rows."""
     if by not in ("miou", "pixel_accuracy"):
         raise ArgumentError(f"by={by!r} must be 'miou' or 'pixel_accuracy'")
     check_positive(count, "count")
     resize = check_resize(resize)
     check_label_ids(ood_id, ignore_id)
-    model, meta = load_checkpoint(checkpoint)
-    k = meta.num_classes
+    model, _, table = load_network(checkpoint, label_map)
+    k = table.num_classes
     check_label_ids(ood_id, ignore_id, k)
     data = LabelledOoDFolder(images, labels, k, ood_id, ignore_id, False, resize)
     rows = [r for r in per_image_scores(model, data, k, progress=progress) if r["labelled_pixels"] > 0]

@@ -23,7 +23,8 @@ from selseg.deployment.overlay import heat, overlay, panel
 from selseg.deployment.predictor import Predictor
 from selseg.deployment.video import VIDEO_EXTENSIONS, FrameSource, VideoWriter, is_video
 from selseg.evaluation.calibration import Calibration, calibration_path
-from selseg.evaluation.scores import SCORERS
+from selseg.api.class_mapping import class_map_argument
+from selseg.evaluation.scores import ALL_SCORERS, NATIVE_SCORERS
 from selseg.files import atomic_output, atomic_write_text
 from selseg.progress import ProgressCallback, tracked
 
@@ -110,7 +111,7 @@ def read_calibration(checkpoint: str | Path, threshold: float | None, coverage: 
     ``threshold`` beside a ``coverage`` first: the two name the operating point twice."""
     if threshold is not None and coverage is not None:
         raise ArgumentError("give threshold or coverage, not both")
-    if coverage is None and score in SCORERS:
+    if coverage is None and score in ALL_SCORERS:
         return None
     path = calibration_path(checkpoint)
     if not path.is_file():
@@ -134,7 +135,8 @@ def resolve_threshold(calibration: Calibration | None, threshold: float | None, 
 
 def predict(checkpoint: str | Path, inputs: list[str | Path], *, out: str | Path, threshold: float | None = None,
             coverage: float | None = None, score: str = DEFAULT_SCORER, resize: tuple[int, int] | None = None,
-            threads: int | None = None, progress: ProgressCallback | None = None) -> PredictionRun:
+            threads: int | None = None, label_map: str | None = None,
+            progress: ProgressCallback | None = None) -> PredictionRun:
     """Segments image files and folders; per image ``NAME_seg_ids.png`` (train ids),
     ``NAME_seg.png`` (palette), ``NAME_ood.npy`` / ``NAME_ood.png`` (the score), with a
     threshold (or a calibrated ``coverage``) ``NAME_rejected.png``, and ``NAME_overlay.png``;
@@ -142,9 +144,10 @@ def predict(checkpoint: str | Path, inputs: list[str | Path], *, out: str | Path
     ``frame.png`` beside ``frame.jpg``) the names :func:`output_names` gives. ``predict.json``
     lists what was done: every image and the files written for it. ``checkpoint`` is a
     ``.ckpt`` or a graph of ``selseg export`` (``.onnx``, fp32 or int8); with ``resize`` the
-    outputs are at that size."""
+    outputs are at that size; with ``label_map`` (a class map ``SOURCE:TARGET``) the ids and
+    colours are the target table's (each group's probabilities summed)."""
     t, predictor = _predictor(checkpoint, threshold=threshold, coverage=coverage, score=score, resize=resize,
-                              threads=threads)
+                              threads=threads, label_map=label_map)
     files = gather_inputs(inputs)
     names = output_names(files)  # before anything is written
     table = predictor.class_table
@@ -230,7 +233,8 @@ def predict_videos(checkpoint: str | Path, sources: list[str | Path], *, out: st
 def predict_video(checkpoint: str | Path, source: str | Path, *, out: str | Path, threshold: float | None = None,
                   coverage: float | None = None, score: str = DEFAULT_SCORER, resize: tuple[int, int] | None = None,
                   fps: float | None = None, max_frames: int | None = None, threads: int | None = None,
-                  name: str | None = None, progress: ProgressCallback | None = None) -> VideoRun:
+                  name: str | None = None, label_map: str | None = None,
+                  progress: ProgressCallback | None = None) -> VideoRun:
     """Segments a video file, or a folder of frames taken as a sequence (file names in natural
     order: ``frame_2`` before ``frame_10``), one frame at a time through a Predictor, and writes
     ``OUT/NAME_overlay.mp4`` (H.264): each frame's segmentation blended in with the rejected
@@ -251,7 +255,7 @@ def predict_video(checkpoint: str | Path, source: str | Path, *, out: str | Path
         raise ArgumentError(f"source={str(source)!r} is not a video file ({', '.join(VIDEO_EXTENSIONS)}) or a "
                             f"folder of frames")
     t, predictor = _predictor(checkpoint, threshold=threshold, coverage=coverage, score=score, resize=resize,
-                              threads=threads)
+                              threads=threads, label_map=label_map)
     frames = FrameSource.open(source, fps=fps)
     table = predictor.class_table
     out_dir = Path(out)
@@ -298,9 +302,14 @@ def predict_video(checkpoint: str | Path, source: str | Path, *, out: str | Path
     return run
 
 
-def _predictor(checkpoint, *, threshold, coverage, score, resize, threads) -> tuple[float | None, Predictor]:
+def _predictor(checkpoint, *, threshold, coverage, score, resize, threads,
+               label_map=None) -> tuple[float | None, Predictor]:
     """The arguments :func:`predict` and :func:`predict_video` share, checked, and their Predictor."""
     check_scorer(score, classwise=True)
+    class_map = class_map_argument(label_map) if label_map is not None else None
+    if score in NATIVE_SCORERS and class_map is None:
+        raise ArgumentError(f"score={score!r} is a softmax score before a class map groups the classes: it needs "
+                            "label_map")
     resize = check_resize(resize)
     if threshold is not None:
         check_fraction(threshold, "threshold")  # every scorer's values lie in [0, 1]
@@ -311,14 +320,19 @@ def _predictor(checkpoint, *, threshold, coverage, score, resize, threads) -> tu
     calibration = read_calibration(checkpoint, threshold, coverage, score)  # once, for the threshold and the CDFs
     t = resolve_threshold(calibration, threshold, coverage, score)
     cdf = None
-    if score not in SCORERS:  # a classwise scorer: its CDFs come from the calibration
+    if score not in ALL_SCORERS:  # a classwise scorer: its CDFs come from the calibration
         cdfs = calibration.class_cdfs()
         if score not in cdfs:
             raise ArgumentError(f"score={score!r} ranks within the predicted classes by a validation set: "
                                 f"{calibration.path} does not hold its class counts (run selseg calibrate again)")
         cdf = cdfs[score]
-    predictor = Predictor(checkpoint, score=score, threshold=t, size=tuple(resize) if resize else None,
-                          threads=threads, class_cdf=cdf)
+    try:
+        predictor = Predictor(checkpoint, score=score, threshold=t, size=tuple(resize) if resize else None,
+                              threads=threads, class_cdf=cdf, class_map=class_map)
+    except ValueError as err:
+        if class_map is None:
+            raise
+        raise ArgumentError(str(err)) from None
     reason = calibration.mismatch(predictor.class_table.name, predictor.size, "predicting") if calibration else None
     if reason is not None:
         raise ArgumentError(f"{calibration.path}: {reason}")

@@ -11,6 +11,7 @@ from selseg.api.arguments import (ArgumentError, check_fraction, check_label_ids
 from selseg.conventions import IGNORE_INDEX, OOD_LABEL
 from selseg.data.class_table import get_class_table
 from selseg.data.formats import format_class_table, labelled_dataset
+from selseg.data.labelled import PARTS
 from selseg.data.object_sources import CocoSource, ShapeSource, object_source
 from selseg.evaluation.corruptions import SEVERITIES, resolve_corruptions
 from selseg.evaluation.ood_testset import make_ood_testset as paste_into_frames
@@ -25,7 +26,7 @@ def make_ood_testset(in_dist: str | Path, *, out: str | Path, format: str = "seg
                      cutouts: str | Path | None = None, seed: int = 0, objects: tuple[int, int] = (1, 2),
                      height: tuple[float, float] = (0.15, 0.4), ood_id: int = OOD_LABEL, ignore_id: int = IGNORE_INDEX,
                      limit: int | None = None, in_dist_pastes: float = 0.0, feather: float = 0.0,
-                     progress: ProgressCallback | None = None) -> Path:
+                     part: str | None = None, progress: ProgressCallback | None = None) -> Path:
     """Writes ``out/images``, ``out/labels`` (train ids, ``ood_id`` on pasted objects,
     ``ignore_id`` on void) and ``out/manifest.json`` from the ``split`` of the dataset at
     ``in_dist`` (in its ``format``), pasting ``objects`` (min, max) objects per frame from one
@@ -34,7 +35,9 @@ def make_ood_testset(in_dist: str | Path, *, out: str | Path, format: str = "seg
     ``in_dist_pastes``: this share of the pastes are shape cut-outs of other frames of the
     split, keeping their labels (a control for detectors of seams). ``feather`` > 0: soft-edged
     pastes, the mask blurred by a Gaussian of that sigma in pixels is the opacity and the labels
-    follow its 0.5 level (no seam to detect)."""
+    follow its 0.5 level (no seam to detect). ``part`` (``val`` or ``test``): only that fixed
+    part of the split (:meth:`~selseg.data.labelled.LabelledDataset.part`: whole sequences on one
+    side), for a domain of which one labelled split is at hand."""
     if (len(objects) != 2 or not all(isinstance(n, Integral) and not isinstance(n, bool) for n in objects)
             or not 0 <= objects[0] <= objects[1]):
         raise ArgumentError(f"objects={list(objects)} must be two counts, 0 <= min <= max")
@@ -60,6 +63,10 @@ def make_ood_testset(in_dist: str | Path, *, out: str | Path, format: str = "seg
     table = format_class_table(format, class_table)
     check_label_ids(ood_id, ignore_id, table.num_classes)
     frames = labelled_dataset(format, in_dist, split, table.name)
+    if part is not None:
+        if part not in PARTS:
+            raise ArgumentError(f"part={part!r} must be one of {list(PARTS)} (or None: the whole split)")
+        frames = frames.part(part)
     frames.scan()
     source = object_source(coco, shapes, str(cutouts) if cutouts is not None else None, seed=seed)
     return paste_into_frames(frames, source, out, seed, tuple(objects), tuple(height), ood_id, ignore_id, limit,

@@ -126,6 +126,12 @@ def _cmd_export(args) -> int:
     return 0
 
 
+def _label_map_arg(p) -> None:
+    p.add_argument("--label-map", metavar="SOURCE:TARGET",
+                   help="score the network in another class table through a shipped class map, e.g. "
+                        "camvid:idd_level1 (labels in the target table's train ids; see docs/evaluation.md)")
+
+
 def _add_evaluate(sub) -> None:
     p = sub.add_parser("evaluate", help="evaluate a checkpoint on a labelled OoD test folder (images + label PNGs)")
     p.add_argument("--checkpoint", required=True)
@@ -152,6 +158,7 @@ def _add_evaluate(sub) -> None:
     p.add_argument("--group-by", metavar="KEY", help="also per group of images by a key the test set's manifest records "
                                                     "per frame: family, corruption or severity of a make-shifted-testset "
                                                     "folder")
+    _label_map_arg(p)
     p.add_argument("--out", required=True, help="folder for metrics.json")
     _quiet(p)
     p.set_defaults(func=_cmd_evaluate)
@@ -169,6 +176,7 @@ def _add_calibrate(sub) -> None:
     p.add_argument("--tpr", type=float, default=DEFAULT_TPR)
     p.add_argument("--coverages", type=float, nargs="+", default=list(REPORTED_COVERAGES))
     p.add_argument("--out", help="calibration file (default: CHECKPOINT.calibration.json)")
+    _label_map_arg(p)
     _quiet(p)
     p.set_defaults(func=_cmd_calibrate)
 
@@ -192,6 +200,7 @@ def _add_predict(sub) -> None:
                                              "a frame sequence)")
     p.add_argument("--max-frames", type=int, help="stop each video after this many frames")
     p.add_argument("--threads", type=int, help="onnxruntime / torch threads (default: theirs)")
+    _label_map_arg(p)
     _quiet(p)
     p.set_defaults(func=_cmd_predict)
 
@@ -203,7 +212,7 @@ def _cmd_predict(args) -> int:
     if images and (args.fps is not None or args.max_frames is not None):
         raise ArgumentError("--fps and --max-frames are for videos (video files, or folders with --video)")
     options = dict(out=args.out, threshold=args.threshold, coverage=args.coverage, score=args.score,
-                   resize=_size(args.resize), threads=args.threads)
+                   resize=_size(args.resize), threads=args.threads, label_map=args.label_map)
     with progress_bar(args.quiet) as progress:
         if images:
             run = predict(args.checkpoint, images, progress=progress, **options)
@@ -233,6 +242,7 @@ def _add_select_hardest(sub) -> None:
     p.add_argument("--resize", type=int, nargs=2, metavar=("H", "W"))
     p.add_argument("--out", required=True, help="JSON file with the chosen images and their scores")
     p.add_argument("--copy-to", help="also copy them as a new images/ + labels/ test set")
+    _label_map_arg(p)
     _quiet(p)
     p.set_defaults(func=_cmd_select_hardest)
 
@@ -243,7 +253,8 @@ def _cmd_select_hardest(args) -> int:
     with progress_bar(args.quiet) as progress:
         chosen = select_hardest(args.checkpoint, images=args.images, labels=args.labels, count=args.count,
                                 out=args.out, by=args.by, ood_id=args.ood_id, ignore_id=args.ignore_id,
-                                resize=_size(args.resize), copy_to=args.copy_to, progress=progress)
+                                resize=_size(args.resize), copy_to=args.copy_to, label_map=args.label_map,
+                                progress=progress)
     print(f"selseg: {len(chosen)} hardest images by {args.by} -> {args.out}")
     return 0
 
@@ -270,7 +281,7 @@ def _cmd_calibrate(args) -> int:
     with progress_bar(args.quiet) as progress:
         cal = calibrate(args.checkpoint, images=args.images, labels=args.labels, ood_id=args.ood_id,
                         ignore_id=args.ignore_id, ood_only=args.ood_only, resize=_size(args.resize), tpr=args.tpr,
-                        coverages=tuple(args.coverages), out=args.out, progress=progress)
+                        coverages=tuple(args.coverages), out=args.out, label_map=args.label_map, progress=progress)
     print(f"selseg: wrote {cal.path}")
     return 0
 
@@ -284,7 +295,7 @@ def _cmd_evaluate(args) -> int:
             ignore_id=args.ignore_id, ood_only=args.ood_only, resize=_size(args.resize), score=args.score,
             class_table=args.class_table, batch_size=args.batch_size, calibration=args.calibration,
             bootstrap=args.bootstrap, examples=args.examples, component_sizes=tuple(args.component_sizes),
-            group_by=args.group_by, progress=progress)
+            group_by=args.group_by, label_map=args.label_map, progress=progress)
     ood = result.ood or {}
     detection = (f"OoD best IoU {format_number(ood.get('best_iou'))}, AUROC {format_number(ood.get('auroc'))}, AP {format_number(ood.get('ap'))}, "
                  f"FPR95 {format_number(ood.get('fpr95'))}" if format_number(ood.get("auroc")) != "n/a" else "no OoD pixels in the labels")
@@ -301,9 +312,12 @@ def _cmd_evaluate(args) -> int:
 def _add_make_testset(sub) -> None:
     p = sub.add_parser("make-ood-testset", help="paste OoD objects (COCO masks or RGBA cut-outs) into test frames")
     p.add_argument("--in-dist", required=True, help="in-distribution dataset root")
-    p.add_argument("--format", default="segnet", help="its layout: segnet (CamVid), cityscapes, bdd100k, wilddash")
+    p.add_argument("--format", default="segnet", help="its layout: segnet (CamVid), cityscapes, bdd100k, wilddash, idd_lite, idd")
     p.add_argument("--class-table", help="its class table (default: the format's own)")
     p.add_argument("--split", default="test")
+    p.add_argument("--part", choices=("val", "test"),
+                   help="only this fixed part of the split (whole sequences on one side; e.g. IDD Lite's train "
+                        "split as a validation and a test part)")
     p.add_argument("--coco-annotations", help="COCO instances_*.json (with --coco-images)")
     p.add_argument("--coco-images", help="the folder of the COCO images")
     p.add_argument("--exclude", nargs="*", help="COCO categories never pasted (default: the driving classes)")
@@ -347,7 +361,7 @@ def _cmd_make_testset(args) -> int:
                                split=args.split, coco=coco, shapes=shapes, cutouts=args.cutouts, seed=args.seed,
                                objects=tuple(args.objects), height=tuple(args.height), ood_id=args.ood_id,
                                ignore_id=args.ignore_id, limit=args.limit, in_dist_pastes=args.in_dist_pastes,
-                               feather=args.feather, progress=progress)
+                               feather=args.feather, part=args.part, progress=progress)
     print(f"selseg: wrote {out}/images, {out}/labels (OoD id {args.ood_id}, ignore id {args.ignore_id}) "
           f"and {out}/manifest.json")
     return 0
@@ -360,7 +374,7 @@ def _add_make_shifted(sub) -> None:
     source.add_argument("--images", help="a folder of frames, e.g. a make-ood-testset folder's images/")
     source.add_argument("--labels", help="their label maps (same stems)")
     source.add_argument("--in-dist", help="a dataset root instead (with --format, --split)")
-    source.add_argument("--format", default="segnet", help="its layout: segnet (CamVid), cityscapes, bdd100k, wilddash")
+    source.add_argument("--format", default="segnet", help="its layout: segnet (CamVid), cityscapes, bdd100k, wilddash, idd_lite, idd")
     source.add_argument("--class-table", help="the class table (default: the format's, or the source manifest's)")
     source.add_argument("--split", default="test")
     p.add_argument("--out", help="the folder to write (images/, labels/, manifest.json)")
@@ -506,7 +520,7 @@ def _add_data(sub) -> None:
     c = data_sub.add_parser("check", help="validate a dataset in its official layout and summarise it (pairs, "
                                           "frame sizes, label-id histogram)")
     c.add_argument("path", help="dataset root (coco: the instances_*.json file)")
-    c.add_argument("--format", required=True, help="segnet (CamVid), cityscapes, bdd100k, wilddash, images "
+    c.add_argument("--format", required=True, help="segnet (CamVid), cityscapes, bdd100k, wilddash, idd_lite, idd, images "
                                                    "(ImageNet or any image folder), coco")
     c.add_argument("--splits", nargs="+", help="splits to check (default: every split the format has)")
     c.add_argument("--class-table", help="the label maps' class table (default: the format's own)")

@@ -119,7 +119,34 @@ def _cityscapes_tables() -> tuple[ClassTable, ClassTable]:
 
 CITYSCAPES, CITYSCAPES_TRAIN_IDS = _cityscapes_tables()
 
-CLASS_TABLES: dict[str, ClassTable] = {t.name: t for t in (CAMVID, SYNTHETIC_STREETS, CITYSCAPES, CITYSCAPES_TRAIN_IDS)}
+# IDD (Varma et al., WACV 2019): level-1 ids of IDD Lite, and the 26 level-3 ids its label
+# script writes for the full release (its person class holds animals too, its vehicle fallback
+# caravans, trailers and trains; names and colours from IDD's own label table)
+IDD_LEVEL1 = ClassTable(
+    name="idd_level1",
+    class_names=("drivable", "non_drivable", "living_things", "vehicles", "roadside_objects", "far_objects", "sky"),
+    raw_ids=tuple(range(7)),
+    void_ids=(IGNORE_INDEX,),
+    palette=((128, 64, 128), (244, 35, 232), (220, 20, 60), (0, 0, 142), (153, 153, 153), (107, 142, 35),
+             (70, 130, 180)),
+)
+
+IDD_LEVEL3 = ClassTable(
+    name="idd_level3",
+    class_names=("road", "drivable_fallback", "sidewalk", "non_drivable_fallback", "person", "rider", "motorcycle",
+                 "bicycle", "autorickshaw", "car", "truck", "bus", "vehicle_fallback", "curb", "wall", "fence",
+                 "guard_rail", "billboard", "traffic_sign", "traffic_light", "pole", "obs_str_bar_fallback",
+                 "building", "bridge", "vegetation", "sky"),
+    raw_ids=tuple(range(26)),
+    void_ids=(IGNORE_INDEX,),
+    palette=((128, 64, 128), (81, 0, 81), (244, 35, 232), (152, 251, 152), (220, 20, 60), (255, 0, 0), (0, 0, 230),
+             (119, 11, 32), (255, 204, 54), (0, 0, 142), (0, 0, 70), (0, 60, 100), (136, 143, 153), (220, 190, 40),
+             (102, 102, 156), (190, 153, 153), (180, 165, 180), (174, 64, 67), (220, 220, 0), (250, 170, 30),
+             (153, 153, 153), (169, 187, 214), (70, 70, 70), (150, 100, 100), (107, 142, 35), (70, 130, 180)),
+)
+
+CLASS_TABLES: dict[str, ClassTable] = {t.name: t for t in (CAMVID, SYNTHETIC_STREETS, CITYSCAPES, CITYSCAPES_TRAIN_IDS,
+                                                            IDD_LEVEL1, IDD_LEVEL3)}
 
 
 def same_classes(a: ClassTable, b: ClassTable) -> bool:

@@ -8,6 +8,7 @@ from selseg.data.bdd100k import BDD100KDataset
 from selseg.data.cityscapes import CityscapesDataset
 from selseg.data.class_table import ClassTable, get_class_table
 from selseg.data.errors import DatasetError
+from selseg.data.idd import IDDDataset, IDDLiteDataset
 from selseg.data.labelled import LabelledDataset, OfficialLayoutDataset
 from selseg.data.segnet_layout import SegNetLayoutDataset
 from selseg.data.wilddash import WildDashDataset
@@ -17,6 +18,8 @@ LABELLED_FORMATS: dict[str, type[OfficialLayoutDataset]] = {
     "cityscapes": CityscapesDataset,
     "bdd100k": BDD100KDataset,
     "wilddash": WildDashDataset,
+    "idd_lite": IDDLiteDataset,
+    "idd": IDDDataset,
 }
 
 

@@ -4,6 +4,8 @@ mapping raw ids to train ids, and validating. Each official layout (``segnet_lay
 
 from __future__ import annotations
 
+import copy
+import zlib
 from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
@@ -56,6 +58,19 @@ def pair_by_key(images: dict[str, Path], labels: dict[str, Path], image_dir: Pat
     return [LabelledPair(images[k], labels[k]) for k in sorted(images)]
 
 
+# the fixed division of one labelled split into a validation and a test part (for a domain whose
+# other splits are not at hand: IDD Lite's train split): the share of frame groups in "val"
+PARTS = ("val", "test")
+VALIDATION_SHARE = 1 / 3
+
+
+def part_of(group: str, validation_share: float = VALIDATION_SHARE) -> str:
+    """``"val"`` or ``"test"``: the part a group of frames (a sequence, or one frame) falls in,
+    by the CRC32 of ``"part:" + group`` modulo 10000 (independent of file order and of the
+    machine, and stable when frames are added)."""
+    return "val" if zlib.crc32(("part:" + group).encode()) % 10000 < round(validation_share * 10000) else "test"
+
+
 class LabelledDataset(Dataset):
     """Items are dicts ``{"image": uint8 [3, H, W], "seg": uint8 [H, W] train ids with void ->
     IGNORE_INDEX, "name": str}`` after ``transform`` (a callable on (image, seg) tensors).
@@ -69,6 +84,8 @@ class LabelledDataset(Dataset):
         root, split: where the pairs were found (for messages).
     """
 
+    part_name: str | None = None  # the part of the split (:meth:`part`), None: all of it
+
     def __init__(self, pairs: list[LabelledPair], class_table: ClassTable, transform=None,
                  root: str | Path = "", split: str = "") -> None:
         self.pairs, self.class_table, self.transform = pairs, class_table, transform
@@ -77,6 +94,28 @@ class LabelledDataset(Dataset):
 
     def __len__(self) -> int:
         return len(self.pairs)
+
+    def name_of(self, pair: LabelledPair) -> str:
+        """The frame's name in items and in test folders built from it (unique in the split)."""
+        return pair.image.stem
+
+    def group_of(self, pair: LabelledPair) -> str:
+        """The frames that stand or fall together when a split is divided (:meth:`part`): by
+        default each frame alone; a layout of video sequences groups each sequence."""
+        return self.name_of(pair)
+
+    def part(self, part: str, validation_share: float = VALIDATION_SHARE) -> "LabelledDataset":
+        """The frames of this split in the fixed ``part`` (``val`` or ``test``, see
+        :func:`part_of`), whole groups (:meth:`group_of`) on one side."""
+        if part not in PARTS:
+            raise DatasetError(f"part {part!r} must be one of {list(PARTS)}")
+        out = copy.copy(self)
+        out.pairs = [p for p in self.pairs if part_of(self.group_of(p), validation_share) == part]
+        if not out.pairs:
+            raise DatasetError(f"{self.root} {self.split}: the {part} part (validation share {validation_share:.3f}) "
+                               f"of its {len(self.pairs)} frames is empty")
+        out.part_name = part
+        return out
 
     def check_pair(self, pair: LabelledPair, image_size_hw: tuple[int, int], label: np.ndarray) -> None:
         """Image and label of one size, every label id known to the class table."""
@@ -125,7 +164,7 @@ class LabelledDataset(Dataset):
         seg_t = torch.from_numpy(self._lookup[label])
         if self.transform is not None:
             image_t, seg_t = self.transform(image_t, seg_t)
-        return {"image": image_t, "seg": seg_t, "name": pair.image.stem}
+        return {"image": image_t, "seg": seg_t, "name": self.name_of(pair)}
 
 
 class OfficialLayoutDataset(LabelledDataset):

@@ -17,7 +17,7 @@ from selseg.data.class_table import ClassTable
 from selseg.data.image_io import resized
 from selseg.deployment.graph_metadata import GraphError, graph_class_table
 from selseg.evaluation.classwise import CLASSWISE_BASES, base_of, classwise_scores, is_classwise
-from selseg.evaluation.scores import SCORERS
+from selseg.evaluation.scores import ALL_SCORERS, NATIVE_SCORERS, SCORERS
 
 
 @dataclass
@@ -47,17 +47,22 @@ class Predictor:
             two channels to resize whatever the class count, blockier class borders).
         class_cdf: for a classwise ``score``, its per-class CDFs [K, bins] from the validation set
             (``Calibration.class_cdfs()[score]``; selseg.evaluation.classwise).
+        class_map: segment in this map's target table (:class:`~selseg.data.class_map.ClassMap`:
+            each group's probabilities summed, after the logits are back at the frame's size);
+            the ``*_native`` scores need it.
 
     ``class_table`` names and colours the ids: the checkpoint's, or the one ``selseg export``
-    writes into the graph's metadata.
+    writes into the graph's metadata (with ``class_map``, the map's target table).
     """
 
     def __init__(self, model: str | Path, *, score: str = DEFAULT_SCORER, threshold: float | None = None,
                  size: tuple[int, int] | None = None, threads: int | None = None, upsample: str = "logits",
-                 class_cdf: torch.Tensor | None = None) -> None:
-        if score not in SCORERS and not is_classwise(score):
-            raise ValueError(f"score {score!r} is not one of {sorted(SCORERS)}, or NAME_classwise for NAME in "
+                 class_cdf: torch.Tensor | None = None, class_map=None) -> None:
+        if score not in ALL_SCORERS and not is_classwise(score):
+            raise ValueError(f"score {score!r} is not one of {sorted(ALL_SCORERS)}, or NAME_classwise for NAME in "
                              f"{list(CLASSWISE_BASES)}")
+        if score in NATIVE_SCORERS and class_map is None:
+            raise ValueError(f"score {score!r} is a softmax score before a class map groups the classes: give class_map")
         self._base = base_of(score) if is_classwise(score) else None
         if self._base is not None and class_cdf is None:
             raise ValueError(f"score {score!r} ranks within the predicted classes: give its class_cdf (from the "
@@ -96,12 +101,25 @@ class Predictor:
             network, meta = load_checkpoint(self.path)
             self._network, self._session = DeployedSegmenter(network).eval(), None
             self._class_table = meta.class_table
+        self.class_map = class_map
+        if class_map is not None:
+            from selseg.data.class_table import same_classes
+
+            if not same_classes(self.network_class_table, class_map.source):
+                raise ValueError(f"{self.path} segments class table {self.network_class_table.name!r}, the class map "
+                                 f"{class_map.name} maps the classes of {class_map.source.name!r}")
 
     @property
-    def class_table(self) -> ClassTable:
+    def network_class_table(self) -> ClassTable:
+        """The classes the network itself segments (the checkpoint's or the graph's)."""
         if self._class_table is None:
             self._class_table = graph_class_table(self.path, self._metadata)
         return self._class_table
+
+    @property
+    def class_table(self) -> ClassTable:
+        """The classes of the predicted ids: the network's, or the class map's target table."""
+        return self.class_map.target if self.class_map is not None else self.network_class_table
 
     def network_frame(self, frame: np.ndarray) -> np.ndarray:
         """``frame`` as the network sees it: resized to ``size`` (itself when no size is set)."""
@@ -127,10 +145,14 @@ class Predictor:
         if resize and self.upsample == "logits":  # the logits back at the frame's size
             outputs = {k: F.interpolate(v.float(), size=frame.shape[:2], mode="bilinear", align_corners=False)
                        for k, v in outputs.items()}
+        if self.class_map is not None:  # the grouped probabilities' logs, the native logits kept
+            from selseg.model.class_mapped import mapped_outputs
+
+            outputs = mapped_outputs(outputs, self.class_map)
         ids = outputs["seg_logits"].argmax(1)[0].numpy().astype(np.uint8)
         ood = torch.sigmoid(outputs["ood_logits"][:, 0].float())[0].numpy().astype(np.float32)
         if self._base is None:
-            score = SCORERS[self.score_name](outputs)[0].numpy().astype(np.float32)
+            score = ALL_SCORERS[self.score_name](outputs)[0].numpy().astype(np.float32)
         else:  # the base score ranked among the validation pixels of the same predicted class
             if self.class_cdf.shape[0] != outputs["seg_logits"].shape[1]:
                 raise ValueError(f"class_cdf has {self.class_cdf.shape[0]} classes, {self.path} segments "

@@ -10,7 +10,7 @@ from selseg.conventions import COMPONENT_SIZES, IGNORE_INDEX, OOD, REPORTED_COVE
 from selseg.evaluation.components import ComponentMetrics
 from selseg.evaluation.classwise import SUFFIX, base_of, classwise_scores
 from selseg.evaluation.confusion import ConfusionMatrix
-from selseg.evaluation.scores import SCORERS
+from selseg.evaluation.scores import ALL_SCORERS, SCORERS
 from selseg.evaluation.selective import COVERAGES, miou_at
 from selseg.evaluation.streaming import (CoverageHistogram, OoDHistogram, PerImageSummaries, coverage_aurc,
                                         failure_metrics)
@@ -31,9 +31,9 @@ class Evaluator:
                  component_sizes: tuple[int, int] = COMPONENT_SIZES, ood: bool = True,
                  class_cdfs: dict[str, torch.Tensor] | None = None) -> None:
         self.class_cdfs = dict(class_cdfs or {})  # classwise scorer -> [K, bins] CDF (classwise.py)
-        unknown = sorted(set(scorers) - set(SCORERS) - set(self.class_cdfs))
+        unknown = sorted(set(scorers) - set(ALL_SCORERS) - set(self.class_cdfs))
         if unknown:
-            raise KeyError(f"unknown scorers {unknown}; known: {sorted(SCORERS)}, and a classwise scorer "
+            raise KeyError(f"unknown scorers {unknown}; known: {sorted(ALL_SCORERS)}, and a classwise scorer "
                            f"(NAME{SUFFIX}) with its class CDFs from a calibration")
         bad = sorted(n for n in self.class_cdfs if base_of(n) not in SCORERS)
         if bad:
@@ -65,7 +65,7 @@ class Evaluator:
         for name in self.scorers:
             base = base_of(name) if name in self.class_cdfs else None
             if base is None:
-                scores[name] = SCORERS[name](outputs).cpu()
+                scores[name] = ALL_SCORERS[name](outputs).cpu()
             else:
                 raw = scores[base] if base in scores else SCORERS[base](outputs).cpu()
                 scores[name] = classwise_scores(raw, prediction, self.class_cdfs[name])

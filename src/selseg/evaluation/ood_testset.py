@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
+from selseg.data.errors import DatasetError
 from selseg.conventions import IGNORE_INDEX, OOD_LABEL
 from selseg.data.object_sources import resize_labels, resize_object
 from selseg.progress import ProgressCallback, tracked
@@ -107,6 +108,9 @@ def make_ood_testset(frames, objects, out: str | Path, seed: int = 0, count: tup
     n = len(frames) if limit is None else min(limit, len(frames))
     for i in tracked(range(n), "pasting objects", n, progress):
         item = frames[i]
+        if item["name"] in manifest["frames"]:
+            raise DatasetError(f"{out}: two frames of the source are both named {item['name']!r}; a test folder "
+                               "needs one name a frame")
         rng = np.random.default_rng((seed, i))
         image, label, placed = paste_objects(item["image"].permute(1, 2, 0).numpy(), item["seg"].numpy(), objects,
                                              rng, count, height, ood_id, ignore_id, in_dist_objects, in_dist_fraction, i,

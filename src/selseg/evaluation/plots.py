@@ -87,3 +87,25 @@ def plot_examples(rows: list[dict], out: Path) -> Path:
     fig.savefig(out, dpi=110)
     plt.close(fig)
     return out
+
+
+def plot_image_grid(rows: list[list[np.ndarray]], titles: list[str], row_labels: list[str], suptitle: str,
+                    out: Path, panel_size: tuple[float, float] = (3.0, 2.3), dpi: int = 80) -> Path:
+    """Images in a grid without axes: ``rows[r][c]`` at row r, column c; ``titles`` over the
+    first row's columns, ``row_labels`` beside each row."""
+    fig, axes = plt.subplots(len(rows), len(titles), figsize=(panel_size[0] * len(titles), panel_size[1] * len(rows)),
+                             squeeze=False)
+    for r, panels in enumerate(rows):
+        for c, panel in enumerate(panels):
+            axes[r, c].imshow(panel)
+            axes[r, c].set_xticks([])
+            axes[r, c].set_yticks([])
+            if r == 0:
+                axes[r, c].set_title(titles[c], fontsize=7 if len(titles) > 4 else 9)
+        axes[r, 0].set_ylabel(row_labels[r], fontsize=7 if len(titles) > 4 else 9)
+    fig.suptitle(suptitle, fontsize=8)
+    fig.tight_layout()
+    Path(out).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=dpi)
+    plt.close(fig)
+    return Path(out)

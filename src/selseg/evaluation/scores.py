@@ -3,6 +3,13 @@
 Every scorer returns values in [0, 1], monotone in the quantity it is named after, so that
 one binning serves every scorer in the streaming metrics (``streaming.py``); the metrics
 depend on the ranking only, which the monotone maps keep.
+
+A network evaluated in another class table (:class:`~selseg.model.class_mapped.ClassMappedModel`)
+gives ``seg_logits`` as the log of its grouped probabilities and its own logits as
+``native_seg_logits``: the softmax scores then rank by the grouped probabilities, the logit
+scores (MaxLogit, energy) by the network's own logits (a grouped form has no logits), and the
+``*_native`` scorers (:data:`NATIVE_SCORERS`, only for such a network) take the softmax scores
+on its own classes.
 """
 
 from __future__ import annotations
@@ -33,14 +40,19 @@ def entropy_score(outputs: dict[str, torch.Tensor]) -> torch.Tensor:
     return (-(log_p.exp() * log_p).sum(dim=1) / math.log(k)).clamp(0, 1) if k > 1 else log_p[:, 0] * 0
 
 
+def _network_logits(outputs: dict[str, torch.Tensor]) -> torch.Tensor:
+    """The network's own segmentation logits (``native_seg_logits`` of a class-mapped network)."""
+    return outputs.get("native_seg_logits", outputs["seg_logits"]).float()
+
+
 def max_logit_score(outputs: dict[str, torch.Tensor]) -> torch.Tensor:
     """sigmoid(-max logit / 4) (Hendrycks et al.'s MaxLogit, squashed), [B, H, W]."""
-    return torch.sigmoid(-outputs["seg_logits"].float().amax(dim=1) / UNBOUNDED_SCALE)
+    return torch.sigmoid(-_network_logits(outputs).amax(dim=1) / UNBOUNDED_SCALE)
 
 
 def energy_score(outputs: dict[str, torch.Tensor]) -> torch.Tensor:
     """sigmoid(-logsumexp(logits) / 4): the free energy of Liu et al. (T = 1), squashed."""
-    return torch.sigmoid(-torch.logsumexp(outputs["seg_logits"].float(), dim=1) / UNBOUNDED_SCALE)
+    return torch.sigmoid(-torch.logsumexp(_network_logits(outputs), dim=1) / UNBOUNDED_SCALE)
 
 
 def combined_score(outputs: dict[str, torch.Tensor]) -> torch.Tensor:
@@ -67,6 +79,25 @@ def frame_weighted(p_max: torch.Tensor, gamma: float = 1.0) -> torch.Tensor:
     return 1.0 - p_max * p_max.mean(dim=(-2, -1), keepdim=True) ** gamma
 
 
+def _native(scorer):
+    def native(outputs: dict[str, torch.Tensor]) -> torch.Tensor:
+        if "native_seg_logits" not in outputs:
+            raise KeyError("a *_native scorer needs a class-mapped network's native_seg_logits")
+        return scorer({**outputs, "seg_logits": outputs["native_seg_logits"]})
+    native.__doc__ = f"{scorer.__name__} on the network's own classes (before a class map groups them)."
+    return native
+
+
 SCORERS = {"ood_decoder": ood_decoder_score, "max_softmax": max_softmax_score, "entropy": entropy_score,
            "max_logit": max_logit_score, "energy": energy_score, "combined": combined_score,
            "frame_max_softmax": frame_max_softmax_score}
+
+# only for a class-mapped network (``native_seg_logits`` in its outputs)
+NATIVE_SCORERS = {"max_softmax_native": _native(max_softmax_score), "entropy_native": _native(entropy_score)}
+ALL_SCORERS = {**SCORERS, **NATIVE_SCORERS}
+
+
+def scorer_names(class_mapped: bool = False) -> tuple[str, ...]:
+    """The scorers an evaluation computes: every one of :data:`SCORERS`, and the native ones
+    for a class-mapped network."""
+    return (*SCORERS, *NATIVE_SCORERS) if class_mapped else tuple(SCORERS)

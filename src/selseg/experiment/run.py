@@ -113,9 +113,12 @@ def build_test_set(spec: ExperimentSpec, name: str, ts: TestSetSpec, out: Path,
         return Path(ts.images), Path(ts.labels)
     folder = out / "test_sets" / name
     wanted = json.loads(json.dumps(dataclasses.asdict(ts)))  # tuples as lists, as read back
-    for key, unset in (("source", None), ("shift", None), ("hardest", None), ("feather", 0.0)):
+    for key, unset in (("source", None), ("shift", None), ("hardest", None), ("feather", 0.0), ("dataset", None),
+                       ("part", None)):
         if wanted[key] == unset:  # sets built before these keys existed record none of them
             del wanted[key]
+    if wanted.get("hardest") and wanted["hardest"].get("label_map") is None:
+        del wanted["hardest"]["label_map"]
     if ts.source is not None:
         wanted["built_from"] = [str(p) for p in sets[ts.source]]
         wanted["resize"] = list(sets.resize) if sets.resize else None
@@ -154,18 +157,23 @@ def build_test_set(spec: ExperimentSpec, name: str, ts: TestSetSpec, out: Path,
         images, labels = sets[ts.source]
         select_hardest(sets.hardest_checkpoint(ts.hardest), images=images, labels=labels, count=ts.hardest.count,
                        out=folder / "selection.json", by=ts.hardest.by, ood_id=ts.ood_id, ignore_id=ts.ignore_id,
-                       resize=sets.resize, copy_to=folder, progress=sets.progress)
+                       resize=sets.resize, copy_to=folder, label_map=ts.hardest.label_map, progress=sets.progress)
     else:
-        if "root" not in spec.in_dist:
+        if ts.dataset is None and "root" not in spec.in_dist:
             raise ConfigError(f"test set {name!r} is built from in_dist.root, which the experiment does not set")
         from selseg.data.formats import labelled_dataset
         from selseg.data.object_sources import object_source
         from selseg.evaluation.ood_testset import make_ood_testset
 
-        frames = labelled_dataset(spec.in_dist.get("format", "segnet"), spec.in_dist["root"], ts.split,
-                                  spec.in_dist.get("class_table"))
+        if ts.dataset is not None:
+            frames = labelled_dataset(ts.dataset.format, ts.dataset.root, ts.split, ts.dataset.class_table)
+        else:
+            frames = labelled_dataset(spec.in_dist.get("format", "segnet"), spec.in_dist["root"], ts.split,
+                                      spec.in_dist.get("class_table"))
+        if ts.part is not None:
+            frames = frames.part(ts.part)
         frames.scan()
-        objects = object_source(ts.coco, ts.shapes, seed=ts.seed)
+        objects = object_source(ts.coco, ts.shapes, seed=ts.seed) if list(ts.objects) != [0, 0] else None
         make_ood_testset(frames, objects, folder, ts.seed, tuple(ts.objects), tuple(ts.height), ts.ood_id, ts.ignore_id,
                          in_dist_fraction=ts.in_dist_pastes, feather=ts.feather)
     (folder / "spec.json").write_text(json.dumps(wanted, indent=2))
@@ -241,7 +249,7 @@ def _calibration_to_use(spec, task, checkpoint, path: Path, images, labels, resi
 
     def make() -> Calibration:
         return calibrate(checkpoint, images=images, labels=labels, ood_id=val_ts.ood_id, ignore_id=val_ts.ignore_id,
-                         resize=resize, out=path, progress=progress)
+                         resize=resize, out=path, label_map=task.label_map, progress=progress)
 
     if reevaluate or not path.is_file():
         return True, make()
@@ -305,7 +313,9 @@ def evaluate_run(spec: ExperimentSpec, run: RowRun, test_sets: TestSets, reevalu
             metrics.unlink()
         if redo or not metrics.is_file():
             evaluate_checkpoint(checkpoint, images=images, labels=labels, out=folder, ood_id=test_ts.ood_id,
-                                ignore_id=test_ts.ignore_id, resize=resize, score=run.row.score, class_table=table,
+                                ignore_id=test_ts.ignore_id, resize=resize, score=run.row.score,
+                                class_table=task.label_map.split(":")[1] if task.label_map else table,
+                                label_map=task.label_map,
                                 calibration=calibration, bootstrap=spec.bootstrap,
                                 examples=examples if task.kind == "ood" else 0, component_sizes=component_sizes,
                                 group_by=task.group_by, progress=progress)

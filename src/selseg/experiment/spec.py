@@ -12,6 +12,8 @@ from omegaconf.errors import OmegaConfBaseException
 
 from selseg.config import ConfigError, load_config, read_yaml_mapping
 from selseg.conventions import COMPONENT_SIZES, DEFAULT_SCORER, IGNORE_INDEX, OOD_LABEL
+from selseg.data.errors import DatasetError
+from selseg.data.labelled import PARTS
 from selseg.data.object_sources import CocoSource, ShapeSource
 from selseg.evaluation.classwise import CLASSWISE_BASES, is_classwise
 from selseg.evaluation.scores import SCORERS
@@ -39,17 +41,31 @@ class HardestSpec:
     count: int = "???"  # type: ignore[assignment]
     seed: int = 0
     by: str = "miou"
+    label_map: Optional[str] = None  # the row's network scored through this class map (another domain's labels)
+
+
+@dataclass
+class DatasetSpec:
+    """Another labelled dataset than ``in_dist`` to build a test set from (a second domain)."""
+
+    format: str = "???"
+    root: str = "???"
+    class_table: Optional[str] = None  # null: the format's own
 
 
 @dataclass
 class TestSetSpec:
     """A labelled OoD folder: given (``images`` + ``labels``); built by ``make-ood-testset``
-    from the in-distribution ``split`` and one object source; or derived from another test set
-    (``source``) by a ``shift`` or a ``hardest`` selection, keeping its OoD and ignore ids."""
+    from the in-distribution ``split`` (or that of another ``dataset``, and only its fixed
+    ``part``: val or test) and one object source, or none (``objects: [0, 0]``: the frames and
+    labels alone); or derived from another test set (``source``) by a ``shift`` or a
+    ``hardest`` selection, keeping its OoD and ignore ids."""
 
     images: Optional[str] = None
     labels: Optional[str] = None
     split: Optional[str] = None
+    dataset: Optional[DatasetSpec] = None
+    part: Optional[str] = None
     coco: Optional[CocoSource] = None
     shapes: Optional[ShapeSource] = None
     source: Optional[str] = None  # another test set's name
@@ -70,6 +86,8 @@ class TaskSpec:
     calibrate: str = "???"  # the validation set its operating points come from
     kind: str = "ood"  # ood (OoD detection) | coverage (mIoU vs coverage on clean frames)
     group_by: Optional[str] = None  # also per group of the test set's frames (e.g. family of a shifted set)
+    # a class map SOURCE:TARGET: the networks are scored in the target table of test sets labelled in it
+    label_map: Optional[str] = None
 
 
 @dataclass
@@ -160,10 +178,22 @@ def load_experiment(path: str | Path) -> ExperimentSpec:
             raise ConfigError(f"{path}: task {name!r}: kind must be 'ood' or 'coverage'")
     for name, ts in spec.test_sets.items():
         given, built, derived = ts.images is not None and ts.labels is not None, ts.split is not None, ts.source is not None
-        if (given + built + derived != 1 or (built and (ts.coco is None) == (ts.shapes is None))
+        no_objects = list(ts.objects) == [0, 0] and ts.coco is None and ts.shapes is None
+        if (given + built + derived != 1 or (built and (ts.coco is None) == (ts.shapes is None) and not no_objects)
                 or (derived and (ts.shift is None) == (ts.hardest is None))):
-            raise ConfigError(f"{path}: test set {name!r} needs images + labels, split + one of coco / shapes, or "
-                              "source + one of shift / hardest")
+            raise ConfigError(f"{path}: test set {name!r} needs images + labels, split + one of coco / shapes (or "
+                              "objects: [0, 0], the frames alone), or source + one of shift / hardest")
+        if (ts.dataset is not None or ts.part is not None) and not built:
+            raise ConfigError(f"{path}: test set {name!r}: dataset and part go with split (a set built from frames)")
+        if ts.part is not None and ts.part not in PARTS:
+            raise ConfigError(f"{path}: test set {name!r}: part {ts.part!r} must be one of {list(PARTS)}")
+        if ts.dataset is not None:
+            from selseg.data.formats import format_class_table
+
+            try:
+                format_class_table(ts.dataset.format, ts.dataset.class_table)
+            except DatasetError as err:
+                raise ConfigError(f"{path}: test set {name!r}: {err}") from None
         if derived and ts.source not in spec.test_sets:
             raise ConfigError(f"{path}: test set {name!r}: source {ts.source!r} is not in test_sets")
         if not 0 <= ts.in_dist_pastes <= 1 or not ts.feather >= 0 or (ts.feather > 0 and ts.in_dist_pastes > 0):
@@ -188,6 +218,11 @@ def load_experiment(path: str | Path) -> ExperimentSpec:
                 raise ConfigError(f"{path}: test set {name!r}: hardest needs count >= 1 and by miou | pixel_accuracy")
     _inherit_ids(spec, path)
     for name, task in spec.tasks.items():
+        _check_label_map(spec, path, f"task {name!r}", task.label_map, (task.test, task.calibrate))
+    for name, ts in spec.test_sets.items():
+        if ts.hardest is not None:
+            _check_label_map(spec, path, f"test set {name!r}: hardest", ts.hardest.label_map, (ts.source,))
+    for name, task in spec.tasks.items():
         if task.group_by is None:
             continue
         chain, ts = [], spec.test_sets[task.test]
@@ -198,6 +233,53 @@ def load_experiment(path: str | Path) -> ExperimentSpec:
             raise ConfigError(f"{path}: task {name!r}: group_by {task.group_by!r} needs a shifted test set and one of "
                               "family, corruption, severity")
     return spec
+
+
+def labelled_table(spec: ExperimentSpec, name: str) -> str:
+    """The class table test set ``name`` is labelled in: its dataset's, or the in-distribution
+    one (a derived set: its source's)."""
+    ts = spec.test_sets[name]
+    while ts.source is not None:
+        ts = spec.test_sets[ts.source]
+    if ts.dataset is not None:
+        from selseg.data.formats import format_class_table
+
+        return format_class_table(ts.dataset.format, ts.dataset.class_table).name
+    if ts.images is not None:
+        return "unknown"  # a given folder: the evaluation checks its manifest, when it has one
+    return _in_dist_table(spec)
+
+
+def _check_label_map(spec: ExperimentSpec, path: Path, what: str, label_map: str | None, sets: tuple[str, ...]) -> None:
+    """A class map that exists and leads to the class table of the test sets it scores; a test
+    set of another domain's table scored without one is refused as well."""
+    from selseg.data.class_map import get_class_map
+    from selseg.data.class_table import get_class_table, same_classes
+
+    tables = {labelled_table(spec, s) for s in sets} - {"unknown"}
+    if label_map is None:
+        foreign = sorted(t for t in tables if t != _in_dist_table(spec))
+        if foreign:
+            raise ConfigError(f"{path}: {what}: its test sets are labelled in {foreign}, not the networks' "
+                              f"{_in_dist_table(spec)!r}: give a label_map SOURCE:TARGET")
+        return
+    try:
+        cmap = get_class_map(label_map)
+    except DatasetError as err:
+        raise ConfigError(f"{path}: {what}: {err}") from None
+    if not same_classes(cmap.source, get_class_table(_in_dist_table(spec))):
+        raise ConfigError(f"{path}: {what}: label_map {label_map} maps from {cmap.source.name!r}, the networks "
+                          f"segment {_in_dist_table(spec)!r}")
+    wrong = sorted(t for t in tables if not same_classes(get_class_table(t), cmap.target))
+    if wrong:
+        raise ConfigError(f"{path}: {what}: label_map {label_map} leads to {cmap.target.name!r}, its test sets are "
+                          f"labelled in {wrong}")
+
+
+def _in_dist_table(spec: ExperimentSpec) -> str:
+    from selseg.data.formats import format_class_table
+
+    return format_class_table(spec.in_dist.get("format", "segnet"), spec.in_dist.get("class_table")).name
 
 
 def _inherit_ids(spec: ExperimentSpec, path: Path) -> None:

@@ -1,0 +1,30 @@
+# IDD's own hierarchy: its 26 level-3 classes in their level-1 groups (IDD's label table).
+source: idd_level3
+target: idd_level1
+map:
+  road: drivable
+  drivable_fallback: drivable
+  sidewalk: non_drivable
+  non_drivable_fallback: non_drivable
+  person: living_things
+  rider: living_things
+  motorcycle: vehicles
+  bicycle: vehicles
+  autorickshaw: vehicles
+  car: vehicles
+  truck: vehicles
+  bus: vehicles
+  vehicle_fallback: vehicles
+  curb: roadside_objects
+  wall: roadside_objects
+  fence: roadside_objects
+  guard_rail: roadside_objects
+  billboard: roadside_objects
+  traffic_sign: roadside_objects
+  traffic_light: roadside_objects
+  pole: roadside_objects
+  obs_str_bar_fallback: roadside_objects
+  building: far_objects
+  bridge: far_objects
+  vegetation: far_objects
+  sky: sky
