@@ -17,9 +17,9 @@ from selseg.evaluation.calibration import Calibration, calibrate_evaluator, cali
 from selseg.evaluation.evaluate import evaluate
 from selseg.evaluation.examples import write_worst_best
 from selseg.evaluation.result import EvaluationResult
-from selseg.evaluation.scores import NATIVE_SCORERS, scorer_names
+from selseg.evaluation.scores import ENSEMBLE_SCORERS, NATIVE_SCORERS, scorer_names
 from selseg.evaluation.shifted_testset import frame_groups
-from selseg.api.class_mapping import load_network
+from selseg.api.network import checkpoint_list, load_network
 from selseg.data.class_map import ClassMap
 from selseg.model.checkpoint import CheckpointMeta
 from selseg.progress import ProgressCallback
@@ -79,7 +79,20 @@ def _read_matching_calibration(calibration: str | Path, table: ClassTable, resiz
     return cal
 
 
-def evaluate_checkpoint(checkpoint: str | Path, *, images: str | Path, labels: str | Path,
+def _checkpoint_record(checkpoint) -> str | list[str]:
+    paths = checkpoint_list(checkpoint)
+    return str(paths[0]) if len(paths) == 1 else [str(p) for p in paths]
+
+
+def _check_score_needs(score: str, mapped: bool, ensemble: bool) -> None:
+    if score in NATIVE_SCORERS and not mapped:
+        raise ArgumentError(f"score={score!r} is a softmax score on the network's own classes before a class map "
+                            "groups them: it needs label_map")
+    if score in ENSEMBLE_SCORERS and not ensemble:
+        raise ArgumentError(f"score={score!r} measures how an ensemble's members disagree: give several checkpoints")
+
+
+def evaluate_checkpoint(checkpoint: str | Path | list, *, images: str | Path, labels: str | Path,
                         out: str | Path | None = None, ood_id: int = OOD_LABEL, ignore_id: int = IGNORE_INDEX,
                         ood_only: bool = False, resize: tuple[int, int] | None = None, score: str = DEFAULT_SCORER,
                         class_table: str | None = None, batch_size: int = 4, calibration: str | Path | None = None,
@@ -90,6 +103,8 @@ def evaluate_checkpoint(checkpoint: str | Path, *, images: str | Path, labels: s
     ids, ``ood_id`` for OoD pixels and ``ignore_id`` for void) with every scorer.
 
     Args:
+        checkpoint: a checkpoint, or a list of several of one class table: their ensemble
+            (mean probabilities; scores ``mutual_information`` and ``ood_decoder_spread`` too).
         out: a folder for ``metrics.json`` (and the example figures); None writes nothing.
         ood_only: the labels carry no classes (0 = in-distribution).
         resize: (H, W) to evaluate at (labels nearest).
@@ -135,10 +150,9 @@ def evaluate_checkpoint(checkpoint: str | Path, *, images: str | Path, labels: s
     cal = _read_matching_calibration(calibration, table, resize) if calibration is not None else None
     # the classwise scorers rank within the classes by the calibration's validation counts
     cdfs = cal.class_cdfs() if cal is not None else {}
-    base_scorers = scorer_names(class_mapped=label_map is not None)
-    if score in NATIVE_SCORERS and label_map is None:
-        raise ArgumentError(f"score={score!r} is a softmax score on the network's own classes before a class map "
-                            "groups them: it needs label_map")
+    ensemble = len(checkpoint_list(checkpoint)) > 1
+    base_scorers = scorer_names(class_mapped=label_map is not None, ensemble=ensemble)
+    _check_score_needs(score, label_map is not None, ensemble)
     if score not in base_scorers and score not in cdfs:
         raise ArgumentError(f"score={score!r} ranks the scores within each predicted class by a validation set: it "
                             "needs a calibration that holds it" + (f" ({calibration} does not: recalibrate it)"
@@ -171,12 +185,13 @@ def evaluate_checkpoint(checkpoint: str | Path, *, images: str | Path, labels: s
                         "calibrated": calibrated.get(name)} for name in scorers},
         bootstrap=ev.per_image.bootstrap(bootstrap) if bootstrap > 0 else None,
         groups=ev.group_results() if groups is not None else None,
-        manifest={"group_by": group_by, "checkpoint": str(checkpoint), "class_table": table.name, "config": meta.config,
+        manifest={"group_by": group_by, "checkpoint": _checkpoint_record(checkpoint), "class_table": table.name,
+                  "config": meta.config,
                   "label_map": None if label_map is None else model.class_map.to_dict(),
                   "git_commit": git_commit(), "images": str(images), "labels": str(labels),
                   "image_count": len(data), "listing_sha256": _pairs_checksum(data.pairs),
                   "ood_id": ood_id, "ignore_id": ignore_id, "ood_only": ood_only,
-                  "resize": list(resize) if resize else None, "seed": meta.config.get("seed"),
+                  "resize": list(resize) if resize else None, "seed": None if ensemble else meta.config.get("seed"),
                   "calibration": str(calibration) if calibration is not None else None, "command": command_line(),
                   "wall_time_s": round(time.time() - start, 1)})
     if out is not None:
@@ -201,14 +216,18 @@ def calibrate(checkpoint: str | Path, *, images: str | Path, labels: str | Path,
     resize = check_resize(resize)
     check_positive(batch_size, "batch_size")
     check_label_ids(ood_id, ignore_id)
+    ensemble = len(checkpoint_list(checkpoint)) > 1
+    if ensemble and out is None:
+        raise ArgumentError("an ensemble's calibration needs out (there is no one checkpoint to put it beside)")
     model, meta, table = load_network(checkpoint, label_map)
     check_class_table(meta, None, Path(images), table)
     names = table.class_names
     check_label_ids(ood_id, ignore_id, len(names), ood_only)
     ev = evaluate(model, LabelledOoDFolder(images, labels, len(names), ood_id, ignore_id, ood_only, resize),
-                  names, batch_size, scorers=scorer_names(class_mapped=label_map is not None), progress=progress,
-                  what="calibrating")
-    cal = Calibration(checkpoint=str(checkpoint), class_table=table.name, validation_images=str(images),
+                  names, batch_size, scorers=scorer_names(class_mapped=label_map is not None, ensemble=ensemble),
+                  progress=progress, what="calibrating")
+    record = _checkpoint_record(checkpoint)
+    cal = Calibration(checkpoint=record if isinstance(record, str) else " + ".join(record), class_table=table.name, validation_images=str(images),
                       validation_labels=str(labels), image_count=ev.images, tpr=tpr,
                       resize=list(resize) if resize else None,
                       scorers=calibrate_evaluator(ev, tpr=tpr, coverages=tuple(coverages)))

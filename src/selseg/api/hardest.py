@@ -10,7 +10,7 @@ from selseg.api.arguments import ArgumentError, check_label_ids, check_positive,
 from selseg.conventions import IGNORE_INDEX, OOD_LABEL
 from selseg.data.labelled_ood_folder import LabelledOoDFolder
 from selseg.evaluation.per_image import per_image_scores
-from selseg.api.class_mapping import load_network
+from selseg.api.network import load_network
 from selseg.data.class_map import ClassMap
 from selseg.progress import ProgressCallback
 

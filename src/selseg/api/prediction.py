@@ -23,8 +23,8 @@ from selseg.deployment.overlay import heat, overlay, panel
 from selseg.deployment.predictor import Predictor
 from selseg.deployment.video import VIDEO_EXTENSIONS, FrameSource, VideoWriter, is_video
 from selseg.evaluation.calibration import Calibration, calibration_path
-from selseg.api.class_mapping import class_map_argument
-from selseg.evaluation.scores import ALL_SCORERS, NATIVE_SCORERS
+from selseg.api.network import class_map_argument
+from selseg.evaluation.scores import ALL_SCORERS, ENSEMBLE_SCORERS, NATIVE_SCORERS
 from selseg.files import atomic_output, atomic_write_text
 from selseg.progress import ProgressCallback, tracked
 
@@ -305,7 +305,12 @@ def predict_video(checkpoint: str | Path, source: str | Path, *, out: str | Path
 def _predictor(checkpoint, *, threshold, coverage, score, resize, threads,
                label_map=None) -> tuple[float | None, Predictor]:
     """The arguments :func:`predict` and :func:`predict_video` share, checked, and their Predictor."""
+    if isinstance(checkpoint, (list, tuple)):
+        raise ArgumentError("checkpoint: predict takes one checkpoint or graph; an ensemble of several is scored by "
+                            "evaluate and calibrate only")
     check_scorer(score, classwise=True)
+    if score in ENSEMBLE_SCORERS:
+        raise ArgumentError(f"score={score!r} is a score of an ensemble, which predict does not run")
     class_map = class_map_argument(label_map) if label_map is not None else None
     if score in NATIVE_SCORERS and class_map is None:
         raise ArgumentError(f"score={score!r} is a softmax score before a class map groups the classes: it needs "

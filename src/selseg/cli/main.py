@@ -126,6 +126,15 @@ def _cmd_export(args) -> int:
     return 0
 
 
+def _checkpoints_arg(p) -> None:
+    p.add_argument("--checkpoint", required=True, nargs="+", metavar="CKPT",
+                   help="a checkpoint; several of one class table are scored as their ensemble (mean probabilities)")
+
+
+def _one_or_list(paths: list[str]):
+    return paths[0] if len(paths) == 1 else paths
+
+
 def _label_map_arg(p) -> None:
     p.add_argument("--label-map", metavar="SOURCE:TARGET",
                    help="score the network in another class table through a shipped class map, e.g. "
@@ -134,7 +143,7 @@ def _label_map_arg(p) -> None:
 
 def _add_evaluate(sub) -> None:
     p = sub.add_parser("evaluate", help="evaluate a checkpoint on a labelled OoD test folder (images + label PNGs)")
-    p.add_argument("--checkpoint", required=True)
+    _checkpoints_arg(p)
     p.add_argument("--images", required=True, help="folder of images")
     p.add_argument("--labels", required=True, help="folder of label PNGs with the images' stems")
     p.add_argument("--ood-id", type=int, default=OOD_LABEL, help=f"label value of OoD pixels (default {OOD_LABEL})")
@@ -166,7 +175,7 @@ def _add_evaluate(sub) -> None:
 
 def _add_calibrate(sub) -> None:
     p = sub.add_parser("calibrate", help="choose thresholds on a validation set (95%% TPR, target coverages)")
-    p.add_argument("--checkpoint", required=True)
+    _checkpoints_arg(p)
     p.add_argument("--images", required=True, help="validation images (generic labelled OoD format)")
     p.add_argument("--labels", required=True)
     p.add_argument("--ood-id", type=int, default=OOD_LABEL)
@@ -232,7 +241,7 @@ def _cmd_predict(args) -> int:
 
 def _add_select_hardest(sub) -> None:
     p = sub.add_parser("select-hardest", help="list (and copy) the N images a checkpoint segments worst")
-    p.add_argument("--checkpoint", required=True)
+    _checkpoints_arg(p)
     p.add_argument("--images", required=True)
     p.add_argument("--labels", required=True, help="label PNGs (generic labelled format: class ids, --ood-id, --ignore-id)")
     p.add_argument("--count", type=int, required=True)
@@ -251,7 +260,7 @@ def _cmd_select_hardest(args) -> int:
     from selseg.api import select_hardest
 
     with progress_bar(args.quiet) as progress:
-        chosen = select_hardest(args.checkpoint, images=args.images, labels=args.labels, count=args.count,
+        chosen = select_hardest(_one_or_list(args.checkpoint), images=args.images, labels=args.labels, count=args.count,
                                 out=args.out, by=args.by, ood_id=args.ood_id, ignore_id=args.ignore_id,
                                 resize=_size(args.resize), copy_to=args.copy_to, label_map=args.label_map,
                                 progress=progress)
@@ -279,7 +288,7 @@ def _cmd_calibrate(args) -> int:
     from selseg.api import calibrate
 
     with progress_bar(args.quiet) as progress:
-        cal = calibrate(args.checkpoint, images=args.images, labels=args.labels, ood_id=args.ood_id,
+        cal = calibrate(_one_or_list(args.checkpoint), images=args.images, labels=args.labels, ood_id=args.ood_id,
                         ignore_id=args.ignore_id, ood_only=args.ood_only, resize=_size(args.resize), tpr=args.tpr,
                         coverages=tuple(args.coverages), out=args.out, label_map=args.label_map, progress=progress)
     print(f"selseg: wrote {cal.path}")
@@ -291,7 +300,7 @@ def _cmd_evaluate(args) -> int:
 
     with progress_bar(args.quiet) as progress:
         result = evaluate_checkpoint(
-            args.checkpoint, images=args.images, labels=args.labels, out=args.out, ood_id=args.ood_id,
+            _one_or_list(args.checkpoint), images=args.images, labels=args.labels, out=args.out, ood_id=args.ood_id,
             ignore_id=args.ignore_id, ood_only=args.ood_only, resize=_size(args.resize), score=args.score,
             class_table=args.class_table, batch_size=args.batch_size, calibration=args.calibration,
             bootstrap=args.bootstrap, examples=args.examples, component_sizes=tuple(args.component_sizes),

@@ -10,7 +10,7 @@ import torch
 from selseg.conventions import DEFAULT_SCORER, OOD
 from selseg.evaluation.per_image import per_image_scores
 from selseg.evaluation.plots import plot_examples
-from selseg.evaluation.scores import SCORERS
+from selseg.evaluation.scores import ALL_SCORERS
 
 
 def example_rows(model, dataset, table, indices, captions: list[str] | None = None,
@@ -25,7 +25,7 @@ def example_rows(model, dataset, table, indices, captions: list[str] | None = No
         seg = item["seg"].numpy()
         rows.append({"image": item["image"].permute(1, 2, 0).numpy(), "truth": table.colorize(seg),
                      "segmentation": table.colorize(out["seg_logits"][0].argmax(0).numpy().astype(np.uint8)),
-                     "score": SCORERS[score](out)[0].numpy(),
+                     "score": ALL_SCORERS[score](out)[0].numpy(),
                      "ood_mask": (item["ood_target"] == OOD).numpy() if "ood_target" in item else None,
                      "name": item["name"] + (f" ({captions[j]})" if captions else "")})
     return rows

@@ -41,8 +41,12 @@ def entropy_score(outputs: dict[str, torch.Tensor]) -> torch.Tensor:
 
 
 def _network_logits(outputs: dict[str, torch.Tensor]) -> torch.Tensor:
-    """The network's own segmentation logits (``native_seg_logits`` of a class-mapped network)."""
-    return outputs.get("native_seg_logits", outputs["seg_logits"]).float()
+    """The network's own segmentation logits: an ensemble's mean logits (``network_logits``),
+    a class-mapped network's ``native_seg_logits``, else ``seg_logits``."""
+    for key in ("network_logits", "native_seg_logits", "seg_logits"):
+        if key in outputs:
+            return outputs[key].float()
+    raise KeyError("no segmentation logits in the outputs")
 
 
 def max_logit_score(outputs: dict[str, torch.Tensor]) -> torch.Tensor:
@@ -92,12 +96,30 @@ SCORERS = {"ood_decoder": ood_decoder_score, "max_softmax": max_softmax_score, "
            "max_logit": max_logit_score, "energy": energy_score, "combined": combined_score,
            "frame_max_softmax": frame_max_softmax_score}
 
+def mutual_information_score(outputs: dict[str, torch.Tensor]) -> torch.Tensor:
+    """An ensemble's mutual information between prediction and member (entropy of the mean
+    minus the mean entropy, / log K): where the members disagree, [B, H, W]."""
+    if "mutual_information" not in outputs:
+        raise KeyError("mutual_information is a score of an ensemble (several checkpoints)")
+    return outputs["mutual_information"].float()
+
+
+def ood_spread_score(outputs: dict[str, torch.Tensor]) -> torch.Tensor:
+    """Twice the standard deviation of an ensemble's OoD-decoder probabilities, [B, H, W]."""
+    if "ood_spread" not in outputs:
+        raise KeyError("ood_decoder_spread is a score of an ensemble (several checkpoints)")
+    return outputs["ood_spread"].float()
+
+
 # only for a class-mapped network (``native_seg_logits`` in its outputs)
 NATIVE_SCORERS = {"max_softmax_native": _native(max_softmax_score), "entropy_native": _native(entropy_score)}
-ALL_SCORERS = {**SCORERS, **NATIVE_SCORERS}
+# only for an ensemble (selseg.model.ensemble); its max_softmax and entropy are the mean
+# max-softmax and the predictive entropy, its ood_decoder the members' mean OoD probability
+ENSEMBLE_SCORERS = {"mutual_information": mutual_information_score, "ood_decoder_spread": ood_spread_score}
+ALL_SCORERS = {**SCORERS, **NATIVE_SCORERS, **ENSEMBLE_SCORERS}
 
 
-def scorer_names(class_mapped: bool = False) -> tuple[str, ...]:
-    """The scorers an evaluation computes: every one of :data:`SCORERS`, and the native ones
-    for a class-mapped network."""
-    return (*SCORERS, *NATIVE_SCORERS) if class_mapped else tuple(SCORERS)
+def scorer_names(class_mapped: bool = False, ensemble: bool = False) -> tuple[str, ...]:
+    """The scorers an evaluation computes: every one of :data:`SCORERS`, the native ones for a
+    class-mapped network, the disagreement scores for an ensemble."""
+    return (*SCORERS, *(NATIVE_SCORERS if class_mapped else ()), *(ENSEMBLE_SCORERS if ensemble else ()))

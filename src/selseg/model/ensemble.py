@@ -1,0 +1,50 @@
+"""Several networks of one class table as one (a deep ensemble, Lakshminarayanan et al. 2017):
+the members' softmax probabilities averaged, and the disagreement between them as scores."""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import nn
+
+_FLOOR = 1e-12
+
+
+class Ensemble(nn.Module):
+    """``forward(images)`` runs every member and returns:
+
+    * ``seg_logits``: the log of the mean probabilities (so ``softmax(seg_logits)`` is the
+      ensemble's prediction, and max-softmax and entropy are the mean max-softmax and the
+      predictive entropy);
+    * ``network_logits``: the members' mean logits (for the logit scores, MaxLogit and energy);
+    * ``ood_logits``: the logit of the members' mean OoD probability;
+    * ``mutual_information`` [B, H, W]: entropy of the mean minus the mean of the members'
+      entropies (the expected KL divergence of a member from the mean), divided by log K;
+    * ``ood_spread`` [B, H, W]: twice the standard deviation of the members' OoD probabilities.
+    """
+
+    def __init__(self, members: list[nn.Module]) -> None:
+        super().__init__()
+        if len(members) < 2:
+            raise ValueError(f"an ensemble needs two members or more, got {len(members)}")
+        self.members = nn.ModuleList(members)
+
+    def forward(self, images: torch.Tensor, return_embeddings: bool | None = False) -> dict[str, torch.Tensor]:
+        outs = [m(images, return_embeddings=False) for m in self.members]
+        logits = torch.stack([o["seg_logits"].float() for o in outs])  # [M, B, K, H, W]
+        if len({tuple(o["seg_logits"].shape) for o in outs}) != 1:
+            raise ValueError(f"ensemble members disagree on their outputs: {[tuple(o['seg_logits'].shape) for o in outs]}")
+        log_p = torch.log_softmax(logits, dim=2)
+        p = log_p.exp()
+        mean_p = p.mean(0)
+        k = logits.shape[2]
+        entropy_of_mean = -(mean_p * mean_p.clamp_min(_FLOOR).log()).sum(1)
+        mean_entropy = -(p * log_p).sum(2).mean(0)
+        ood = torch.sigmoid(torch.stack([o["ood_logits"][:, 0].float() for o in outs]))  # [M, B, H, W]
+        return {"seg_logits": mean_p.clamp_min(_FLOOR).log(),
+                "network_logits": logits.mean(0),
+                "ood_logits": torch.logit(ood.mean(0), eps=1e-7)[:, None],
+                "mutual_information": ((entropy_of_mean - mean_entropy) / math.log(k)).clamp(0, 1) if k > 1
+                else entropy_of_mean * 0,
+                "ood_spread": (2 * ood.std(0, unbiased=False)).clamp(0, 1)}
