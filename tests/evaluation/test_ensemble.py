@@ -133,3 +133,31 @@ def test_predict_refuses_an_ensemble(members, tmp_path):
         selseg.predict([tmp / "a.ckpt", tmp / "b.ckpt"], [images], out=tmp_path / "p")
     with pytest.raises(ArgumentError, match="a score of an ensemble"):
         selseg.predict(tmp / "a.ckpt", [images], out=tmp_path / "p", score="mutual_information", threshold=0.5)
+
+
+def test_test_time_augmentation_averages_the_views(members, tmp_path):
+    from selseg.model.ensemble import TestTimeAugmentation
+
+    tmp, images, labels = members
+    a, _ = selseg.load_checkpoint(tmp / "a.ckpt")
+    x = torch.randint(0, 255, (1, 3, 24, 32), dtype=torch.uint8)
+    with torch.no_grad():
+        out = TestTimeAugmentation(a, (1.0, 0.5), flip=True).eval()(x)
+        views = []
+        for scale in (1.0, 0.5):
+            small = x if scale == 1.0 else torch.nn.functional.interpolate(
+                x.float(), scale_factor=scale, mode="bilinear", align_corners=False).round().clamp(0, 255).to(torch.uint8)
+            for mirrored in (False, True):
+                logits = a(small.flip(-1) if mirrored else small)["seg_logits"]
+                logits = logits.flip(-1) if mirrored else logits
+                logits = torch.nn.functional.interpolate(logits, size=(24, 32), mode="bilinear", align_corners=False)
+                views.append(torch.softmax(logits, 1))
+    assert torch.allclose(torch.softmax(out["seg_logits"], 1), torch.stack(views).mean(0), atol=1e-5)
+    assert float(out["mutual_information"].max()) > 0
+    result = selseg.evaluate_checkpoint(tmp / "a.ckpt", images=images, labels=labels, tta_flip=True,
+                                        score="mutual_information")
+    assert result.manifest["tta"] == {"scales": [1.0], "flip": True}
+    with pytest.raises(ArgumentError, match="alone is one view"):
+        selseg.evaluate_checkpoint(tmp / "a.ckpt", images=images, labels=labels, tta_scales=(1.0,))
+    with pytest.raises(ArgumentError, match="needs out"):
+        selseg.calibrate(tmp / "a.ckpt", images=images, labels=labels, tta_flip=True)

@@ -222,6 +222,36 @@ def test_failure_metrics_match_sklearn_and_brute_force():
     augrc = np.mean([np.mean(np.cumsum(wrong[np.argsort(o)]) / n) for o in order_keys])
     assert m["augrc"] == pytest.approx(augrc, rel=2e-3)
     assert m["aurc"] == pytest.approx(coverage_aurc(hist))
+    # AUPR-success: correct pixels positive, ranked by a low score
+    assert m["aupr_success"] == pytest.approx(average_precision_score(~wrong, -s), abs=1e-9)
+    # E-AURC: minus the AURC of every correct pixel accepted before any error, counted by hand
+    errors_first_n = np.maximum(0, np.arange(1, n + 1) - (n - wrong.sum()))
+    assert m["eaurc"] == pytest.approx(m["aurc"] - np.mean(errors_first_n / np.arange(1, n + 1)), abs=1e-9)
+    assert 0 < m["eaurc"] < m["aurc"]
+    # ECE of the confidence 1 - score, 15 equal-width bins, by hand on the pixels themselves
+    conf = 1 - s
+    group = np.minimum((conf * 15).astype(int), 14)
+    ece = sum(abs(np.sum(~wrong[group == g]) - np.sum(conf[group == g])) for g in range(15)) / n
+    assert m["ece"] == pytest.approx(ece, abs=1e-9)
+
+
+def test_ece_of_a_calibrated_and_an_overconfident_score():
+    from selseg.evaluation.streaming import failure_metrics
+
+    rng = np.random.default_rng(3)
+    n = 200000
+    conf = rng.uniform(0.5, 1.0, n)
+    right = rng.random(n) < conf  # correct with the probability the confidence says
+    t = np.zeros(n, np.int64)
+    p = np.where(right, 0, 1)
+    for score, expected in ((1 - conf, 0.0), (1 - np.sqrt(conf), None)):
+        hist = CoverageHistogram(2)
+        hist.update(torch.from_numpy(score), torch.from_numpy(p), torch.from_numpy(t))
+        ece = failure_metrics(hist)["ece"]
+        if expected is not None:
+            assert ece < 0.01
+        else:  # sqrt raises every confidence: over-confident by E[sqrt(c) - c] = 0.1119 on U(0.5, 1)
+            assert ece == pytest.approx(0.1119, abs=0.005)
 
 
 def test_coarse_miou_at_on_bin_edges_and_pro_rata():

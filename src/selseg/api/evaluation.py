@@ -19,7 +19,7 @@ from selseg.evaluation.examples import write_worst_best
 from selseg.evaluation.result import EvaluationResult
 from selseg.evaluation.scores import ENSEMBLE_SCORERS, NATIVE_SCORERS, scorer_names
 from selseg.evaluation.shifted_testset import frame_groups
-from selseg.api.network import checkpoint_list, load_network
+from selseg.api.network import check_tta, checkpoint_list, load_network
 from selseg.data.class_map import ClassMap
 from selseg.model.checkpoint import CheckpointMeta
 from selseg.progress import ProgressCallback
@@ -89,7 +89,8 @@ def _check_score_needs(score: str, mapped: bool, ensemble: bool) -> None:
         raise ArgumentError(f"score={score!r} is a softmax score on the network's own classes before a class map "
                             "groups them: it needs label_map")
     if score in ENSEMBLE_SCORERS and not ensemble:
-        raise ArgumentError(f"score={score!r} measures how an ensemble's members disagree: give several checkpoints")
+        raise ArgumentError(f"score={score!r} measures how an ensemble's members disagree: give several checkpoints "
+                            "(or test-time augmentation)")
 
 
 def evaluate_checkpoint(checkpoint: str | Path | list, *, images: str | Path, labels: str | Path,
@@ -98,6 +99,7 @@ def evaluate_checkpoint(checkpoint: str | Path | list, *, images: str | Path, la
                         class_table: str | None = None, batch_size: int = 4, calibration: str | Path | None = None,
                         bootstrap: int = 0, examples: int = 0, component_sizes: tuple[int, int] = COMPONENT_SIZES,
                         group_by: str | None = None, label_map: str | ClassMap | None = None,
+                        tta_scales: tuple[float, ...] | None = None, tta_flip: bool = False,
                         progress: ProgressCallback | None = None) -> EvaluationResult:
     """Evaluates a checkpoint on a labelled folder (``images`` + ``labels`` PNGs holding class
     ids, ``ood_id`` for OoD pixels and ``ignore_id`` for void) with every scorer.
@@ -120,6 +122,9 @@ def evaluate_checkpoint(checkpoint: str | Path | list, *, images: str | Path, la
         label_map: a class map ``SOURCE:TARGET`` (e.g. ``camvid:idd_level1``): the network is
             scored in the target table (labels in its train ids), its probabilities summed per
             group; the native softmax scores (``*_native``) are reported beside the grouped ones.
+        tta_scales, tta_flip: test-time augmentation: the network run on the frame at these
+            scales and (``tta_flip``) mirrored too, the views' probabilities averaged; the views'
+            disagreement is scored as an ensemble's (``mutual_information``, ``ood_decoder_spread``).
         progress: ``progress(what, done, total)`` after each batch.
     """
     start = time.time()
@@ -132,7 +137,8 @@ def evaluate_checkpoint(checkpoint: str | Path | list, *, images: str | Path, la
     check_label_ids(ood_id, ignore_id)
     if examples and out is None:
         raise ArgumentError("examples > 0 needs out (the folder the figures go to)")
-    model, meta, table = load_network(checkpoint, label_map)
+    tta = check_tta(tta_scales, tta_flip)
+    model, meta, table = load_network(checkpoint, label_map, tta)
     check_class_table(meta, class_table, Path(images), table)
     names = table.class_names
     check_label_ids(ood_id, ignore_id, len(names), ood_only)
@@ -151,8 +157,8 @@ def evaluate_checkpoint(checkpoint: str | Path | list, *, images: str | Path, la
     # the classwise scorers rank within the classes by the calibration's validation counts
     cdfs = cal.class_cdfs() if cal is not None else {}
     ensemble = len(checkpoint_list(checkpoint)) > 1
-    base_scorers = scorer_names(class_mapped=label_map is not None, ensemble=ensemble)
-    _check_score_needs(score, label_map is not None, ensemble)
+    base_scorers = scorer_names(class_mapped=label_map is not None, ensemble=ensemble or tta is not None)
+    _check_score_needs(score, label_map is not None, ensemble or tta is not None)
     if score not in base_scorers and score not in cdfs:
         raise ArgumentError(f"score={score!r} ranks the scores within each predicted class by a validation set: it "
                             "needs a calibration that holds it" + (f" ({calibration} does not: recalibrate it)"
@@ -188,6 +194,7 @@ def evaluate_checkpoint(checkpoint: str | Path | list, *, images: str | Path, la
         manifest={"group_by": group_by, "checkpoint": _checkpoint_record(checkpoint), "class_table": table.name,
                   "config": meta.config,
                   "label_map": None if label_map is None else model.class_map.to_dict(),
+                  "tta": None if tta is None else {"scales": list(tta[0]), "flip": tta[1]},
                   "git_commit": git_commit(), "images": str(images), "labels": str(labels),
                   "image_count": len(data), "listing_sha256": _pairs_checksum(data.pairs),
                   "ood_id": ood_id, "ignore_id": ignore_id, "ood_only": ood_only,
@@ -205,6 +212,7 @@ def calibrate(checkpoint: str | Path, *, images: str | Path, labels: str | Path,
               ignore_id: int = IGNORE_INDEX, ood_only: bool = False, resize: tuple[int, int] | None = None,
               tpr: float = DEFAULT_TPR, coverages: tuple[float, ...] = REPORTED_COVERAGES, batch_size: int = 4,
               out: str | Path | None = None, label_map: str | ClassMap | None = None,
+              tta_scales: tuple[float, ...] | None = None, tta_flip: bool = False,
               progress: ProgressCallback | None = None) -> Calibration:
     """Chooses every scorer's operating points on a validation folder (same format as
     :func:`evaluate_checkpoint`'s) and writes them to ``out`` (default
@@ -219,12 +227,17 @@ def calibrate(checkpoint: str | Path, *, images: str | Path, labels: str | Path,
     ensemble = len(checkpoint_list(checkpoint)) > 1
     if ensemble and out is None:
         raise ArgumentError("an ensemble's calibration needs out (there is no one checkpoint to put it beside)")
-    model, meta, table = load_network(checkpoint, label_map)
+    tta = check_tta(tta_scales, tta_flip)
+    if tta is not None and out is None:
+        raise ArgumentError("a test-time-augmented calibration needs out (the checkpoint's own calibration is for the "
+                            "network alone)")
+    model, meta, table = load_network(checkpoint, label_map, tta)
     check_class_table(meta, None, Path(images), table)
     names = table.class_names
     check_label_ids(ood_id, ignore_id, len(names), ood_only)
     ev = evaluate(model, LabelledOoDFolder(images, labels, len(names), ood_id, ignore_id, ood_only, resize),
-                  names, batch_size, scorers=scorer_names(class_mapped=label_map is not None, ensemble=ensemble),
+                  names, batch_size, scorers=scorer_names(class_mapped=label_map is not None,
+                                                          ensemble=ensemble or tta is not None),
                   progress=progress, what="calibrating")
     record = _checkpoint_record(checkpoint)
     cal = Calibration(checkpoint=record if isinstance(record, str) else " + ".join(record), class_table=table.name, validation_images=str(images),

@@ -42,12 +42,27 @@ def is_ensemble(checkpoint) -> bool:
     return len(checkpoint_list(checkpoint)) > 1
 
 
-def load_network(checkpoint, label_map: str | ClassMap | None = None) -> tuple[nn.Module, CheckpointMeta, ClassTable]:
+def check_tta(tta_scales, tta_flip: bool) -> tuple[tuple[float, ...], bool] | None:
+    """(scales, flip) of test-time augmentation, or None for none."""
+    if not tta_scales and not tta_flip:
+        return None
+    scales = tuple(float(x) for x in (tta_scales or (1.0,)))
+    if any(not 0 < x <= 4 for x in scales) or len(set(scales)) != len(scales):
+        raise ArgumentError(f"tta_scales={list(scales)} must be distinct factors in (0, 4]")
+    if len(scales) == 1 and not tta_flip:
+        raise ArgumentError(f"tta_scales={list(scales)} alone is one view: give two scales or more, or tta_flip")
+    return scales, bool(tta_flip)
+
+
+def load_network(checkpoint, label_map: str | ClassMap | None = None, tta: tuple[tuple[float, ...], bool] | None = None
+                 ) -> tuple[nn.Module, CheckpointMeta, ClassTable]:
     """(network, the first checkpoint's metadata, the class table its outputs are in).
 
     ``checkpoint``: a path, or a list of several (an :class:`~selseg.model.ensemble.Ensemble`:
     they must segment the same classes). ``label_map``: the network wrapped in a
     :class:`~selseg.model.class_mapped.ClassMappedModel`, its outputs in the map's target table.
+    ``tta``: (scales, flip) from :func:`check_tta`, the network (or ensemble) run on those views
+    of each frame (:class:`~selseg.model.ensemble.TestTimeAugmentation`).
     A map from another table than the checkpoints', or members of other classes, are refused
     before any work."""
     paths = checkpoint_list(checkpoint)
@@ -63,6 +78,10 @@ def load_network(checkpoint, label_map: str | ClassMap | None = None) -> tuple[n
         from selseg.model.ensemble import Ensemble
 
         model = Ensemble([m for m, _ in loaded]).eval()
+    if tta is not None:
+        from selseg.model.ensemble import TestTimeAugmentation
+
+        model = TestTimeAugmentation(model, *tta).eval()
     if cmap is None:
         return model, meta, meta.class_table
     if not same_classes(meta.class_table, cmap.source):

@@ -135,6 +135,13 @@ def _one_or_list(paths: list[str]):
     return paths[0] if len(paths) == 1 else paths
 
 
+def _tta_args(p) -> None:
+    p.add_argument("--tta-flip", action="store_true", help="test-time augmentation: also the mirrored frame")
+    p.add_argument("--tta-scales", type=float, nargs="+", metavar="S",
+                   help="test-time augmentation: the frame at these scales too (e.g. 0.75 1 1.25), probabilities "
+                        "averaged over the views")
+
+
 def _label_map_arg(p) -> None:
     p.add_argument("--label-map", metavar="SOURCE:TARGET",
                    help="score the network in another class table through a shipped class map, e.g. "
@@ -168,6 +175,7 @@ def _add_evaluate(sub) -> None:
                                                     "per frame: family, corruption or severity of a make-shifted-testset "
                                                     "folder")
     _label_map_arg(p)
+    _tta_args(p)
     p.add_argument("--out", required=True, help="folder for metrics.json")
     _quiet(p)
     p.set_defaults(func=_cmd_evaluate)
@@ -186,6 +194,7 @@ def _add_calibrate(sub) -> None:
     p.add_argument("--coverages", type=float, nargs="+", default=list(REPORTED_COVERAGES))
     p.add_argument("--out", help="calibration file (default: CHECKPOINT.calibration.json)")
     _label_map_arg(p)
+    _tta_args(p)
     _quiet(p)
     p.set_defaults(func=_cmd_calibrate)
 
@@ -290,7 +299,8 @@ def _cmd_calibrate(args) -> int:
     with progress_bar(args.quiet) as progress:
         cal = calibrate(_one_or_list(args.checkpoint), images=args.images, labels=args.labels, ood_id=args.ood_id,
                         ignore_id=args.ignore_id, ood_only=args.ood_only, resize=_size(args.resize), tpr=args.tpr,
-                        coverages=tuple(args.coverages), out=args.out, label_map=args.label_map, progress=progress)
+                        coverages=tuple(args.coverages), out=args.out, label_map=args.label_map,
+                        tta_scales=args.tta_scales, tta_flip=args.tta_flip, progress=progress)
     print(f"selseg: wrote {cal.path}")
     return 0
 
@@ -304,7 +314,8 @@ def _cmd_evaluate(args) -> int:
             ignore_id=args.ignore_id, ood_only=args.ood_only, resize=_size(args.resize), score=args.score,
             class_table=args.class_table, batch_size=args.batch_size, calibration=args.calibration,
             bootstrap=args.bootstrap, examples=args.examples, component_sizes=tuple(args.component_sizes),
-            group_by=args.group_by, label_map=args.label_map, progress=progress)
+            group_by=args.group_by, label_map=args.label_map, tta_scales=args.tta_scales, tta_flip=args.tta_flip,
+            progress=progress)
     ood = result.ood or {}
     detection = (f"OoD best IoU {format_number(ood.get('best_iou'))}, AUROC {format_number(ood.get('auroc'))}, AP {format_number(ood.get('ap'))}, "
                  f"FPR95 {format_number(ood.get('fpr95'))}" if format_number(ood.get("auroc")) != "n/a" else "no OoD pixels in the labels")

@@ -284,13 +284,44 @@ def augrc_from_bins(counts: torch.Tensor, errors: torch.Tensor) -> float:
     return float(per_bin.sum()) / total / total
 
 
+ECE_BINS = 15  # equal-width confidence bins of the expected calibration error (Guo et al., 2017)
+
+
 def failure_metrics(hist: CoverageHistogram) -> dict[str, float]:
     """Failure detection from a CoverageHistogram: the score should rank misclassified pixels
-    (positive) above correct ones. AUROC, AUPR-error (AP with errors positive), AURC, AUGRC;
-    ties within a bin."""
+    (positive) above correct ones. AUROC, AUPR-error (AP with errors positive), AUPR-success
+    (AP with correct pixels positive, ranked by a low score), AURC, E-AURC (AURC minus that of
+    the ranking that accepts every correct pixel first), AUGRC, and ECE (1 - score read as the
+    probability of being correct, in 15 equal-width bins: a calibration error for max_softmax,
+    whose 1 - score is the predicted class's probability; for the other scores it says how far
+    their ranks are from probabilities). Ties within a bin."""
     counts, errors = pixels_and_errors(hist)
     as_ood = OoDHistogram(hist.bins)
     as_ood.counts = torch.stack([counts - errors, errors])
     curve = as_ood.curve()
+    as_success = OoDHistogram(hist.bins)
+    as_success.counts = torch.stack([errors.flip(0), (counts - errors).flip(0)])
+    aurc = aurc_from_bins(counts, errors)
+    total, wrong = int(counts.sum()), int(errors.sum())
+    optimal = aurc_from_bins(torch.tensor([total - wrong, wrong]), torch.tensor([0, wrong]))
     return {"auroc": auroc(curve), "aupr_error": average_precision(curve),
-            "aurc": aurc_from_bins(counts, errors), "augrc": augrc_from_bins(counts, errors)}
+            "aupr_success": average_precision(as_success.curve()), "aurc": aurc, "eaurc": aurc - optimal,
+            "augrc": augrc_from_bins(counts, errors), "ece": expected_calibration_error(counts, errors)}
+
+
+def expected_calibration_error(counts: torch.Tensor, errors: torch.Tensor, bins: int = ECE_BINS) -> float:
+    """ECE of the confidence ``1 - score`` from per-score-bin pixel and error counts (score bin
+    b of B holds scores in [b / B, (b + 1) / B), taken at its centre): sum over equal-width
+    confidence bins of |accuracy - mean confidence| x their share of the pixels."""
+    n = counts.double()
+    total = float(n.sum())
+    if not total:
+        return float("nan")
+    b = torch.arange(len(n), dtype=torch.float64)
+    confidence = 1.0 - (b + 0.5) / len(n)
+    group = (confidence * bins).long().clamp(max=bins - 1)
+    pixels = torch.zeros(bins, dtype=torch.float64).index_add_(0, group, n)
+    correct = torch.zeros(bins, dtype=torch.float64).index_add_(0, group, n - errors.double())
+    conf_sum = torch.zeros(bins, dtype=torch.float64).index_add_(0, group, n * confidence)
+    used = pixels > 0
+    return float(((correct[used] - conf_sum[used]).abs()).sum() / total)

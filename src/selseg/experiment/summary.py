@@ -14,7 +14,8 @@ from selseg.experiment.restored import is_restored, restored_wall_time
 OOD_KEYS = ("best_iou", "val_iou", "auroc", "ap", "fpr95", "siou_gt", "ppv", "mean_f1", "validation.best_iou",
             "validation.ap")
 COVERAGE_KEYS = ("miou", "miou@0.9", "miou@0.8", "miou@0.6", "miou@0.4", "aurc", "val_miou@0.6", "validation.miou",
-                 "validation.aurc")
+                 "validation.aurc", "augrc", "eaurc", "aupr_error", "aupr_success", "ece")
+FAILURE_KEYS = ("augrc", "eaurc", "aupr_error", "aupr_success", "ece")  # of the row's scorer (metrics.json "failure")
 
 
 def row_numbers(metrics: EvaluationResult, score: str, kind: str,
@@ -35,7 +36,8 @@ def row_numbers(metrics: EvaluationResult, score: str, kind: str,
     at = cov.get("miou_at") or {}
     return {"miou": metrics.miou, **{f"miou@{c}": at.get(c) for c in ("0.9", "0.8", "0.6", "0.4")},
             "aurc": cov.get("aurc"), "val_miou@0.6": ((cal.get("coverage") or {}).get("0.6") or {}).get("miou"),
-            "validation.miou": val.get("miou"), "validation.aurc": val.get("aurc")}
+            "validation.miou": val.get("miou"), "validation.aurc": val.get("aurc"),
+            **{k: (block.get("failure") or {}).get(k) for k in FAILURE_KEYS}}
 
 
 def _read_calibration(folder: Path) -> Calibration | None:
