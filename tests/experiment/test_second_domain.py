@@ -11,6 +11,7 @@ from PIL import Image
 from selseg.config import ConfigError
 from selseg.experiment.run import row_runs, run_experiment
 from selseg.experiment.spec import load_experiment
+from tests.experiment.scripts import load_script
 from tests.experiment.test_experiment import DEMO, _assert_refused
 from tests.fakedata import tiny_overrides, write_ood_folder, write_segnet_tree
 from tests.official_layouts import write_idd
@@ -76,6 +77,21 @@ def test_a_second_domain_is_divided_scored_through_the_map_and_summarised(experi
     stamp = (sets / "test-idd" / "manifest.json").stat().st_mtime_ns
     run_experiment(spec, train=False)
     assert (sets / "test-idd" / "manifest.json").stat().st_mtime_ns == stamp
+    # the figure of experiments/real_shift_figure.py: frames spaced over the test part, each
+    # predicted through the map at the run's IDD-validation threshold
+    import sys
+
+    figure = load_script("real_shift_figure")
+    out = tmp_path / "idd.png"
+    argv = ["real_shift_figure", "--run", f"{run.path}:max_softmax", "--test-set", str(sets / "test-idd"),
+            "--frames", "2", "--resize", "30", "40", "--out", str(out)]
+    old_argv, sys.argv = sys.argv, argv
+    try:
+        figure.main()
+    finally:
+        sys.argv = old_argv
+    image = np.asarray(Image.open(out))
+    assert image.ndim == 3 and image.shape[1] > 2 * image.shape[0]  # one row a frame, five columns
 
 
 def test_second_domain_mistakes_are_refused(experiment):

@@ -164,7 +164,9 @@ HEADERS = {"best_iou": "best IoU (test-chosen)", "val_iou": "IoU (val-chosen thr
            "fpr95": "FPR95", "siou_gt": "sIoU gt", "ppv": "PPV", "mean_f1": "mean F1", "miou": "mIoU", "miou@0.9": "mIoU@90%", "miou@0.8": "mIoU@80%", "miou@0.6": "mIoU@60%",
            "miou@0.4": "mIoU@40%", "aurc": "AURC", "val_miou@0.6": "mIoU @ val-chosen 60% thr.",
            "validation.best_iou": "validation set: best IoU", "validation.ap": "validation set: AP",
-           "validation.miou": "validation set: mIoU", "validation.aurc": "validation set: AURC"}
+           "validation.miou": "validation set: mIoU", "validation.aurc": "validation set: AURC",
+           "augrc": "AUGRC", "eaurc": "E-AURC", "aupr_error": "AUPR-error", "aupr_success": "AUPR-success",
+           "ece": "ECE (1 - score)"}
 
 
 def _band(entry: dict) -> tuple[list[float], list[float], list[float]] | None:
@@ -222,7 +224,8 @@ def write_summary(spec, out: Path, row_runs: dict, log=print) -> Path:
     for line in left_out:
         log(f"selseg experiment: left out of the summary: {line}")
     lines = [f"# {spec.name}", "", "Cells: mean over seeds (each seed's value) [95% bootstrap interval over the "
-             "test images, first seed]. Lower is better for FPR95 and AURC.", ""]
+             "test images, first seed]. Lower is better for FPR95, AURC, AUGRC, E-AURC and ECE; the failure columns "
+             "(AUGRC ... ECE) rank misclassified pixels by the row's score.", ""]
     for task_name, table in data.items():
         task = spec.tasks[task_name.split("/")[0]]
         keys = OOD_KEYS if task.kind == "ood" else COVERAGE_KEYS
