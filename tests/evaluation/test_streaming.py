@@ -9,6 +9,7 @@ from selseg.evaluation.evaluate import Evaluator
 from selseg.evaluation.ood_metrics import ood_metrics
 from selseg.evaluation.scores import SCORERS
 from selseg.evaluation.selective import coverage_curve
+from selseg.conventions import IGNORE_INDEX
 from selseg.evaluation.streaming import CoverageHistogram, OoDHistogram, coverage_aurc
 
 
@@ -326,3 +327,47 @@ def test_coverage_intervals_resolve_scores_piled_near_zero():
         per.update_image({"s": s}, None, None, torch.where(wrong, (t + 1) % 3, t), t)
     out = per.bootstrap(100, seed=0)
     assert out["coverage"]["s"]["miou@0.4"][0] > out["coverage"]["s"]["miou@0.6"][1]
+
+
+def test_frame_failure_metrics_against_scipy_and_by_hand():
+    from scipy.stats import spearmanr
+
+    from selseg.evaluation.streaming import frame_failure_metrics
+
+    rng = np.random.default_rng(4)
+    risk = rng.random(300)
+    score = np.round(risk + rng.normal(0, 0.3, 300), 1)  # ties
+    m = frame_failure_metrics(torch.from_numpy(score), torch.from_numpy(risk))
+    assert m["spearman"] == pytest.approx(spearmanr(score, risk).statistic, abs=1e-9)
+    order = np.argsort(score, kind="stable")
+    by_hand = np.mean(np.cumsum(risk[order]) / np.arange(1, 301))
+    best = np.mean(np.cumsum(np.sort(risk)) / np.arange(1, 301))
+    assert m["aurc"] == pytest.approx(by_hand) and m["eaurc"] == pytest.approx(by_hand - best)
+    assert m["eaurc"] > 0 and m["frames"] == 300
+    perfect = frame_failure_metrics(torch.from_numpy(risk), torch.from_numpy(risk))
+    assert perfect["eaurc"] == pytest.approx(0, abs=1e-12) and perfect["spearman"] == pytest.approx(1)
+
+
+def test_the_evaluator_keeps_each_frames_mean_score_and_risk():
+    from selseg.evaluation.evaluate import Evaluator
+
+    rng = torch.Generator().manual_seed(0)
+    logits = torch.randn(3, 4, 6, 8, generator=rng)
+    seg = torch.randint(0, 4, (3, 6, 8), generator=rng)
+    seg[1] = IGNORE_INDEX  # a frame with no labelled pixel: not a frame of the aggregate
+    seg[2, :3] = IGNORE_INDEX
+    ev = Evaluator(("a", "b", "c", "d"), scorers=("max_softmax",), ood=False)
+    ev.update({"seg_logits": logits, "ood_logits": torch.zeros(3, 1, 6, 8)}, {"seg": seg})
+    frames = ev.segmentation()["failure"]["max_softmax"]["frames"]
+    score = 1 - torch.softmax(logits, 1).amax(1)
+    pred = logits.argmax(1)
+    means, risks = [], []
+    for i in (0, 2):
+        lab = seg[i] != IGNORE_INDEX
+        means.append(float(score[i][lab].mean()))
+        risks.append(float((pred[i][lab] != seg[i][lab]).float().mean()))
+    from selseg.evaluation.streaming import frame_failure_metrics
+
+    expected = frame_failure_metrics(torch.tensor(means, dtype=torch.float64), torch.tensor(risks, dtype=torch.float64))
+    assert frames == pytest.approx(expected)
+    assert frames["frames"] == 2

@@ -13,7 +13,7 @@ from selseg.evaluation.confusion import ConfusionMatrix
 from selseg.evaluation.scores import ALL_SCORERS, SCORERS
 from selseg.evaluation.selective import COVERAGES, miou_at
 from selseg.evaluation.streaming import (CoverageHistogram, OoDHistogram, PerImageSummaries, coverage_aurc,
-                                        failure_metrics)
+                                        failure_metrics, frame_failure_metrics)
 from selseg.progress import ProgressCallback, tracked
 
 
@@ -41,6 +41,8 @@ class Evaluator:
         self.class_names, self.scorers = tuple(class_names), tuple(scorers)
         self.confusion = ConfusionMatrix(len(class_names))
         self.coverage = {s: CoverageHistogram(len(class_names)) for s in scorers}
+        # per scorer, per frame with labelled pixels: (mean score, labelled pixels, errors)
+        self.frames: dict[str, list[torch.Tensor]] = {s: [] for s in scorers}
         self.ood_hist = {s: OoDHistogram() for s in scorers} if ood else {}  # 16 MiB a scorer
         self.images = 0
         self.groups: dict[str, Evaluator] = {}  # filled by evaluate(groups=...)
@@ -69,8 +71,13 @@ class Evaluator:
             else:
                 raw = scores[base] if base in scores else SCORERS[base](outputs).cpu()
                 scores[name] = classwise_scores(raw, prediction, self.class_cdfs[name])
+        pixels = labelled.sum(dim=(1, 2))
+        errors = ((prediction != seg) & labelled).sum(dim=(1, 2))
+        framed = pixels > 0
         for name, score in scores.items():
             self.coverage[name].update(score[labelled], prediction[labelled], seg[labelled])
+            mean = (score.double() * labelled).sum(dim=(1, 2)) / pixels.clamp(min=1)
+            self.frames[name].append(torch.stack([mean, pixels.double(), errors.double()], 1)[framed])
             if ood is not None and name in self.ood_hist:
                 valid = ood != IGNORE_INDEX
                 self.ood_hist[name].update(score[valid], ood[valid] == OOD)
@@ -86,7 +93,8 @@ class Evaluator:
 
     def segmentation(self) -> dict:
         """mIoU, per-class IoU, and per scorer the coverage curve, mIoU at 90/80/60/40% and AURC,
-        and failure detection (misclassified pixels as positives: AUROC, AUPR-error, AURC, AUGRC)."""
+        and failure detection (misclassified pixels as positives: AUROC, AUPR-error and -success,
+        AURC, E-AURC, AUGRC, ECE; and per frame, ``frames``: its mean score against its risk)."""
         result = {"seg": {"miou": self.confusion.miou(), "pixel_accuracy": self.confusion.pixel_accuracy(),
                           "per_class_iou": dict(zip(self.class_names, self.confusion.iou().tolist()))},
                   "coverage": {}}
@@ -94,7 +102,9 @@ class Evaluator:
             curve = hist.curve(COVERAGES)
             result["coverage"][name] = {"curve": curve, "aurc": coverage_aurc(hist),
                                         "miou_at": {str(c): miou_at(curve, c) for c in REPORTED_COVERAGES}}
-            result.setdefault("failure", {})[name] = failure_metrics(hist)
+            frames = torch.cat(self.frames[name]) if self.frames[name] else torch.zeros(0, 3, dtype=torch.float64)
+            result.setdefault("failure", {})[name] = {
+                **failure_metrics(hist), "frames": frame_failure_metrics(frames[:, 0], frames[:, 2] / frames[:, 1])}
         return result
 
     def ood(self) -> dict:

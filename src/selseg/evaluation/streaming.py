@@ -325,3 +325,37 @@ def expected_calibration_error(counts: torch.Tensor, errors: torch.Tensor, bins:
     conf_sum = torch.zeros(bins, dtype=torch.float64).index_add_(0, group, n * confidence)
     used = pixels > 0
     return float(((correct[used] - conf_sum[used]).abs()).sum() / total)
+
+
+def _average_ranks(values: torch.Tensor) -> torch.Tensor:
+    """Ranks 1..n of ``values``, ties given the mean of their ranks."""
+    order = torch.argsort(values, stable=True)
+    ranks = torch.empty(len(values), dtype=torch.float64)
+    ranks[order] = torch.arange(1, len(values) + 1, dtype=torch.float64)
+    unique, inverse = torch.unique(values, return_inverse=True)
+    sums = torch.zeros(len(unique), dtype=torch.float64).index_add_(0, inverse, ranks)
+    counts = torch.zeros(len(unique), dtype=torch.float64).index_add_(0, inverse, torch.ones_like(ranks))
+    return (sums / counts)[inverse]
+
+
+def frame_failure_metrics(frame_scores: torch.Tensor, frame_risks: torch.Tensor) -> dict[str, float]:
+    """Failure detection at the frame level (as ValUES aggregates): each frame's score (the
+    mean of its labelled pixels' scores) against its own risk (1 - its pixel accuracy). AURC
+    over frames (frames accepted lowest score first, the risk the mean of the accepted frames';
+    ties in frame order, which is arbitrary), E-AURC (minus the AURC of accepting the frames by
+    their true risk) and the Spearman correlation of score and risk."""
+    n = len(frame_scores)
+    if n == 0:
+        return {"frames": 0, "aurc": float("nan"), "eaurc": float("nan"), "spearman": float("nan")}
+    risks = frame_risks.double()
+
+    def aurc(order: torch.Tensor) -> float:
+        accepted = torch.cumsum(risks[order], 0) / torch.arange(1, n + 1, dtype=torch.float64)
+        return float(accepted.mean())
+
+    by_score = aurc(torch.argsort(frame_scores.double(), stable=True))
+    rs, rr = _average_ranks(frame_scores.double()), _average_ranks(risks)
+    rs, rr = rs - rs.mean(), rr - rr.mean()
+    denominator = float(torch.sqrt((rs * rs).sum() * (rr * rr).sum()))
+    return {"frames": n, "aurc": by_score, "eaurc": by_score - aurc(torch.argsort(risks, stable=True)),
+            "spearman": float((rs * rr).sum()) / denominator if denominator else float("nan")}

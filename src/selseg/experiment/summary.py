@@ -14,7 +14,8 @@ from selseg.experiment.restored import is_restored, restored_wall_time
 OOD_KEYS = ("best_iou", "val_iou", "auroc", "ap", "fpr95", "siou_gt", "ppv", "mean_f1", "validation.best_iou",
             "validation.ap")
 COVERAGE_KEYS = ("miou", "miou@0.9", "miou@0.8", "miou@0.6", "miou@0.4", "aurc", "val_miou@0.6", "validation.miou",
-                 "validation.aurc", "augrc", "eaurc", "aupr_error", "aupr_success", "ece")
+                 "validation.aurc", "augrc", "eaurc", "aupr_error", "aupr_success", "ece", "frames.aurc",
+                 "frames.spearman")
 FAILURE_KEYS = ("augrc", "eaurc", "aupr_error", "aupr_success", "ece")  # of the row's scorer (metrics.json "failure")
 
 
@@ -37,7 +38,8 @@ def row_numbers(metrics: EvaluationResult, score: str, kind: str,
     return {"miou": metrics.miou, **{f"miou@{c}": at.get(c) for c in ("0.9", "0.8", "0.6", "0.4")},
             "aurc": cov.get("aurc"), "val_miou@0.6": ((cal.get("coverage") or {}).get("0.6") or {}).get("miou"),
             "validation.miou": val.get("miou"), "validation.aurc": val.get("aurc"),
-            **{k: (block.get("failure") or {}).get(k) for k in FAILURE_KEYS}}
+            **{k: (block.get("failure") or {}).get(k) for k in FAILURE_KEYS},
+            **{f"frames.{k}": ((block.get("failure") or {}).get("frames") or {}).get(k) for k in ("aurc", "spearman")}}
 
 
 def _read_calibration(folder: Path) -> Calibration | None:
@@ -166,7 +168,7 @@ HEADERS = {"best_iou": "best IoU (test-chosen)", "val_iou": "IoU (val-chosen thr
            "validation.best_iou": "validation set: best IoU", "validation.ap": "validation set: AP",
            "validation.miou": "validation set: mIoU", "validation.aurc": "validation set: AURC",
            "augrc": "AUGRC", "eaurc": "E-AURC", "aupr_error": "AUPR-error", "aupr_success": "AUPR-success",
-           "ece": "ECE (1 - score)"}
+           "ece": "ECE (1 - score)", "frames.aurc": "frame AURC", "frames.spearman": "frame score-risk Spearman"}
 
 
 def _band(entry: dict) -> tuple[list[float], list[float], list[float]] | None:
