@@ -13,7 +13,10 @@
 
 from __future__ import annotations
 
-import torch
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # no torch import for what only reads the constants (``selseg --help``)
+    import torch
 
 IGNORE_INDEX = 255
 IN_DIST = 0

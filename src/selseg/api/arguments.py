@@ -6,11 +6,8 @@ import math
 from numbers import Integral, Real
 
 from selseg.evaluation.classwise import CLASSWISE_BASES, is_classwise
+from selseg.errors import ArgumentError  # noqa: F401  (raised here, and re-exported)
 from selseg.evaluation.scores import ALL_SCORERS, SCORERS
-
-
-class ArgumentError(ValueError):
-    """An argument of a selseg API function is invalid; the message names it."""
 
 
 def check_scorer(score: str, name: str = "score", classwise: bool = False, native: bool = True) -> str:

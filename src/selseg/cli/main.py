@@ -6,18 +6,54 @@ import argparse
 import sys
 from pathlib import Path
 
-from selseg.api.arguments import ArgumentError, check_non_negative, check_positive
-from selseg.cli.progress import progress_bar
-from selseg.config import ConfigError
 from selseg.conventions import COMPONENT_SIZES, DEFAULT_SCORER, DEFAULT_TPR, IGNORE_INDEX, OOD_LABEL, REPORTED_COVERAGES
-from selseg.data.errors import DatasetError
-from selseg.evaluation.result import ResultFileError, format_number
-from selseg.model.checkpoint import CheckpointError
-from selseg.model.pretrained_weights import PretrainedWeightsUnavailable
-from selseg.training.run_folder import RunFolderError
+from selseg.errors import ArgumentError
 
-USER_ERRORS = (ArgumentError, CheckpointError, ConfigError, DatasetError, PretrainedWeightsUnavailable,
-               ResultFileError, RunFolderError, FileNotFoundError)
+# what the parser and --help need is imported above; torch, Lightning and the library below a
+# command are imported when the command runs (``selseg --help`` answers at once)
+
+
+def user_errors() -> tuple[type[BaseException], ...]:
+    """The errors that are the user's to fix: one line on stderr and exit status 2."""
+    from selseg.config import ConfigError
+    from selseg.data.errors import DatasetError
+    from selseg.evaluation.result import ResultFileError
+    from selseg.model.checkpoint import CheckpointError
+    from selseg.model.pretrained_weights import PretrainedWeightsUnavailable
+    from selseg.training.run_folder import RunFolderError
+
+    return (ArgumentError, CheckpointError, ConfigError, DatasetError, PretrainedWeightsUnavailable,
+            ResultFileError, RunFolderError, FileNotFoundError)
+
+
+def progress_bar(quiet: bool):
+    from selseg.cli.progress import progress_bar as bar
+
+    return bar(quiet)
+
+
+def check_positive(value, name: str):
+    from selseg.api.arguments import check_positive as check
+
+    return check(value, name)
+
+
+def check_non_negative(value, name: str):
+    from selseg.api.arguments import check_non_negative as check
+
+    return check(value, name)
+
+
+def format_number(value) -> str:
+    from selseg.evaluation.result import format_number as fmt
+
+    return fmt(value)
+
+
+def _config_error(message: str) -> Exception:
+    from selseg.config import ConfigError
+
+    return ConfigError(message)
 
 
 def _quiet(p) -> None:
@@ -426,13 +462,13 @@ def _cmd_make_shifted(args) -> int:
         return 0
     if args.preview:
         if not args.preview_out:
-            raise ConfigError("--preview needs --preview-out PNG")
+            raise _config_error("--preview needs --preview-out PNG")
         out = preview_corruptions(args.preview, out=args.preview_out, corruptions=tuple(args.corruptions),
                                   severities=tuple(args.severities), resize=args.resize, seed=args.seed)
         print(f"selseg: wrote {out}")
         return 0
     if not args.out:
-        raise ConfigError("--out is required (or --preview / --list)")
+        raise _config_error("--out is required (or --preview / --list)")
     with progress_bar(args.quiet) as progress:
         out = make_shifted_testset(out=args.out, images=args.images, labels=args.labels, in_dist=args.in_dist,
                                    format=args.format, class_table=args.class_table, split=args.split,
@@ -459,7 +495,7 @@ def _cmd_train(args) -> int:
     if config is None and args.resume and args.run_dir:
         config = str(Path(args.run_dir) / "config.yaml")
     if config is None:
-        raise ConfigError("selseg train needs --config FILE (or --resume --run-dir RUN)")
+        raise _config_error("selseg train needs --config FILE (or --resume --run-dir RUN)")
     overrides = [*args.overrides, *(["trainer.enable_progress_bar=false"] if args.quiet else [])]
     with progress_bar(args.quiet) as progress:
         run = train(config, overrides=overrides, run_dir=args.run_dir, resume=args.resume, evaluate=not args.no_eval,
@@ -512,7 +548,7 @@ def _cmd_experiment(args) -> int:
 
     check_non_negative(args.examples, "--examples")
     if args.summary_only and (args.tasks or args.reevaluate or args.examples):
-        raise ConfigError("--summary-only evaluates nothing: drop --tasks, --reevaluate and --examples")
+        raise _config_error("--summary-only evaluates nothing: drop --tasks, --reevaluate and --examples")
     spec = load_experiment(args.file)
     if args.restore:
         from selseg.experiment.run import check_selection, restore
@@ -606,9 +642,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    errors = user_errors()
     try:
         return args.func(args)
-    except USER_ERRORS as err:
+    except errors as err:
         print(f"selseg: error: {err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt as err:  # a training stopped by Ctrl-C / SIGTERM says which (128 + signal)
