@@ -179,6 +179,10 @@ class TrainerConfig:
     deterministic: bool = False
     enable_progress_bar: bool = True
     compile: bool = False  # torch.compile the network (first steps pay the compile time)
+    # where a run is, on stderr when it is not a terminal and in status.json: every N steps or M seconds
+    progress_every_n_steps: int = 50
+    progress_every_s: float = 60.0
+    verbose: bool = False  # Lightning's model table and the dependencies' warnings
 
 
 @dataclass
@@ -523,6 +527,8 @@ def _validate_loss(loss: DictConfig, check: _Checks) -> None:
 def _validate_trainer(t: DictConfig, check: _Checks) -> None:
     check.number("trainer.log_every_n_steps", t.log_every_n_steps, AT_LEAST_1, integer=True)
     check.number("trainer.num_nodes", t.num_nodes, AT_LEAST_1, integer=True)
+    check.number("trainer.progress_every_n_steps", t.progress_every_n_steps, AT_LEAST_1, integer=True)
+    check.number("trainer.progress_every_s", t.progress_every_s, POSITIVE)
     # Lightning's meanings: a float is a fraction of the batches, an int a number of them
     limit = t.limit_val_batches
     check.require(_is_number(limit, integer=True) and limit >= 0 or _is_number(limit) and 0 <= limit <= 1,

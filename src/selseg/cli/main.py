@@ -73,6 +73,8 @@ def _add_train(sub) -> None:
     p.add_argument("--run-dir", help="the run folder (overrides run_dir); with --resume and no --config, "
                                      "the run's own config.yaml is used")
     p.add_argument("--no-eval", action="store_true", help="skip the evaluation and report after training")
+    p.add_argument("--verbose", action="store_true",
+                   help="Lightning's model table and the dependencies' warnings (off by default)")
     _quiet(p)
     p.set_defaults(func=_cmd_train)
 
@@ -496,7 +498,8 @@ def _cmd_train(args) -> int:
         config = str(Path(args.run_dir) / "config.yaml")
     if config is None:
         raise _config_error("selseg train needs --config FILE (or --resume --run-dir RUN)")
-    overrides = [*args.overrides, *(["trainer.enable_progress_bar=false"] if args.quiet else [])]
+    overrides = [*args.overrides, *(["trainer.enable_progress_bar=false"] if args.quiet else []),
+                 *(["trainer.verbose=true"] if args.verbose else [])]
     with progress_bar(args.quiet) as progress:
         run = train(config, overrides=overrides, run_dir=args.run_dir, resume=args.resume, evaluate=not args.no_eval,
                     progress=progress)

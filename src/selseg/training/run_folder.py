@@ -236,7 +236,8 @@ def _tables_by_name(cfg: dict) -> dict:
 
 
 # how a run is shown, not what it computes: a resume may change them
-PRESENTATION_KEYS = {"trainer.enable_progress_bar"}
+PRESENTATION_KEYS = {"trainer.enable_progress_bar", "trainer.progress_every_n_steps", "trainer.progress_every_s",
+                     "trainer.verbose"}
 
 
 def _differing_keys(a, b, prefix: str = "") -> list[str]:

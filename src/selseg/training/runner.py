@@ -26,6 +26,7 @@ from selseg.training.checkpoint_io import AtomicCheckpointIO
 from selseg.training.graceful_stop import INTERRUPT_PREFIX, GracefulStop
 from selseg.training.module import SelSegModule
 from selseg.training.stage_reuse import check_reusable
+from selseg.training.progress_log import ProgressLog
 from selseg.training.run_folder import RunFolder
 
 
@@ -77,6 +78,7 @@ def _trainer(cfg, stage_name: str, stage, run: RunFolder, callbacks: list) -> L.
                      max_steps=stage.max_steps, max_epochs=-1, log_every_n_steps=t.log_every_n_steps,
                      limit_val_batches=t.limit_val_batches, deterministic=t.deterministic,
                      enable_progress_bar=t.enable_progress_bar, num_sanity_val_steps=1,
+                     enable_model_summary=t.verbose,
                      callbacks=[checkpoints, LearningRateMonitor("step"), *callbacks], logger=loggers,
                      default_root_dir=run.path, plugins=[AtomicCheckpointIO()], **val)
 
@@ -180,12 +182,18 @@ def _train_stages(cfg, run: RunFolder, model, datamodule, class_weights, resume:
                 void_is_ood=cfg.data.void_is_ood, num_classes=table.num_classes,
                 metadata={**metadata, "stage": stage_name}, channels_last=cfg.model.channels_last,
                 compile=cfg.trainer.compile, encoder_lr_factor=stage.encoder_lr_factor)
+            progress = ProgressLog(run, stage_name, stage.max_steps, cfg.trainer.progress_every_n_steps,
+                                   cfg.trainer.progress_every_s)
             trainer = _trainer(cfg, stage_name, stage, run, [WallTimeHeartbeat(run, stage_name, elapsed), stop,
-                                                             *callbacks])
+                                                             progress, *callbacks])
             resume_from = _resume_point(run, stage_name) if resume else None
             with warnings.catch_warnings(), stop.handling_signals():
                 # frozen parts are in eval mode on purpose (their BatchNorm statistics stay fixed)
                 warnings.filterwarnings("ignore", message=r".*module\(s\) in eval mode at the start of training.*")
+                if not cfg.trainer.verbose:  # the dependencies' deprecation notes, not the run's
+                    warnings.filterwarnings("ignore", category=DeprecationWarning)
+                    warnings.filterwarnings("ignore", category=FutureWarning)
+                    warnings.filterwarnings("ignore", message=r".*isinstance\(treespec, LeafSpec\).*")
                 trainer.fit(module, datamodule=datamodule, ckpt_path=resume_from, weights_only=True)
             finished = not trainer.interrupted and trainer.global_step >= stage.max_steps
             if finished:
