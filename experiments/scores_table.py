@@ -1,6 +1,7 @@
 """Every post-hoc score of one row's published evaluations side by side, for docs/results.md.
 
     .venv/bin/python experiments/scores_table.py docs/results-imagenet --row baseline [--tasks coverage coverage-shifted]
+    .venv/bin/python experiments/scores_table.py docs/results-idd-imagenet --row oodcon-domainmix --tasks coverage-idd
 
 Every evaluation computes all the scorers of ``selseg.evaluation.scores`` (and the classwise
 ones) beside the row's own score; this prints, per coverage task and seed, the mIoU of the
@@ -18,7 +19,9 @@ from pathlib import Path
 from selseg.evaluation.result import EvaluationResult, ResultFileError
 from selseg.experiment.summary import bootstrap_interval, row_numbers
 
-SCORERS = ["max_softmax", "entropy", "max_logit", "energy", "max_softmax_classwise", "frame_max_softmax"]
+# (the *_native ones exist in evaluations through a class map, the others in ensembles only)
+SCORERS = ["max_softmax", "entropy", "max_logit", "energy", "max_softmax_classwise", "frame_max_softmax",
+           "max_softmax_native", "entropy_native", "mutual_information", "ood_decoder", "combined"]
 REFERENCE = "max_softmax"
 
 
