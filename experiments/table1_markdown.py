@@ -1,6 +1,6 @@
 """The compact Table-I analogue of docs/results.md, from a published summary.json.
 
-    .venv/bin/python experiments/table1_markdown.py docs/results/summary.json [--group main|ablation] [--validation | --shift]
+    .venv/bin/python experiments/table1_markdown.py docs/results/summary.json [--group main|ablation] [--validation | --shift | --real-shift]
 
 One line per row: COCO best IoU [interval] / IoU at the validation threshold / AUROC / AP /
 FPR95, shapes and mixed best IoU / AP, test mIoU, mIoU at 60% coverage [interval], AURC,
@@ -12,6 +12,10 @@ task's validation set, mIoU and AURC of clean CamVid val), the numbers to choose
 pool (``coverage-shifted``) and the baseline's hardest quarter of it (``coverage-hardest``);
 the pool per corruption family (``coverage-shifted/FAMILY``, no intervals); COCO objects in
 shifted frames (``coco-shifted``: best IoU / AP). Rows without the shifted tasks are left out.
+``--real-shift``: the IDD table instead: mIoU at 60% coverage [seed 0's interval] (mIoU at 100%)
+on clean CamVid test, the IDD test part (``coverage-idd``) and the baseline's hardest quarter of
+it (``coverage-idd-hardest``), then the IDD test part's AURC, E-AURC and frame-level Spearman
+correlation of score and risk. Rows without ``coverage-idd`` are left out.
 """
 
 from __future__ import annotations
@@ -94,6 +98,21 @@ def shift_table(summary: dict, group: str) -> str:
     return "\n".join(lines)
 
 
+def real_shift_table(summary: dict, group: str) -> str:
+    idd = summary.get("coverage-idd", {})
+    at60 = (lambda e: f"{cell(e, 'miou@0.6', True)} ({cell(e, 'miou')})" if e else "n/a")
+    lines = ["| row | score | seeds | clean CamVid test | IDD test part | IDD hardest quarter | IDD: AURC | IDD: E-AURC "
+             "| IDD: frame score-risk Spearman |", "|" + "---|" * 9]
+    for name, entry in idd.items():
+        if entry["group"] != group:
+            continue
+        get = (lambda task: summary.get(task, {}).get(name))
+        lines.append(f"| {name} | {entry['score']} | {len(entry['seeds'])} | {at60(get('coverage'))} | {at60(entry)} "
+                     f"| {at60(get('coverage-idd-hardest'))} | {cell(entry, 'aurc')} | {cell(entry, 'eaurc')} "
+                     f"| {cell(entry, 'frames.spearman')} |")
+    return "\n".join(lines)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("summary")
@@ -101,10 +120,12 @@ def main() -> None:
     which = parser.add_mutually_exclusive_group()
     which.add_argument("--validation", action="store_true", help="the validation-set numbers instead")
     which.add_argument("--shift", action="store_true", help="the distribution-shift table instead")
+    which.add_argument("--real-shift", action="store_true", help="the IDD (real shift) table instead")
     args = parser.parse_args()
+    chosen = (validation_table if args.validation else shift_table if args.shift else
+              real_shift_table if args.real_shift else table)
     with open(args.summary) as f:
-        print((validation_table if args.validation else shift_table if args.shift else table)(json.load(f),
-                                                                                              args.group))
+        print(chosen(json.load(f), args.group))
 
 
 if __name__ == "__main__":

@@ -32,7 +32,7 @@ def line(lines, score):
 def test_each_scorer_shows_its_published_numbers_and_its_gain_over_max_softmax(tmp_path):
     folder, data = published(tmp_path)
     lines = load().rows(folder, "baseline", ["coverage-shifted", "coverage"])  # no coverage.json: no lines
-    assert len(lines) == 2 + 5
+    assert len(lines) == 2 + 7  # the 7 of the script's scorers this evaluation has (no native or ensemble ones)
     for score in ["max_softmax", "energy"]:
         block = data["scorers"][score]["coverage"] if score != data["score"] else data["coverage"]
         low, high = data["bootstrap"]["coverage"][score]["miou@0.6"]

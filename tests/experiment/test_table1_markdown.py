@@ -66,3 +66,16 @@ def test_the_shift_table_reads_pool_hardest_families_and_coco_shifted():
     row = module.shift_table(summary, "main").splitlines()[2]
     assert row == ("| r | ood_decoder | 1 | 0.660 [0.64, 0.68] (0.460) | 0.400 [0.38, 0.41] (0.300) "
                    "| 0.150 [0.14, 0.16] (0.130) | 0.250 | n/a | n/a | n/a | 0.560 | 0.090 / 0.100 |")
+
+
+def test_the_real_shift_table_reads_idd_its_hardest_quarter_and_the_failure_columns():
+    module = load()
+    cov = (lambda at60, miou, interval, **more: entry("main", {"miou@0.6": at60, "miou": miou, **more},
+                                                      {"miou@0.6": [at60], "miou": [miou]}, {"miou@0.6": interval}, [600.0]))
+    summary = {"coverage": {"r": cov(0.67, 0.47, [0.65, 0.69]), "c": cov(0.6, 0.4, None)},
+               "coverage-idd": {"r": cov(0.55, 0.44, [0.54, 0.56], aurc=0.09, eaurc=0.052, **{"frames.spearman": 0.65})},
+               "coverage-idd-hardest": {"r": cov(0.47, 0.38, [0.45, 0.48])}}
+    lines = module.real_shift_table(summary, "main").splitlines()
+    assert lines[2] == ("| r | ood_decoder | 1 | 0.670 [0.65, 0.69] (0.470) | 0.550 [0.54, 0.56] (0.440) "
+                        "| 0.470 [0.45, 0.48] (0.380) | 0.090 | 0.052 | 0.650 |")
+    assert len(lines) == 3  # c has no IDD evaluation
