@@ -258,7 +258,8 @@ def _check_label_map(spec: ExperimentSpec, path: Path, what: str, label_map: str
 
     tables = {labelled_table(spec, s) for s in sets} - {"unknown"}
     if label_map is None:
-        foreign = sorted(t for t in tables if t != _in_dist_table(spec))
+        home = get_class_table(_in_dist_table(spec))
+        foreign = sorted(t for t in tables if not same_classes(get_class_table(t), home))
         if foreign:
             raise ConfigError(f"{path}: {what}: its test sets are labelled in {foreign}, not the networks' "
                               f"{_in_dist_table(spec)!r}: give a label_map SOURCE:TARGET")
