@@ -57,7 +57,7 @@ def check_class_table(meta: CheckpointMeta, wanted: str | None, images: Path, ha
     manifest = Path(images).parent / "manifest.json"
     recorded = json.loads(manifest.read_text()).get("class_table") if manifest.is_file() else None
     if recorded and not same_classes(have, ClassTable.from_dict(recorded)):
-        hint = "" if have.name != meta.class_table.name else " (a class map, label_map, scores it in that table)"
+        hint = "" if have.name != meta.class_table.name else " (a class map, --label-map SOURCE:TARGET, scores it in that table)"
         raise ArgumentError(f"{meta.path}: {trained}, but {manifest} says the test set "
                             f"is labelled with {recorded['name']!r}: its class ids mean other classes{hint}")
 
@@ -138,6 +138,8 @@ def evaluate_checkpoint(checkpoint: str | Path | list, *, images: str | Path, la
     if examples and out is None:
         raise ArgumentError("examples > 0 needs out (the folder the figures go to)")
     tta = check_tta(tta_scales, tta_flip)
+    ensemble = len(checkpoint_list(checkpoint)) > 1
+    _check_score_needs(score, label_map is not None, ensemble or tta is not None)
     model, meta, table = load_network(checkpoint, label_map, tta)
     check_class_table(meta, class_table, Path(images), table)
     names = table.class_names
@@ -156,9 +158,7 @@ def evaluate_checkpoint(checkpoint: str | Path | list, *, images: str | Path, la
     cal = _read_matching_calibration(calibration, table, resize) if calibration is not None else None
     # the classwise scorers rank within the classes by the calibration's validation counts
     cdfs = cal.class_cdfs() if cal is not None else {}
-    ensemble = len(checkpoint_list(checkpoint)) > 1
     base_scorers = scorer_names(class_mapped=label_map is not None, ensemble=ensemble or tta is not None)
-    _check_score_needs(score, label_map is not None, ensemble or tta is not None)
     if score not in base_scorers and score not in cdfs:
         raise ArgumentError(f"score={score!r} ranks the scores within each predicted class by a validation set: it "
                             "needs a calibration that holds it" + (f" ({calibration} does not: recalibrate it)"
