@@ -67,7 +67,7 @@ test_sets:
   test-coco-shifted: {source: test-coco, shift: {copies: 1, seed: 2}}
   # real shift with real labels (issue 33): IDD Lite (Indian roads, another camera) in its 7 level-1
   # classes; the networks never train on it. Only its train split is at hand (1403 frames in 309
-  # sequences): divided by sequence into a fixed validation part (526 frames: thresholds and every
+  # sequences): divided by sequence into a fixed validation part (526 frames of 106 sequences: thresholds and every
   # choice) and a disjoint test part (877 frames), selseg.data.labelled.part_of; 320x227 frames
   # evaluated at the experiment's size (a 6% vertical stretch to CamVid's 4:3). No OoD labels: the
   # OoD task is not defined on it, only the coverage task, through the class map camvid:idd_level1
