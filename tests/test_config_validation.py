@@ -64,6 +64,8 @@ BAD = [
     ("stages.stage2.corruption.severities=[0,5]", "stages.stage2.corruption.severities"),
     ("trainer.log_every_n_steps=0", "trainer.log_every_n_steps"),
     ("trainer.num_nodes=0", "trainer.num_nodes"),
+    ("trainer.progress_every_n_steps=0", "trainer.progress_every_n_steps"),
+    ("trainer.progress_every_s=0", "trainer.progress_every_s"), ("trainer.progress_every_s=-1", "trainer.progress_every_s"),
     ("trainer.devices=0", "trainer.devices"), ("trainer.devices=[]", "trainer.devices"),
     ("trainer.devices=many", "trainer.devices"),
     ("trainer.limit_val_batches=1.5", "trainer.limit_val_batches"), ("trainer.limit_val_batches=-2", "trainer.limit_val_batches"),
@@ -83,7 +85,8 @@ EDGES = ["data.resize=[96,96]", "data.resize=null", "data.in_dist.resize=[96,200
          "stages.stage1.encoder_lr_factor=0", "stages.stage1.weight_decay=0", "stages.stage1.val_every_n_steps=null",
          "stages.stage1.losses.ce=0", "stages.stage2.corruption.probability=1",
          "stages.stage2.corruption.severities=[5,5]", "trainer.devices=-1", "trainer.devices=auto", "trainer.devices=[0,1]",
-         "trainer.limit_val_batches=0", "trainer.limit_val_batches=5", "seed=0", "seed=4294967295",
+         "trainer.limit_val_batches=0", "trainer.limit_val_batches=5", "trainer.progress_every_n_steps=1",
+         "trainer.progress_every_s=1e-3", "seed=0", "seed=4294967295",
          "evaluation.num_examples=1"]
 
 
