@@ -19,7 +19,7 @@ from selseg.evaluation.examples import write_worst_best
 from selseg.evaluation.result import EvaluationResult
 from selseg.evaluation.scores import ENSEMBLE_SCORERS, NATIVE_SCORERS, scorer_names
 from selseg.evaluation.shifted_testset import frame_groups
-from selseg.api.network import check_tta, checkpoint_list, load_network
+from selseg.api.network import check_tta, checkpoint_list, is_ensemble, load_network
 from selseg.data.class_map import ClassMap
 from selseg.model.checkpoint import CheckpointMeta
 from selseg.progress import ProgressCallback
@@ -138,7 +138,7 @@ def evaluate_checkpoint(checkpoint: str | Path | list, *, images: str | Path, la
     if examples and out is None:
         raise ArgumentError("examples > 0 needs out (the folder the figures go to)")
     tta = check_tta(tta_scales, tta_flip)
-    ensemble = len(checkpoint_list(checkpoint)) > 1
+    ensemble = is_ensemble(checkpoint)
     _check_score_needs(score, label_map is not None, ensemble or tta is not None)
     model, meta, table = load_network(checkpoint, label_map, tta)
     check_class_table(meta, class_table, Path(images), table)
@@ -224,7 +224,7 @@ def calibrate(checkpoint: str | Path, *, images: str | Path, labels: str | Path,
     resize = check_resize(resize)
     check_positive(batch_size, "batch_size")
     check_label_ids(ood_id, ignore_id)
-    ensemble = len(checkpoint_list(checkpoint)) > 1
+    ensemble = is_ensemble(checkpoint)
     if ensemble and out is None:
         raise ArgumentError("an ensemble's calibration needs out (there is no one checkpoint to put it beside)")
     tta = check_tta(tta_scales, tta_flip)

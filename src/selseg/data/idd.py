@@ -10,8 +10,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from selseg.data.errors import DatasetError
-from selseg.data.image_io import list_images
-from selseg.data.labelled import LabelledPair, OfficialLayoutDataset, pair_by_key
+from selseg.data.labelled import LabelledPair, OfficialLayoutDataset, by_group_and_suffix, pair_by_key
 
 LITE_LAYOUT = """ROOT/leftImg8bit/{train,val,test}/SEQ/ID_image.jpg
 ROOT/gtFine/{train,val}/SEQ/ID_label.png      (level-1 ids 0..6, 255 = void)"""
@@ -21,34 +20,14 @@ ROOT/gtFine/{train,val}/SEQ/ID_gtFine_labellevel3Ids.png   (written by IDD's cre
                                                            the other gtFine files are not read)"""
 
 
-def _by_key(folder: Path, suffix: str, extensions: tuple[str, ...], every_file_matches: bool,
-            layout: str) -> dict[str, Path]:
-    """``SEQ/ID`` -> file, for the files of ``folder/SEQ/`` named ``ID{suffix}{ext}``."""
-    found: dict[str, Path] = {}
-    for path in list_images(folder, recursive=True, extensions=extensions):
-        rel = path.relative_to(folder)
-        stem = path.name[: -len(path.suffix)]
-        if not stem.endswith(suffix):
-            if every_file_matches:
-                raise DatasetError(f"{path}: not an IDD frame name (expected SEQ/ID{suffix}{extensions[0]}); "
-                                   f"an IDD root holds\n{layout}")
-            continue
-        if len(rel.parts) != 2:
-            raise DatasetError(f"{path}: expected {folder}/SEQ/ID{suffix}{path.suffix} (one sequence folder level)")
-        key = f"{rel.parts[0]}/{stem[: -len(suffix)]}"
-        if key in found:
-            raise DatasetError(f"{found[key]} and {path}: two files for one frame {key!r}; keep one")
-        found[key] = path
-    return found
-
-
 def _pairs(root: Path, split: str, image_suffix: str, label_suffix: str, layout: str) -> list[LabelledPair]:
     image_dir, label_dir = root / "leftImg8bit" / split, root / "gtFine" / split
     for folder in (image_dir, label_dir):
         if not folder.is_dir():
             raise DatasetError(f"{folder}: folder not found; an IDD root holds\n{layout}")
-    images = _by_key(image_dir, image_suffix, (".jpg", ".jpeg", ".png"), True, layout)
-    labels = _by_key(label_dir, label_suffix, (".png",), False, layout)
+    names = dict(frame_name="an IDD frame name", group="sequence", layout=layout)
+    images = by_group_and_suffix(image_dir, image_suffix, (".jpg", ".jpeg", ".png"), every_file_matches=True, **names)
+    labels = by_group_and_suffix(label_dir, label_suffix, (".png",), every_file_matches=False, **names)
     return pair_by_key(images, labels, image_dir, label_dir)
 
 

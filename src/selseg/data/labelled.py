@@ -17,7 +17,7 @@ from torch.utils.data import DataLoader, Dataset
 
 from selseg.data.class_table import ClassTable
 from selseg.data.errors import DatasetError
-from selseg.data.image_io import image_size, read_label, read_rgb
+from selseg.data.image_io import image_size, list_images, read_label, read_rgb
 
 
 @dataclass(frozen=True)
@@ -41,6 +41,31 @@ def by_stem(paths: list[Path], cut: int = 0) -> dict[str, Path]:
 def size_histogram(sizes) -> dict[str, int]:
     """(H, W) sizes -> ``{"HxW": count}``, most common first."""
     return dict(Counter(f"{int(h)}x{int(w)}" for h, w in sizes).most_common())
+
+
+def by_group_and_suffix(folder: Path, suffix: str, extensions: tuple[str, ...], *, every_file_matches: bool,
+                        frame_name: str, group: str, layout: str) -> dict[str, Path]:
+    """``GROUP/NAME`` -> file, for the files ``folder/GROUP/NAME{suffix}{ext}`` of a layout whose
+    frames lie one folder level down (Cityscapes' cities, IDD's sequences). With
+    ``every_file_matches`` another image file there is an error (``frame_name``: what a file
+    should be, e.g. "a Cityscapes frame name"); two files of one frame are one too."""
+    found: dict[str, Path] = {}
+    for path in list_images(folder, recursive=True, extensions=extensions):
+        rel = path.relative_to(folder)
+        stem = path.name[: -len(path.suffix)]
+        if not stem.endswith(suffix):
+            if every_file_matches:
+                raise DatasetError(f"{path}: not {frame_name} (expected {group.upper()}/NAME{suffix}{extensions[0]}); "
+                                   f"the layout is\n{layout}")
+            continue
+        if len(rel.parts) != 2:
+            raise DatasetError(f"{path}: expected {folder}/{group.upper()}/NAME{suffix}{path.suffix} (one {group} "
+                               "folder level)")
+        key = f"{rel.parts[0]}/{stem[: -len(suffix)]}"
+        if key in found:
+            raise DatasetError(f"{found[key]} and {path}: two files for one frame {key!r}; keep one")
+        found[key] = path
+    return found
 
 
 def pair_by_key(images: dict[str, Path], labels: dict[str, Path], image_dir: Path, label_dir: Path) -> list[LabelledPair]:

@@ -13,7 +13,7 @@ import torch
 import torch.nn.functional as F
 
 from selseg.conventions import DEFAULT_SCORER
-from selseg.data.class_table import ClassTable
+from selseg.data.class_table import ClassTable, same_classes
 from selseg.data.image_io import resized
 from selseg.deployment.graph_metadata import GraphError, graph_class_table
 from selseg.evaluation.classwise import CLASSWISE_BASES, base_of, classwise_scores, is_classwise
@@ -103,8 +103,6 @@ class Predictor:
             self._class_table = meta.class_table
         self.class_map = class_map
         if class_map is not None:
-            from selseg.data.class_table import same_classes
-
             if not same_classes(self.network_class_table, class_map.source):
                 raise ValueError(f"{self.path} segments class table {self.network_class_table.name!r}, the class map "
                                  f"{class_map.name} maps the classes of {class_map.source.name!r}")
