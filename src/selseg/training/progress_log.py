@@ -4,6 +4,7 @@ step, ETA, peak memory), and the same step and ETA in ``status.json``."""
 
 from __future__ import annotations
 
+import resource
 import sys
 import time
 
@@ -12,10 +13,11 @@ import lightning as L
 from selseg.training.run_folder import RunFolder
 
 
-def peak_rss_gib() -> float:
-    import resource
-
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0 ** 2
+def peak_rss_mib() -> float:
+    """Peak resident memory of this process and its finished children (MiB, Linux ru_maxrss)."""
+    own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    children = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    return max(own, children) / 1024.0
 
 
 class ProgressLog(L.Callback):
@@ -57,4 +59,4 @@ class ProgressLog(L.Callback):
             text = ", ".join(f"{k} {v:.4g}" for k, v in sorted(losses.items()))
             print(f"selseg train: {self.stage} step {step}/{self.steps} ({step / self.steps:.0%})"
                   + (f", {text}" if text else "") + f", {per_step:.2f} s/step, ETA {eta / 60:.1f} min, "
-                  f"peak memory {peak_rss_gib():.2f} GiB", file=self.stream, flush=True)
+                  f"peak memory {peak_rss_mib() / 1024:.2f} GiB", file=self.stream, flush=True)

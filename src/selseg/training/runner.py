@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import resource
 import time
 import warnings
 from dataclasses import dataclass
@@ -26,7 +25,7 @@ from selseg.training.checkpoint_io import AtomicCheckpointIO
 from selseg.training.graceful_stop import INTERRUPT_PREFIX, GracefulStop
 from selseg.training.module import SelSegModule
 from selseg.training.stage_reuse import check_reusable
-from selseg.training.progress_log import ProgressLog
+from selseg.training.progress_log import ProgressLog, peak_rss_mib
 from selseg.training.run_folder import RunFolder
 
 
@@ -36,13 +35,6 @@ class TrainResult:
     model: torch.nn.Module
     datamodule: SelSegDataModule
     wall_time_s: float
-
-
-def peak_rss_mib() -> float:
-    """Peak resident memory of this process and its finished children (MiB, Linux ru_maxrss)."""
-    own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    children = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
-    return max(own, children) / 1024.0
 
 
 def is_global_zero() -> bool:
