@@ -26,6 +26,11 @@ TESTSET = ["make-ood-testset", "--in-dist", "/nonexistent/d", "--cutouts", "/non
 
 CASES = [
     (EVALUATE + ["--resize", "0", "0"], "resize=[0, 0] must be two positive sizes"),
+    (["evaluate", "--checkpoint", NOWHERE, "--images", "/nonexistent/i", "--out", "/nonexistent/o"],
+     "(--test-set FORMAT:ROOT:SPLIT[:PART]: a dataset split), not both"),
+    (EVALUATE + ["--test-set", "idd_lite:/nonexistent/r:train"], "not both"),
+    (["evaluate", "--checkpoint", CHECKPOINT, "--test-set", "idd_lite:/nonexistent/r", "--out", "/nonexistent/o"],
+     "must be FORMAT:ROOT:SPLIT or FORMAT:ROOT:SPLIT:PART"),
     (EVALUATE + ["--resize", "-4", "10"], "resize=[-4, 10] must be two positive sizes"),
     (EVALUATE + ["--batch-size", "0"], "batch_size=0 must be >= 1"),
     (EVALUATE + ["--bootstrap", "-1"], "bootstrap=-1 must be >= 0"),

@@ -12,6 +12,7 @@ from selseg.api.arguments import (ArgumentError, check_fraction, check_label_ids
 from selseg.conventions import COMPONENT_SIZES, DEFAULT_SCORER, DEFAULT_TPR, IGNORE_INDEX, OOD_LABEL, REPORTED_COVERAGES
 from selseg.data.class_table import ClassTable, get_class_table, same_classes
 from selseg.data.labelled_ood_folder import LabelledOoDFolder
+from selseg.data.split_test_set import SplitTestSet
 from selseg.data.segnet_layout import find_pairs
 from selseg.evaluation.calibration import Calibration, calibrate_evaluator, calibrated_metrics, calibration_path
 from selseg.evaluation.evaluate import evaluate
@@ -45,21 +46,25 @@ def _pairs_checksum(pairs) -> str:
     return listing_checksum([p.image for p in pairs] + [p.label for p in pairs])
 
 
-def check_class_table(meta: CheckpointMeta, wanted: str | None, images: Path, have: ClassTable | None = None) -> None:
+def check_class_table(meta: CheckpointMeta, wanted: str | None, images: Path | None, have: ClassTable | None = None,
+                      labelled: ClassTable | None = None, source: str = "the test set") -> None:
     """Refuses a checkpoint whose classes (``have``: the class table its outputs are in, by
-    default its own) differ from the class table ``wanted`` (a name) or from the one a test
-    set built by ``make-ood-testset`` records in its manifest.json."""
+    default its own) differ from the class table ``wanted`` (a name), from the one a test
+    set built by ``make-ood-testset`` records in its manifest.json (beside ``images``), or
+    from ``labelled``, the table ``source`` is labelled in."""
     have = have or meta.class_table
     trained = (f"trained on class table {have.name!r}" if have.name == meta.class_table.name else
                f"mapped to class table {have.name!r}")
     if wanted is not None and not same_classes(have, get_class_table(wanted)):
         raise ArgumentError(f"{meta.path}: {trained}, not {wanted!r} (other classes)")
-    manifest = Path(images).parent / "manifest.json"
-    recorded = json.loads(manifest.read_text()).get("class_table") if manifest.is_file() else None
-    if recorded and not same_classes(have, ClassTable.from_dict(recorded)):
+    manifest = Path(images).parent / "manifest.json" if images is not None else None
+    recorded = json.loads(manifest.read_text()).get("class_table") if manifest and manifest.is_file() else None
+    if recorded:
+        labelled, source = ClassTable.from_dict(recorded), f"{manifest} says the test set"
+    if labelled is not None and not same_classes(have, labelled):
         hint = "" if have.name != meta.class_table.name else " (a class map, --label-map SOURCE:TARGET, scores it in that table)"
-        raise ArgumentError(f"{meta.path}: {trained}, but {manifest} says the test set "
-                            f"is labelled with {recorded['name']!r}: its class ids mean other classes{hint}")
+        raise ArgumentError(f"{meta.path}: {trained}, but {source} is labelled with {labelled.name!r}: its class ids "
+                            f"mean other classes{hint}")
 
 
 def check_component_sizes(sizes, name: str = "component_sizes") -> tuple[int, int]:
@@ -93,7 +98,32 @@ def _check_score_needs(score: str, mapped: bool, ensemble: bool) -> None:
                             "(or test-time augmentation)")
 
 
-def evaluate_checkpoint(checkpoint: str | Path | list, *, images: str | Path, labels: str | Path,
+def check_test_data(images, labels, test_set) -> None:
+    """Exactly one test source: a labelled folder pair or a dataset split."""
+    folder = images is not None or labels is not None
+    if (test_set is not None and folder) or (test_set is None and (images is None or labels is None)):
+        raise ArgumentError("give images and labels (--images, --labels: a labelled folder pair) or test_set "
+                            "(--test-set FORMAT:ROOT:SPLIT[:PART]: a dataset split), not both")
+
+
+def open_test_data(images, labels, test_set, *, table: ClassTable, meta: CheckpointMeta, class_table: str | None,
+                   ood_id: int, ignore_id: int, ood_only: bool, resize):
+    """The labelled folder pair (``images`` + ``labels``) or the dataset split ``test_set``
+    (``FORMAT:ROOT:SPLIT[:PART]``, :mod:`selseg.data.split_test_set`) a network in class table
+    ``table`` is scored on, after refusing a test set labelled in other classes; and the
+    manifest's record of where it came from."""
+    if test_set is None:
+        check_class_table(meta, class_table, Path(images), table)
+        check_label_ids(ood_id, ignore_id, len(table.class_names), ood_only)
+        return (LabelledOoDFolder(images, labels, len(table.class_names), ood_id, ignore_id, ood_only, resize),
+                {"images": str(images), "labels": str(labels)})
+    data = SplitTestSet(test_set, resize, class_table)  # labels in class_table, by default the format's
+    check_class_table(meta, class_table, None, table, data.class_table, str(data.spec))
+    return data, {"test_set": str(data.spec)}
+
+
+def evaluate_checkpoint(checkpoint: str | Path | list, *, images: str | Path | None = None,
+                        labels: str | Path | None = None, test_set: str | None = None,
                         out: str | Path | None = None, ood_id: int = OOD_LABEL, ignore_id: int = IGNORE_INDEX,
                         ood_only: bool = False, resize: tuple[int, int] | None = None, score: str = DEFAULT_SCORER,
                         class_table: str | None = None, batch_size: int = 4, calibration: str | Path | None = None,
@@ -105,6 +135,10 @@ def evaluate_checkpoint(checkpoint: str | Path | list, *, images: str | Path, la
     ids, ``ood_id`` for OoD pixels and ``ignore_id`` for void) with every scorer.
 
     Args:
+        test_set: instead of ``images`` and ``labels``, a dataset split as published,
+            ``FORMAT:ROOT:SPLIT[:PART]`` (e.g. ``idd_lite:../shared/data/idd-lite:train:test``):
+            every labelled pixel in-distribution, the labels in the format's class table (or
+            ``class_table``).
         checkpoint: a checkpoint, or a list of several of one class table: their ensemble
             (mean probabilities; scores ``mutual_information`` and ``ood_decoder_spread`` too).
         out: a folder for ``metrics.json`` (and the example figures); None writes nothing.
@@ -128,6 +162,7 @@ def evaluate_checkpoint(checkpoint: str | Path | list, *, images: str | Path, la
         progress: ``progress(what, done, total)`` after each batch.
     """
     start = time.time()
+    check_test_data(images, labels, test_set)
     check_scorer(score, classwise=True)
     resize = check_resize(resize)
     check_positive(batch_size, "batch_size")
@@ -140,11 +175,13 @@ def evaluate_checkpoint(checkpoint: str | Path | list, *, images: str | Path, la
     tta = check_tta(tta_scales, tta_flip)
     ensemble = is_ensemble(checkpoint)
     _check_score_needs(score, label_map is not None, ensemble or tta is not None)
+    if group_by is not None and test_set is not None:
+        raise ArgumentError("group_by reads a make-shifted-testset folder's manifest: it needs images and labels, "
+                            "not test_set")
     model, meta, table = load_network(checkpoint, label_map, tta)
-    check_class_table(meta, class_table, Path(images), table)
+    data, source = open_test_data(images, labels, test_set, table=table, meta=meta, class_table=class_table,
+                                  ood_id=ood_id, ignore_id=ignore_id, ood_only=ood_only, resize=resize)
     names = table.class_names
-    check_label_ids(ood_id, ignore_id, len(names), ood_only)
-    data = LabelledOoDFolder(images, labels, len(names), ood_id, ignore_id, ood_only, resize)
     groups = None
     if group_by is not None:
         try:
@@ -195,7 +232,7 @@ def evaluate_checkpoint(checkpoint: str | Path | list, *, images: str | Path, la
                   "config": meta.config,
                   "label_map": None if label_map is None else model.class_map.to_dict(),
                   "tta": None if tta is None else {"scales": list(tta[0]), "flip": tta[1]},
-                  "git_commit": git_commit(), "images": str(images), "labels": str(labels),
+                  "git_commit": git_commit(), **source,
                   "image_count": len(data), "listing_sha256": _pairs_checksum(data.pairs),
                   "ood_id": ood_id, "ignore_id": ignore_id, "ood_only": ood_only,
                   "resize": list(resize) if resize else None, "seed": None if ensemble else meta.config.get("seed"),
@@ -208,16 +245,19 @@ def evaluate_checkpoint(checkpoint: str | Path | list, *, images: str | Path, la
     return result
 
 
-def calibrate(checkpoint: str | Path, *, images: str | Path, labels: str | Path, ood_id: int = OOD_LABEL,
+def calibrate(checkpoint: str | Path, *, images: str | Path | None = None, labels: str | Path | None = None,
+              test_set: str | None = None, class_table: str | None = None, ood_id: int = OOD_LABEL,
               ignore_id: int = IGNORE_INDEX, ood_only: bool = False, resize: tuple[int, int] | None = None,
               tpr: float = DEFAULT_TPR, coverages: tuple[float, ...] = REPORTED_COVERAGES, batch_size: int = 4,
               out: str | Path | None = None, label_map: str | ClassMap | None = None,
               tta_scales: tuple[float, ...] | None = None, tta_flip: bool = False,
               progress: ProgressCallback | None = None) -> Calibration:
     """Chooses every scorer's operating points on a validation folder (same format as
-    :func:`evaluate_checkpoint`'s) and writes them to ``out`` (default
+    :func:`evaluate_checkpoint`'s, or its ``test_set`` split) and writes them to ``out`` (default
     ``CHECKPOINT.calibration.json``); with ``label_map`` in the map's target table (the
-    calibration records that table: it serves evaluations through the same map only)."""
+    calibration records that table: it serves evaluations through the same map only).
+    ``class_table``: refuse a network in other classes (with ``test_set``: the labels' table too)."""
+    check_test_data(images, labels, test_set)
     check_fraction(tpr, "tpr", zero=False)
     if not coverages or not all(0 < c <= 1 for c in coverages):
         raise ArgumentError(f"coverages={list(coverages)} must be in (0, 1]")
@@ -232,16 +272,15 @@ def calibrate(checkpoint: str | Path, *, images: str | Path, labels: str | Path,
         raise ArgumentError("a test-time-augmented calibration needs out (the checkpoint's own calibration is for the "
                             "network alone)")
     model, meta, table = load_network(checkpoint, label_map, tta)
-    check_class_table(meta, None, Path(images), table)
+    data, source = open_test_data(images, labels, test_set, table=table, meta=meta, class_table=class_table, ood_id=ood_id,
+                                  ignore_id=ignore_id, ood_only=ood_only, resize=resize)
     names = table.class_names
-    check_label_ids(ood_id, ignore_id, len(names), ood_only)
-    ev = evaluate(model, LabelledOoDFolder(images, labels, len(names), ood_id, ignore_id, ood_only, resize),
-                  names, batch_size, scorers=scorer_names(class_mapped=label_map is not None,
+    ev = evaluate(model, data, names, batch_size, scorers=scorer_names(class_mapped=label_map is not None,
                                                           ensemble=ensemble or tta is not None),
                   progress=progress, what="calibrating")
     record = _checkpoint_record(checkpoint)
-    cal = Calibration(checkpoint=record if isinstance(record, str) else " + ".join(record), class_table=table.name, validation_images=str(images),
-                      validation_labels=str(labels), image_count=ev.images, tpr=tpr,
+    cal = Calibration(checkpoint=record if isinstance(record, str) else " + ".join(record), class_table=table.name, validation_images=source.get("images", source.get("test_set")),
+                      validation_labels=source.get("labels", source.get("test_set")), image_count=ev.images, tpr=tpr,
                       resize=list(resize) if resize else None,
                       scorers=calibrate_evaluator(ev, tpr=tpr, coverages=tuple(coverages)))
     cal.write(Path(out) if out is not None else calibration_path(checkpoint))

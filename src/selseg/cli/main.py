@@ -186,18 +186,31 @@ def _label_map_arg(p) -> None:
                         "camvid:idd_level1 (labels in the target table's train ids; see docs/evaluation.md)")
 
 
+def _test_data_args(p, images_help: str, labels_help: str) -> None:
+    g = p.add_argument_group("test data: a labelled folder pair (--images, --labels) or a dataset split (--test-set)")
+    g.add_argument("--images", help=images_help)
+    g.add_argument("--labels", help=labels_help)
+    g.add_argument("--test-set", metavar="FORMAT:ROOT:SPLIT[:PART]",
+                   help="a labelled split as published, every labelled pixel in-distribution, e.g. "
+                        "idd_lite:../shared/data/idd-lite:train:test (PART val or test: a fixed part of the split)")
+
+
+def _test_data(args) -> dict:
+    return dict(images=args.images, labels=args.labels, test_set=args.test_set)
+
+
 def _add_evaluate(sub) -> None:
     p = sub.add_parser("evaluate", help="evaluate a checkpoint on a labelled OoD test folder (images + label PNGs)")
     _checkpoints_arg(p)
-    p.add_argument("--images", required=True, help="folder of images")
-    p.add_argument("--labels", required=True, help="folder of label PNGs with the images' stems")
+    _test_data_args(p, "folder of images", "folder of label PNGs with the images' stems")
     p.add_argument("--ood-id", type=int, default=OOD_LABEL, help=f"label value of OoD pixels (default {OOD_LABEL})")
     p.add_argument("--ignore-id", type=int, default=IGNORE_INDEX,
                    help=f"label value of void pixels (default {IGNORE_INDEX})")
     p.add_argument("--ood-only", action="store_true", help="labels are 0 in-distribution / ood-id / ignore-id, no classes")
     p.add_argument("--resize", type=int, nargs=2, metavar=("H", "W"), help="evaluate at this size (labels nearest)")
     p.add_argument("--score", default=DEFAULT_SCORER, help="the headline scorer (every scorer is in metrics.json)")
-    p.add_argument("--class-table", help="refuse a checkpoint trained on another class table")
+    p.add_argument("--class-table", help="refuse a checkpoint trained on another class table (with --test-set: the "
+                                         "labels' table too, by default the format's)")
     p.add_argument("--batch-size", type=int, default=4)
     p.add_argument("--calibration", help="a calibration file from selseg calibrate: also report the test "
                                          "metrics at its validation-chosen thresholds")
@@ -222,8 +235,9 @@ def _add_evaluate(sub) -> None:
 def _add_calibrate(sub) -> None:
     p = sub.add_parser("calibrate", help="choose thresholds on a validation set (95%% TPR, target coverages)")
     _checkpoints_arg(p)
-    p.add_argument("--images", required=True, help="validation images (generic labelled OoD format)")
-    p.add_argument("--labels", required=True)
+    _test_data_args(p, "validation images (generic labelled OoD format)", "their label PNGs")
+    p.add_argument("--class-table", help="refuse a checkpoint trained on another class table (with --test-set: the "
+                                         "labels' table too, by default the format's)")
     p.add_argument("--ood-id", type=int, default=OOD_LABEL)
     p.add_argument("--ignore-id", type=int, default=IGNORE_INDEX)
     p.add_argument("--ood-only", action="store_true")
@@ -335,7 +349,7 @@ def _cmd_calibrate(args) -> int:
     from selseg.api import calibrate
 
     with progress_bar(args.quiet) as progress:
-        cal = calibrate(_one_or_list(args.checkpoint), images=args.images, labels=args.labels, ood_id=args.ood_id,
+        cal = calibrate(_one_or_list(args.checkpoint), **_test_data(args), class_table=args.class_table, ood_id=args.ood_id,
                         ignore_id=args.ignore_id, ood_only=args.ood_only, resize=_size(args.resize), tpr=args.tpr,
                         coverages=tuple(args.coverages), out=args.out, label_map=args.label_map,
                         tta_scales=args.tta_scales, tta_flip=args.tta_flip, progress=progress)
@@ -348,7 +362,7 @@ def _cmd_evaluate(args) -> int:
 
     with progress_bar(args.quiet) as progress:
         result = evaluate_checkpoint(
-            _one_or_list(args.checkpoint), images=args.images, labels=args.labels, out=args.out, ood_id=args.ood_id,
+            _one_or_list(args.checkpoint), **_test_data(args), out=args.out, ood_id=args.ood_id,
             ignore_id=args.ignore_id, ood_only=args.ood_only, resize=_size(args.resize), score=args.score,
             class_table=args.class_table, batch_size=args.batch_size, calibration=args.calibration,
             bootstrap=args.bootstrap, examples=args.examples, component_sizes=tuple(args.component_sizes),
