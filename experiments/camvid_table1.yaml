@@ -89,7 +89,7 @@ tasks:
   coverage-idd-hardest: {test: test-idd-hardest, calibrate: val-idd-hardest, kind: coverage, label_map: "camvid:idd_level1"}
 schedules:
   # the paper's encoder, from scratch (no ResNet-18 ImageNet weights load offline): every table of
-  # docs/results.md before the ImageNet section; pinned here, since the shipped configs now
+  # docs/notebook.md before the ImageNet section; pinned here, since the shipped configs now
   # start from the ImageNet EfficientNet-Lite0
   cpu:
     set: [model.backbone=resnet18, model.pretrained=false, model.output_stride=8]
@@ -100,7 +100,7 @@ schedules:
   # issue 15's best baseline recipe on the CPU (docs/performance.md, "Encoders": test mIoU 0.550
   # for the baseline config, two seeds): the ImageNet encoder on 360x480 frames with DeepLab's
   # scale jitter, lr 2e-3, twice the steps (1200 stage-1 steps of batch 8, 128x128 crops),
-  # evaluated at 360x480; defined 2026-12-17; only the baseline has run on it (docs/results.md)
+  # evaluated at 360x480; defined 2026-12-17; only the baseline has run on it (docs/notebook.md)
   cpu-imagenet-long:
     set: [model.backbone=tf_efficientnet_lite0, model.pretrained=true, model.output_stride=8,
           "data.resize=[360,480]", "data.random_scale=[0.5,1.5]", stages.stage1.lr=2e-3]
@@ -150,7 +150,7 @@ rows:
   # ours, for the coverage task: each score ranked within its predicted class by the validation
   # set's per-class CDFs (selseg.evaluation.classwise; no new training), so that one threshold
   # rejects about the same share of every class instead of the rare classes whole (from scratch:
-  # no coverage gain, more pixel risk; docs/results.md)
+  # no coverage gain, more pixel risk; docs/notebook.md)
   - {name: baseline+classwise, scores_of: baseline, score: max_softmax_classwise}
   - {name: oodcon-cutmix+combined-classwise, scores_of: oodcon-cutmix, score: combined_classwise}
   - {name: oodcon-cutmix-failure+classwise, scores_of: oodcon-cutmix-failure, score: ood_decoder_classwise}
