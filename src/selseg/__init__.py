@@ -6,7 +6,7 @@ The public API::
     result = selseg.evaluate_checkpoint(run.checkpoint, images=..., labels=...)
     selseg.predict(run.checkpoint, ["frame.png"], out="runs/pred", threshold=0.5)
 
-See README.md ("Python API") and docs/api.md for every function. The names are imported on
+See docs/api.md for a first example and every function. The names are imported on
 first use, so that ``import selseg.conventions`` (or ``selseg --help``) does not load Lightning.
 """
 

@@ -1,11 +1,12 @@
-"""The README's Python API example, run as it is written there, on the data it generates."""
+"""The first Python example of docs/api.md (the README links to it), run as it is written
+there, on the data it generates."""
 
 import re
 from pathlib import Path
 
 import pytest
 
-README = Path(__file__).parents[2] / "README.md"
+README = Path(__file__).parents[2] / "docs" / "api.md"
 
 
 def python_blocks(section: str) -> list[str]:
@@ -18,7 +19,7 @@ def python_blocks(section: str) -> list[str]:
 @pytest.mark.slow
 def test_the_readme_example_trains_evaluates_and_predicts(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
-    example = python_blocks("Python API")[0]
+    example = python_blocks("A first example")[0]
     assert "selseg.train(" in example and "selseg.evaluate_checkpoint(" in example and "selseg.predict(" in example
     exec(compile(example, str(README), "exec"), {})
     printed = capsys.readouterr().out
@@ -38,7 +39,7 @@ def test_the_second_readme_block_runs(tmp_path, monkeypatch):
 
     from selseg.model.checkpoint import load_checkpoint
 
-    block = python_blocks("Python API")[1]
+    block = python_blocks("A first example")[1]
     legacy = Path(__file__).parents[1] / "fixtures" / "legacy_v1" / "stage2.ckpt"
     code = block.replace('"runs/api/checkpoints/stage2.ckpt"', repr(str(legacy)))
     assert code != block
