@@ -11,13 +11,16 @@ from tests.fakedata import tiny_overrides, write_ood_folder, write_segnet_tree
 
 def test_a_run_without_a_terminal_logs_its_progress_and_status(tmp_path, capsys):
     id_root, ood_root = write_segnet_tree(tmp_path / "id"), write_ood_folder(tmp_path / "ood")
-    overrides = tiny_overrides(tmp_path, id_root, ood_root, (4, 2)) + [
-        "trainer.progress_every_n_steps=2", "trainer.enable_progress_bar=false"]
+    overrides = [o for o in tiny_overrides(tmp_path, id_root, ood_root, (4, 2)) if "enable_progress_bar" not in o] + [
+        "trainer.progress_every_n_steps=2"]  # the bar left on, as a user's run has it
     from importlib import resources
 
     run = train(str(resources.files("selseg") / "configs" / "demo.yaml"), overrides=overrides, run_dir=tmp_path / "run",
                 evaluate=False)
-    err = capsys.readouterr().err  # pytest's capture is not a terminal
+    captured = capsys.readouterr()  # pytest's capture is not a terminal
+    err = captured.err
+    # Lightning's bar stays off without a terminal (its redraws would fill the log)
+    assert "Epoch" not in err + captured.out and "Validation" not in err + captured.out
     lines = [x for x in err.splitlines() if x.startswith("selseg train:")]
     assert any(re.fullmatch(r"selseg train: stage1 starts at step 0 of 4 \(.*\)", x) for x in lines)
     steps = [x for x in lines if " step " in x and "starts" not in x]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import sys
 import time
 import warnings
 from dataclasses import dataclass
@@ -69,7 +70,8 @@ def _trainer(cfg, stage_name: str, stage, run: RunFolder, callbacks: list) -> L.
                      sync_batchnorm=t.sync_batchnorm, precision=t.precision,
                      max_steps=stage.max_steps, max_epochs=-1, log_every_n_steps=t.log_every_n_steps,
                      limit_val_batches=t.limit_val_batches, deterministic=t.deterministic,
-                     enable_progress_bar=t.enable_progress_bar, num_sanity_val_steps=1,
+                     # not a terminal (a log file, nohup, a cluster job): ProgressLog's lines instead of the bar's redraws
+                     enable_progress_bar=t.enable_progress_bar and sys.stderr.isatty(), num_sanity_val_steps=1,
                      enable_model_summary=t.verbose,
                      callbacks=[checkpoints, LearningRateMonitor("step"), *callbacks], logger=loggers,
                      default_root_dir=run.path, plugins=[AtomicCheckpointIO()], **val)
