@@ -210,3 +210,15 @@ def test_base_must_name_files(tmp_path, base):
     (tmp_path / "c.yaml").write_text(f"_base_: {base}\n")
     with pytest.raises(ConfigError, match=r"c.yaml: _base_ must be a file name or a list of them"):
         load_config(tmp_path / "c.yaml")
+
+
+@pytest.mark.parametrize("override, key, listed", [
+    ("trainer.precision=bogus", "trainer.precision", "'bf16-mixed'"),
+    ("trainer.accelerator=quantum", "trainer.accelerator", "'gpu'"),
+    ("model.backbone=notabackbone", "model.backbone", "timm.list_models()"),
+])
+def test_values_a_dependency_would_reject_are_refused_with_the_valid_ones(override, key, listed):
+    with pytest.raises(ConfigError) as err:
+        load_config(DEMO, [*ROOTS, override])
+    message = str(err.value)
+    assert "\n" not in message and key in message and listed in message

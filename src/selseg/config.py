@@ -509,6 +509,11 @@ def _validate_augmentation(aug: DictConfig, ood_part: str, check: _Checks) -> No
 
 
 def _validate_model(model: DictConfig, check: _Checks) -> None:
+    import timm
+
+    check.require(isinstance(model.backbone, str) and timm.is_model(model.backbone), "model.backbone",
+                  f"must be a timm model name (e.g. 'tf_efficientnet_lite0', 'resnet18'; timm.list_models() lists "
+                  f"them), got {_show(model.backbone)}")
     check.choice("model.output_stride", model.output_stride, (8, 16))
     check.numbers("model.ood_hidden", model.ood_hidden, 3, AT_LEAST_1, integer=True, what="3 layer widths")
     check.numbers("model.projection_hidden", model.projection_hidden, 2, AT_LEAST_1, integer=True, what="2 layer widths")
@@ -524,7 +529,15 @@ def _validate_loss(loss: DictConfig, check: _Checks) -> None:
     check.choice("loss.implementation", loss.implementation, ("dense", "streamed"))
 
 
+# the values Lightning's Trainer(precision=...) and Trainer(accelerator=...) accept
+PRECISIONS = ("32-true", "16-mixed", "bf16-mixed", "16-true", "bf16-true", "64-true", "transformer-engine",
+              "transformer-engine-float16", "32", "16", "bf16", "64", 32, 16, 64)
+ACCELERATORS = ("cpu", "gpu", "cuda", "mps", "tpu", "auto")
+
+
 def _validate_trainer(t: DictConfig, check: _Checks) -> None:
+    check.choice("trainer.precision", t.precision, PRECISIONS)
+    check.choice("trainer.accelerator", t.accelerator, ACCELERATORS)
     check.number("trainer.log_every_n_steps", t.log_every_n_steps, AT_LEAST_1, integer=True)
     check.number("trainer.num_nodes", t.num_nodes, AT_LEAST_1, integer=True)
     check.number("trainer.progress_every_n_steps", t.progress_every_n_steps, AT_LEAST_1, integer=True)

@@ -4,6 +4,7 @@ temporary file beside the target, fsync, rename over it, fsync of the folder."""
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -57,3 +58,17 @@ def file_sha256(path: str | Path) -> str:
         for chunk in iter(lambda: f.read(1 << 20), b""):
             digest.update(chunk)
     return digest.hexdigest()
+
+
+def read_json(path: str | Path, what: str = "JSON file"):
+    """The parsed JSON of ``path``; a binary file, text that is not UTF-8 or invalid JSON is an
+    :class:`~selseg.errors.InputFileError` naming the file (not a UnicodeDecodeError)."""
+    from selseg.errors import InputFileError
+
+    path = Path(path)
+    try:
+        return json.loads(path.read_bytes().decode("utf-8"))
+    except UnicodeDecodeError:
+        raise InputFileError(f"{path}: binary data, not a {what}") from None
+    except json.JSONDecodeError as err:
+        raise InputFileError(f"{path}: not a valid {what} ({err})") from None

@@ -15,6 +15,8 @@ from tests.fakedata import tiny_overrides, write_ood_folder, write_segnet_tree
 DEMO = str(resources.files("selseg") / "configs" / "demo.yaml")
 CHECKPOINT = str(Path(__file__).parents[1] / "fixtures" / "legacy_v1" / "stage2.ckpt")  # 5 classes
 NOWHERE = "/nonexistent/selseg/model.ckpt"  # argument checks come before the checkpoint is read
+FOLDER = str(Path(CHECKPOINT).parent)  # a folder that exists (checks that need the network come after the paths')
+WRITABLE = "/tmp/selseg-never-written/o"  # an output the checks accept (the command stops before writing it)
 
 EVALUATE = ["evaluate", "--checkpoint", NOWHERE, "--images", "/nonexistent/i", "--labels", "/nonexistent/l", "--out", "/nonexistent/o"]
 CALIBRATE = ["calibrate", "--checkpoint", NOWHERE, "--images", "/nonexistent/i", "--labels", "/nonexistent/l"]
@@ -40,8 +42,10 @@ CASES = [
     (EVALUATE + ["--ood-id", "300"], "ood_id=300 must be a label value in 0-255"),
     (EVALUATE + ["--ignore-id", "-1"], "ignore_id=-1 must be a label value in 0-255"),
     (EVALUATE + ["--ood-id", "255"], "ood_id=255 and ignore_id=255 must differ"),
-    (EVALUATE[:2] + [CHECKPOINT] + EVALUATE[3:] + ["--ood-id", "3"], "ood_id=3 must be above the class ids 0-4"),
-    (EVALUATE[:2] + [CHECKPOINT] + EVALUATE[3:] + ["--ood-only", "--ignore-id", "0"],
+    (["evaluate", "--checkpoint", CHECKPOINT, "--images", FOLDER, "--labels", FOLDER, "--out", WRITABLE, "--ood-id", "3"],
+     "ood_id=3 must be above the class ids 0-4"),
+    (["evaluate", "--checkpoint", CHECKPOINT, "--images", FOLDER, "--labels", FOLDER, "--out", WRITABLE, "--ood-only",
+      "--ignore-id", "0"],
      "ignore_id=0 must be above 0 (in-distribution)"),
     (CALIBRATE + ["--resize", "0", "5"], "resize=[0, 5] must be two positive sizes"),
     (CALIBRATE + ["--tpr", "0"], "tpr=0.0 must be in (0, 1]"),

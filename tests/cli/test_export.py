@@ -45,4 +45,4 @@ def test_export_refuses_what_is_not_a_selseg_checkpoint(tmp_path, capsys):
     assert main(["export", "--checkpoint", str(tmp_path / "other.ckpt"), "--out", str(tmp_path / "m.onnx")]) == 2
     assert "not a selseg checkpoint" in capsys.readouterr().err
     assert main(["export", "--checkpoint", str(tmp_path / "none.ckpt"), "--out", str(tmp_path / "m.onnx")]) == 2
-    assert "checkpoint not found" in capsys.readouterr().err
+    assert "none.ckpt does not exist" in capsys.readouterr().err

@@ -133,3 +133,17 @@ def test_data_check_of_an_image_folder_gives_its_fixed_parts(tmp_path):
     assert s["images"] == 20 and s["folders"] == 4 and s["sizes"] == {"30x40": 20}
     parts = s["parts (holdout_fraction 0.2)"]
     assert parts == {"train": len(UnlabelledImageFolder(root, "train")), "holdout": len(UnlabelledImageFolder(root, "holdout"))}
+
+
+def test_data_check_decodes_every_image_by_default(tmp_path, capsys):
+    from tests.fakedata import write_segnet_tree
+
+    root = write_segnet_tree(tmp_path / "camvid", {"train": 3, "val": 1, "test": 1}, ext=".jpg")
+    path = root / "train" / "f0001.jpg"
+    path.write_bytes(path.read_bytes()[: int(path.stat().st_size * 0.85)])  # header intact, body cut
+    assert main(["data", "check", str(root), "--format", "segnet", "--class-table", "synthetic_streets",
+                 "--workers", "0"]) == 1
+    out = capsys.readouterr().out
+    assert "f0001.jpg: truncated or corrupt" in out
+    assert main(["data", "check", str(root), "--format", "segnet", "--class-table", "synthetic_streets",
+                 "--workers", "0", "--verify", "header"]) == 0  # the header alone looks fine

@@ -22,3 +22,9 @@ def test_mismatch_names_the_class_table_then_the_resize():
     unresized = _calibration(resize=None)
     assert unresized.mismatch("camvid", None, "evaluating") is None
     assert "resize None, evaluating at [180, 240]" in unresized.mismatch("camvid", (180, 240), "evaluating")
+
+
+def test_a_size_refusal_says_which_resize_to_give():
+    assert "give --resize 180 240 (resize=[180, 240]), or calibrate at [360, 480]" in _calibration().mismatch(
+        "camvid", (360, 480), "evaluating")
+    assert "leave --resize out (resize=None)" in _calibration(resize=None).mismatch("camvid", (90, 120), "predicting")

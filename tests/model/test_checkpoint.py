@@ -57,8 +57,8 @@ def test_migration_keeps_what_a_newer_checkpoint_holds():
 
 
 @pytest.mark.parametrize("content, reason", [
-    (b"", "not a readable checkpoint"),
-    (b"not a zip, not a pickle", "not a readable checkpoint"),
+    (b"", "not a readable checkpoint (the file is empty)"),
+    (b"not a zip, not a pickle", "neither a zip archive nor a pickle: not a PyTorch checkpoint file"),
     ("truncated", "not a readable checkpoint"),
     ({"state_dict": {}}, "not a selseg checkpoint (no 'selseg' metadata)"),
     ([1, 2, 3], "not a selseg checkpoint (holds a list"),
@@ -76,6 +76,12 @@ def test_what_is_not_a_checkpoint_is_named_in_one_line(tmp_path, content, reason
         load_checkpoint(path)
     message = str(err.value)
     assert message.startswith(f"{path}: ") and reason in message and "\n" not in message
+    assert "weights_only=False" not in message  # torch's advice would run the file's code
+
+
+def test_a_folder_given_as_a_checkpoint_is_called_a_folder(tmp_path):
+    with pytest.raises(CheckpointError, match="a folder, not a checkpoint file"):
+        load_checkpoint(tmp_path)
 
 
 def test_weights_that_do_not_fit_their_config_are_named(tmp_path):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 from numbers import Integral, Real
 
 from selseg.evaluation.classwise import CLASSWISE_BASES, is_classwise
@@ -38,6 +39,31 @@ def _integer(value, name: str, what: str) -> int:
     return int(value)
 
 
+MAX_PIXELS = 4096 * 4096  # 16.8 MPixel: 8x a Cityscapes frame; SELSEG_MAX_PIXELS moves it
+
+
+def max_pixels() -> int:
+    """The largest frame (H x W) a network is run at: :data:`MAX_PIXELS`, or the environment's
+    ``SELSEG_MAX_PIXELS``."""
+    value = os.environ.get("SELSEG_MAX_PIXELS")
+    if value is None:
+        return MAX_PIXELS
+    if not value.isdigit() or int(value) < 1:
+        raise ArgumentError(f"SELSEG_MAX_PIXELS={value!r} must be a whole number of pixels >= 1")
+    return int(value)
+
+
+def check_frame_size(height: int, width: int, name: str) -> None:
+    """Refuses a frame larger than :func:`max_pixels` before any work: a network's activations
+    grow with the pixels (tens of GB above it), and a typo (20000 for 2000) would otherwise
+    fill the machine's memory before failing."""
+    limit = max_pixels()
+    if height * width > limit:
+        raise ArgumentError(f"{name}={height}x{width} is {height * width / 1e6:.1f} MPixel, above the "
+                            f"{limit / 1e6:.1f} MPixel a network is run at (its activations would need tens of GB); "
+                            "set SELSEG_MAX_PIXELS (pixels) to go past it")
+
+
 def check_resize(resize, name: str = "resize") -> tuple[int, int] | None:
     if resize is None:
         return None
@@ -48,6 +74,7 @@ def check_resize(resize, name: str = "resize") -> tuple[int, int] | None:
         raise ArgumentError(f"{name}={resize!r} must be {what}") from None
     if len(size) != 2 or not all(_is_whole(v) and v >= 1 for v in size):
         raise ArgumentError(f"{name}={list(size)} must be {what}")
+    check_frame_size(int(size[0]), int(size[1]), name)
     return tuple(int(v) for v in size)
 
 

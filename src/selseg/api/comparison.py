@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from selseg.api.paths import check_output_folder
 from selseg.evaluation.result import EvaluationResult, format_number
 
 
@@ -22,6 +23,7 @@ def compare(runs: list[str | Path], *, out: str | Path, scores: tuple[str, ...] 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    check_output_folder(out)
     loaded = [load_metrics(run) for run in runs]  # every file read (and checked) before anything is drawn
     out_dir = Path(out)
     out_dir.mkdir(parents=True, exist_ok=True)

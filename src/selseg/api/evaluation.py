@@ -21,6 +21,7 @@ from selseg.evaluation.result import EvaluationResult
 from selseg.evaluation.scores import ENSEMBLE_SCORERS, NATIVE_SCORERS, scorer_names
 from selseg.evaluation.shifted_testset import frame_groups
 from selseg.api.network import check_tta, checkpoint_list, is_ensemble, load_network
+from selseg.api.paths import check_input_file, check_input_folder, check_output_file, check_output_folder
 from selseg.data.class_map import ClassMap
 from selseg.model.checkpoint import CheckpointMeta
 from selseg.progress import ProgressCallback
@@ -99,11 +100,18 @@ def _check_score_needs(score: str, mapped: bool, ensemble: bool) -> None:
 
 
 def check_test_data(images, labels, test_set) -> None:
-    """Exactly one test source: a labelled folder pair or a dataset split."""
+    """Exactly one test source: a labelled folder pair (two folders that exist) or a dataset split."""
     folder = images is not None or labels is not None
     if (test_set is not None and folder) or (test_set is None and (images is None or labels is None)):
         raise ArgumentError("give images and labels (--images, --labels: a labelled folder pair) or test_set "
                             "(--test-set FORMAT:ROOT:SPLIT[:PART]: a dataset split), not both")
+
+
+def check_test_paths(images, labels, test_set) -> None:
+    """The folders of a labelled folder pair exist (checked after the values, before the work)."""
+    if test_set is None:
+        check_input_folder(images, "images")
+        check_input_folder(labels, "labels")
 
 
 def open_test_data(images, labels, test_set, *, table: ClassTable, meta: CheckpointMeta, class_table: str | None,
@@ -178,6 +186,11 @@ def evaluate_checkpoint(checkpoint: str | Path | list, *, images: str | Path | N
     if group_by is not None and test_set is not None:
         raise ArgumentError("group_by reads a make-shifted-testset folder's manifest: it needs images and labels, "
                             "not test_set")
+    check_test_paths(images, labels, test_set)
+    if out is not None:
+        check_output_folder(out)
+    if calibration is not None:
+        check_input_file(calibration, "calibration", "calibration file")
     model, meta, table = load_network(checkpoint, label_map, tta)
     data, source = open_test_data(images, labels, test_set, table=table, meta=meta, class_table=class_table,
                                   ood_id=ood_id, ignore_id=ignore_id, ood_only=ood_only, resize=resize)
@@ -271,6 +284,8 @@ def calibrate(checkpoint: str | Path, *, images: str | Path | None = None, label
     if tta is not None and out is None:
         raise ArgumentError("a test-time-augmented calibration needs out (the checkpoint's own calibration is for the "
                             "network alone)")
+    check_test_paths(images, labels, test_set)
+    check_output_file(out if out is not None else calibration_path(checkpoint_list(checkpoint)[0]))
     model, meta, table = load_network(checkpoint, label_map, tta)
     data, source = open_test_data(images, labels, test_set, table=table, meta=meta, class_table=class_table, ood_id=ood_id,
                                   ignore_id=ignore_id, ood_only=ood_only, resize=resize)

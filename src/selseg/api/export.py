@@ -8,7 +8,8 @@ from pathlib import Path
 
 import torch
 
-from selseg.api.arguments import ArgumentError, check_label_ids, check_positive, check_resize, check_scorer
+from selseg.api.paths import check_input_file, check_input_folder, check_output_file
+from selseg.api.arguments import ArgumentError, check_frame_size, check_label_ids, check_positive, check_resize, check_scorer
 from selseg.conventions import DEFAULT_SCORER, IGNORE_INDEX, OOD_LABEL
 from selseg.deployment.graph_metadata import write_graph_metadata
 from selseg.evaluation.calibration import calibration_path
@@ -49,18 +50,27 @@ def export_onnx(checkpoint: str | Path, *, out: str | Path, height: int = 360, w
     rejected mask moves at them)."""
     check_positive(height, "height")
     check_positive(width, "width")
+    check_frame_size(height, width, "height x width")
+    check_positive(calibration_count, "calibration_count")
+    if not 7 <= check_positive(opset, "opset") <= 21:
+        raise ArgumentError(f"opset={opset} must be an ONNX opset torch exports, 7-21")
     frames = None
     if int8:
         from selseg.data.image_io import list_images
 
-        check_positive(calibration_count, "calibration_count")
-        if calibration_images is None or not Path(calibration_images).is_dir():
-            raise ArgumentError(f"int8 needs calibration_images, a folder of frames (got {calibration_images})")
+        if calibration_images is None:
+            raise ArgumentError("int8 needs calibration_images (--calibration-images DIR), a folder of frames")
+        check_input_folder(calibration_images, "calibration_images")
         files = list_images(Path(calibration_images))
         if not files:
             raise ArgumentError(f"calibration_images={str(calibration_images)!r} holds no images")
         step = max(1, len(files) // calibration_count)
         frames = files[::step][:calibration_count]
+    elif calibration_images is not None:
+        raise ArgumentError(f"calibration_images={calibration_images} is for int8 (--int8): the fp32 graph needs no "
+                            "calibration")
+    check_input_file(checkpoint, "checkpoint", "checkpoint file")
+    check_output_file(out)
     model, meta = load_checkpoint(checkpoint)
     deployed = DeployedSegmenter(model).eval()
     example = torch.rand(1, 3, height, width)
@@ -136,4 +146,6 @@ def check_parity_inputs(*, images, labels, ood_images=None, ood_labels=None, sco
             raise ArgumentError(f"{what}={str(path)!r} is not a folder")
     check_scorer(score, native=False)
     check_resize(resize)
+    if not 0 <= ignore_id <= 255:
+        raise ArgumentError(f"ignore_id={ignore_id} must be a label value in 0-255")
     check_label_ids(OOD_LABEL, ignore_id)

@@ -6,6 +6,7 @@ import json
 import shutil
 from pathlib import Path
 
+from selseg.api.paths import check_input_folder, check_output_file, check_output_folder
 from selseg.api.arguments import ArgumentError, check_label_ids, check_positive, check_resize
 from selseg.conventions import IGNORE_INDEX, OOD_LABEL
 from selseg.data.labelled_ood_folder import LabelledOoDFolder
@@ -28,6 +29,11 @@ def select_hardest(checkpoint: str | Path, *, images: str | Path, labels: str | 
     check_positive(count, "count")
     resize = check_resize(resize)
     check_label_ids(ood_id, ignore_id)
+    check_input_folder(images, "images")
+    check_input_folder(labels, "labels")
+    check_output_file(out)
+    if copy_to is not None:
+        check_output_folder(copy_to, "copy_to")
     model, _, table = load_network(checkpoint, label_map)
     k = table.num_classes
     check_label_ids(ood_id, ignore_id, k)

@@ -8,6 +8,7 @@ from pathlib import Path
 
 from torch import nn
 
+from selseg.api.paths import check_input_file
 from selseg.api.arguments import ArgumentError
 from selseg.data.class_map import ClassMap, get_class_map
 from selseg.data.class_table import ClassTable, same_classes
@@ -35,6 +36,8 @@ def checkpoint_list(checkpoint) -> list[Path]:
     twice = sorted({str(p) for p, r in zip(paths, resolved) if resolved.count(r) > 1})
     if twice:
         raise ArgumentError(f"checkpoint: {twice} given twice; an ensemble's members are different checkpoints")
+    for p in paths:
+        check_input_file(p, "checkpoint", "checkpoint file")
     return paths
 
 

@@ -14,11 +14,12 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
+from selseg.api.paths import check_input_file, check_output_folder, check_outside_inputs
 from selseg.api.arguments import (ArgumentError, check_fraction, check_positive, check_positive_real, check_resize,
                                   check_scorer)
 from selseg.conventions import DEFAULT_SCORER
 from selseg.data.errors import DatasetError
-from selseg.data.image_io import IMAGE_EXTENSIONS, list_images, read_rgb
+from selseg.data.image_io import IMAGE_EXTENSIONS, image_size, list_images, read_rgb
 from selseg.deployment.overlay import heat, overlay, panel
 from selseg.deployment.predictor import Predictor
 from selseg.deployment.video import VIDEO_EXTENSIONS, FrameSource, VideoWriter, is_video
@@ -147,15 +148,29 @@ def predict(checkpoint: str | Path, inputs: list[str | Path], *, out: str | Path
     outputs are at that size; with ``label_map`` (a class map ``SOURCE:TARGET``) the ids and
     colours are the target table's (each group's probabilities summed)."""
     t, predictor = _predictor(checkpoint, threshold=threshold, coverage=coverage, score=score, resize=resize,
-                              threads=threads, label_map=label_map)
+                              threads=threads, label_map=label_map, out=out, inputs=inputs)
     files = gather_inputs(inputs)
+    for f in files:  # every header read before anything is written: an unreadable file stops nothing half-done
+        image_size(f, "header")
     names = output_names(files)  # before anything is written
     table = predictor.class_table
     out_dir = Path(out)
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []
+
+    def record(failed: dict | None = None) -> None:
+        (out_dir / "predict.json").write_text(json.dumps(
+            {"checkpoint": str(checkpoint), "score": score, "threshold": t, "coverage": coverage,
+             "images": [str(p) for p in files], "outputs": written, "failed": failed}, indent=2))
+
     for path, stem in tracked(list(zip(files, names)), "predicting", len(files), progress):
-        image = predictor.network_frame(read_rgb(path))
+        try:
+            frame = read_rgb(path)
+        except DatasetError as err:  # say what was done and what was not, then stop
+            record({"image": str(path), "error": str(err)})
+            raise DatasetError(f"{err} (predicted {len(written)} of {len(files)} images before it; "
+                               f"{out_dir / 'predict.json'} lists them)") from None
+        image = predictor.network_frame(frame)
         p = predictor(image)
         Image.fromarray(p.seg_ids).save(out_dir / f"{stem}_seg_ids.png")
         Image.fromarray(table.colorize(p.seg_ids)).save(out_dir / f"{stem}_seg.png")
@@ -166,9 +181,7 @@ def predict(checkpoint: str | Path, inputs: list[str | Path], *, out: str | Path
         Image.fromarray(overlay(image, p.seg_ids, table, p.rejected)).save(out_dir / f"{stem}_overlay.png")
         written.append({"image": str(path), "name": stem, "outputs": [
             f"{stem}{suffix}" for suffix in OUTPUT_SUFFIXES if t is not None or suffix != "_rejected.png"]})
-    (out_dir / "predict.json").write_text(json.dumps({"checkpoint": str(checkpoint), "score": score, "threshold": t,
-                                                      "coverage": coverage, "images": [str(p) for p in files],
-                                                      "outputs": written}, indent=2))
+    record()
     return PredictionRun(files, t, out_dir, names)
 
 
@@ -255,7 +268,7 @@ def predict_video(checkpoint: str | Path, source: str | Path, *, out: str | Path
         raise ArgumentError(f"source={str(source)!r} is not a video file ({', '.join(VIDEO_EXTENSIONS)}) or a "
                             f"folder of frames")
     t, predictor = _predictor(checkpoint, threshold=threshold, coverage=coverage, score=score, resize=resize,
-                              threads=threads, label_map=label_map)
+                              threads=threads, label_map=label_map, out=out, inputs=[source])
     frames = FrameSource.open(source, fps=fps)
     table = predictor.class_table
     out_dir = Path(out)
@@ -302,9 +315,10 @@ def predict_video(checkpoint: str | Path, source: str | Path, *, out: str | Path
     return run
 
 
-def _predictor(checkpoint, *, threshold, coverage, score, resize, threads,
-               label_map=None) -> tuple[float | None, Predictor]:
-    """The arguments :func:`predict` and :func:`predict_video` share, checked, and their Predictor."""
+def _predictor(checkpoint, *, threshold, coverage, score, resize, threads, label_map=None, out=None,
+               inputs=()) -> tuple[float | None, Predictor]:
+    """The arguments :func:`predict` and :func:`predict_video` share, checked (the values, then
+    the paths: ``checkpoint``, the output folder ``out`` outside the ``inputs``), and their Predictor."""
     if isinstance(checkpoint, (list, tuple)):
         raise ArgumentError("checkpoint: predict takes one checkpoint or graph; an ensemble of several is scored by "
                             "evaluate and calibrate only")
@@ -331,6 +345,10 @@ def _predictor(checkpoint, *, threshold, coverage, score, resize, threads,
             raise ArgumentError(f"score={score!r} ranks within the predicted classes by a validation set: "
                                 f"{calibration.path} does not hold its class counts (run selseg calibrate again)")
         cdf = cdfs[score]
+    check_input_file(checkpoint, "checkpoint", "checkpoint or ONNX graph")
+    if out is not None:
+        check_output_folder(out)
+        check_outside_inputs(out, inputs)
     try:
         predictor = Predictor(checkpoint, score=score, threshold=t, size=tuple(resize) if resize else None,
                               threads=threads, class_cdf=cdf, class_map=class_map)

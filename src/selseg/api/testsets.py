@@ -6,6 +6,8 @@ from __future__ import annotations
 from numbers import Integral
 from pathlib import Path
 
+from selseg.api.paths import (check_fresh_output_folder, check_input_file, check_input_folder, check_output_file,
+                               clear_output_folder)
 from selseg.api.arguments import (ArgumentError, check_fraction, check_label_ids, check_non_negative,
                                   check_non_negative_real, check_positive, check_resize)
 from selseg.conventions import IGNORE_INDEX, OOD_LABEL
@@ -26,7 +28,7 @@ def make_ood_testset(in_dist: str | Path, *, out: str | Path, format: str = "seg
                      cutouts: str | Path | None = None, seed: int = 0, objects: tuple[int, int] = (1, 2),
                      height: tuple[float, float] = (0.15, 0.4), ood_id: int = OOD_LABEL, ignore_id: int = IGNORE_INDEX,
                      limit: int | None = None, in_dist_pastes: float = 0.0, feather: float = 0.0,
-                     part: str | None = None, progress: ProgressCallback | None = None) -> Path:
+                     part: str | None = None, overwrite: bool = False, progress: ProgressCallback | None = None) -> Path:
     """Writes ``out/images``, ``out/labels`` (train ids, ``ood_id`` on pasted objects,
     ``ignore_id`` on void) and ``out/manifest.json`` from the ``split`` of the dataset at
     ``in_dist`` (in its ``format``), pasting ``objects`` (min, max) objects per frame from one
@@ -37,7 +39,8 @@ def make_ood_testset(in_dist: str | Path, *, out: str | Path, format: str = "seg
     pastes, the mask blurred by a Gaussian of that sigma in pixels is the opacity and the labels
     follow its 0.5 level (no seam to detect). ``part`` (``val`` or ``test``): only that fixed
     part of the split (:meth:`~selseg.data.labelled.LabelledDataset.part`: whole sequences on one
-    side), for a domain of which one labelled split is at hand."""
+    side), for a domain of which one labelled split is at hand. An ``out`` that holds files is
+    refused unless ``overwrite``."""
     if (len(objects) != 2 or not all(isinstance(n, Integral) and not isinstance(n, bool) for n in objects)
             or not 0 <= objects[0] <= objects[1]):
         raise ArgumentError(f"objects={list(objects)} must be two counts, 0 <= min <= max")
@@ -60,6 +63,8 @@ def make_ood_testset(in_dist: str | Path, *, out: str | Path, format: str = "seg
         if shapes.half not in (None, 0, 1):
             raise ArgumentError(f"shapes.half={shapes.half!r} must be None, 0 or 1")
     check_label_ids(ood_id, ignore_id)
+    check_input_folder(in_dist, "in_dist")
+    check_fresh_output_folder(out, overwrite=overwrite)
     table = format_class_table(format, class_table)
     check_label_ids(ood_id, ignore_id, table.num_classes)
     frames = labelled_dataset(format, in_dist, split, table.name)
@@ -69,6 +74,7 @@ def make_ood_testset(in_dist: str | Path, *, out: str | Path, format: str = "seg
         frames = frames.part(part)
     frames.scan()
     source = object_source(coco, shapes, str(cutouts) if cutouts is not None else None, seed=seed)
+    clear_output_folder(out)  # empty unless overwrite: the new build only
     return paste_into_frames(frames, source, out, seed, tuple(objects), tuple(height), ood_id, ignore_id, limit,
                              in_dist_pastes, feather, progress=progress)
 
@@ -92,7 +98,7 @@ def make_shifted_testset(*, out: str | Path, images: str | Path | None = None, l
                          split: str = "test", corruptions: tuple[str, ...] = ("all",),
                          severities: tuple[int, ...] = SEVERITIES, copies: int | None = None, seed: int = 0,
                          resize: tuple[int, int] | None = None, ood_id: int | None = None,
-                         ignore_id: int | None = None, limit: int | None = None,
+                         ignore_id: int | None = None, limit: int | None = None, overwrite: bool = False,
                          progress: ProgressCallback | None = None) -> Path:
     """Writes the frames of a labelled source under distribution shifts (selseg.evaluation.corruptions:
     ImageNet-C's noise, blur, weather and digital corruptions and the colour shifts) to
@@ -105,7 +111,8 @@ def make_shifted_testset(*, out: str | Path, images: str | Path | None = None, l
     ``corruptions``: names or families (``noise``, ``blur``, ``weather``, ``digital``,
     ``colour``) or ``all``; every (corruption, severity) pair for each frame, or with
     ``copies`` that many pairs per frame, dealt evenly over the pool. ``resize`` (H, W): the
-    size frames are corrupted (and written) at: the size the model is evaluated at."""
+    size frames are corrupted (and written) at: the size the model is evaluated at. An ``out``
+    that holds files is refused unless ``overwrite``."""
     if (images is None) != (labels is None) or (images is None) == (in_dist is None):
         raise ArgumentError("give images and labels (a labelled folder) or in_dist (a dataset, with format and split)")
     names = _checked_shifts(corruptions, severities, distinct=True)
@@ -118,9 +125,11 @@ def make_shifted_testset(*, out: str | Path, images: str | Path | None = None, l
         raise ArgumentError(f"resize={list(resize)}: the corruptions need frames of at least 32 x 32 pixels")
     if limit is not None:
         check_positive(limit, "limit")
+    check_label_ids(OOD_LABEL if ood_id is None else ood_id, IGNORE_INDEX if ignore_id is None else ignore_id)
+    check_fresh_output_folder(out, overwrite=overwrite)
     table = None
     if in_dist is not None:
-        check_label_ids(OOD_LABEL if ood_id is None else ood_id, IGNORE_INDEX if ignore_id is None else ignore_id)
+        check_input_folder(in_dist, "in_dist")
         table = format_class_table(format, class_table)
         dataset = labelled_dataset(format, in_dist, split, table.name)
         dataset.scan()
@@ -136,6 +145,7 @@ def make_shifted_testset(*, out: str | Path, images: str | Path | None = None, l
             table = get_class_table(class_table)
     if len(frames) == 0:
         raise ArgumentError("the source has no frames")
+    clear_output_folder(out)
     return shift_frames(frames, out, names, tuple(severities), copies, seed, resize,
                         table.to_dict() if table is not None else None, ood_id, ignore_id, limit, progress)
 
@@ -148,6 +158,8 @@ def preview_corruptions(image: str | Path, *, out: str | Path, corruptions: tupl
 
     names = _checked_shifts(corruptions, severities, distinct=False)
     resize = check_resize(resize)
+    check_input_file(image, "image", "image file")
+    check_output_file(out)
     frame = read_rgb(Path(image))
     if resize is not None:
         frame = resized(frame, resize)

@@ -14,7 +14,8 @@ from selseg.data.synthetic import write_ood_photos, write_street_dataset
 from selseg.evaluation.report import write_report
 from selseg.evaluation.result import EvaluationResult
 from selseg.progress import ProgressCallback
-from selseg.training.run_folder import RunFolderError
+from selseg.api.paths import check_input_file, check_output_folder
+from selseg.training.run_folder import RunFolder, RunFolderError
 from selseg.training.runner import is_global_zero
 from selseg.training.runner import train as train_stages
 
@@ -30,6 +31,7 @@ class TrainOutcome:
     checkpoint: Path
     metrics: EvaluationResult | None
     wall_time_s: float
+    already_finished: bool = False  # resumed a finished run: nothing was trained or written
 
 
 def train(config: str | Path | DictConfig, *, overrides: list[str] = (), run_dir: str | Path | None = None,
@@ -49,7 +51,17 @@ def train(config: str | Path | DictConfig, *, overrides: list[str] = (), run_dir
     if isinstance(config, DictConfig):
         cfg = apply_overrides(config, list(overrides))
     else:
+        check_input_file(config, "config", "YAML config")
         cfg = load_config(config, list(overrides))
+    check_output_folder(cfg.run_dir, "run_dir")
+    run = RunFolder(cfg.run_dir)
+    status = run.status() or {}
+    if resume and status.get("state") == "finished" and is_global_zero():
+        # nothing to do: the run is left exactly as it is (same config, or refused)
+        run.check_config(cfg)
+        final = run.stage_checkpoint(list(cfg.stages)[-1])
+        metrics = EvaluationResult.read(run.path) if (run.path / "metrics.json").is_file() else None
+        return TrainOutcome(run.path, final, metrics, status.get("wall_time_s", 0.0), already_finished=True)
     result = train_stages(cfg, resume=resume)
     run = result.run
     checkpoint = run.stage_checkpoint(list(cfg.stages)[-1])
@@ -66,7 +78,7 @@ def run_demo(out: str | Path = "runs/demo", *, overrides: list[str] = (),
     """Generates the embedded dataset under ``out/data`` and trains and evaluates the demo
     config there. An earlier demo in ``out`` (a folder with selseg's demo marker) is replaced;
     any other non-empty folder is refused, never deleted."""
-    out = Path(out)
+    out = check_output_folder(out)
     data = out / "data"
     marker = out / DEMO_MARKER
     if out.exists() and any(out.iterdir()):

@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from selseg.conventions import COMPONENT_SIZES, DEFAULT_SCORER, DEFAULT_TPR, IGNORE_INDEX, OOD_LABEL, REPORTED_COVERAGES
-from selseg.errors import ArgumentError
+from selseg.errors import ArgumentError, InputFileError
 
 # what the parser and --help need is imported above; torch, Lightning and the library below a
 # command are imported when the command runs (``selseg --help`` answers at once)
@@ -23,7 +23,7 @@ def user_errors() -> tuple[type[BaseException], ...]:
     from selseg.training.run_folder import RunFolderError
 
     return (ArgumentError, CheckpointError, ConfigError, DatasetError, PretrainedWeightsUnavailable,
-            ResultFileError, RunFolderError, FileNotFoundError)
+            ResultFileError, RunFolderError, InputFileError, FileNotFoundError)
 
 
 def progress_bar(quiet: bool):
@@ -54,6 +54,11 @@ def _config_error(message: str) -> Exception:
     from selseg.config import ConfigError
 
     return ConfigError(message)
+
+
+def _overwrite(p) -> None:
+    p.add_argument("--overwrite", action="store_true", help="replace what --out holds (refused without it: "
+                                                             "evaluations made on it would describe frames that are gone)")
 
 
 def _quiet(p) -> None:
@@ -101,7 +106,11 @@ def _cmd_preview(args) -> int:
     from selseg.augmentation.preview import augmented_samples, draw_grid
     from selseg.config import load_config
 
+    from selseg.api.paths import check_input_file, check_output_file
+
     check_positive(args.count, "--count")
+    check_input_file(args.config, "--config", "YAML config")
+    check_output_file(args.out, "--out")
     cfg = load_config(args.config, list(args.overrides))
     out = draw_grid(augmented_samples(cfg, args.count, args.seed), Path(args.out),
                     title=f"{cfg.augmentation.name}: top row in-distribution backgrounds, bottom row OoD backgrounds"
@@ -128,7 +137,7 @@ def _add_export(sub) -> None:
     p.add_argument("--parity-ood-labels", metavar="DIR")
     p.add_argument("--parity-resize", type=int, nargs=2, metavar=("H", "W"))
     p.add_argument("--parity-score", default=DEFAULT_SCORER)
-    p.add_argument("--parity-ignore-id", type=int, default=IGNORE_INDEX,
+    p.add_argument("--parity-ignore-id", type=int,
                    help="void label value of --parity-labels (CamVid's raw annotations: 11)")
     p.set_defaults(func=_cmd_export)
 
@@ -139,10 +148,13 @@ def _cmd_export(args) -> int:
 
     parity_sets = dict(images=args.parity_images, labels=args.parity_labels, ood_images=args.parity_ood_images,
                        ood_labels=args.parity_ood_labels, score=args.parity_score, resize=_size(args.parity_resize),
-                       ignore_id=args.parity_ignore_id)
+                       ignore_id=IGNORE_INDEX if args.parity_ignore_id is None else args.parity_ignore_id)
     measure = args.parity_images or args.parity_labels or args.parity_ood_images or args.parity_ood_labels
     if measure:
         check_parity_inputs(**parity_sets)  # before anything is exported
+    elif args.parity_resize or args.parity_ignore_id is not None or args.parity_score != DEFAULT_SCORER:
+        raise ArgumentError("--parity-resize, --parity-ignore-id and --parity-score go with --parity-images / "
+                            "--parity-labels (the folder to measure on)")
     result = export_onnx(args.checkpoint, out=args.out, height=args.height, width=args.width, int8=args.int8,
                          calibration_images=args.calibration_images, calibration_count=args.calibration_count,
                          calibration_method=args.calibration_method)
@@ -415,6 +427,7 @@ def _add_make_testset(sub) -> None:
     p.add_argument("--feather", type=float, default=0.0, metavar="SIGMA",
                    help="soft-edged pastes: the object's mask blurred by a Gaussian of SIGMA pixels is its opacity "
                         "(labels follow its 0.5 level); 0: hard edges")
+    _overwrite(p)
     _quiet(p)
     p.set_defaults(func=_cmd_make_testset)
 
@@ -433,7 +446,7 @@ def _cmd_make_testset(args) -> int:
                                split=args.split, coco=coco, shapes=shapes, cutouts=args.cutouts, seed=args.seed,
                                objects=tuple(args.objects), height=tuple(args.height), ood_id=args.ood_id,
                                ignore_id=args.ignore_id, limit=args.limit, in_dist_pastes=args.in_dist_pastes,
-                               feather=args.feather, part=args.part, progress=progress)
+                               feather=args.feather, part=args.part, overwrite=args.overwrite, progress=progress)
     print(f"selseg: wrote {out}/images, {out}/labels (OoD id {args.ood_id}, ignore id {args.ignore_id}) "
           f"and {out}/manifest.json")
     return 0
@@ -464,6 +477,7 @@ def _add_make_shifted(sub) -> None:
     p.add_argument("--preview", metavar="FRAME", help="instead: draw FRAME under every corruption into --preview-out")
     p.add_argument("--preview-out", metavar="PNG", help="the preview grid to write")
     p.add_argument("--list", action="store_true", help="instead: list the corruptions and their families")
+    _overwrite(p)
     _quiet(p)
     p.set_defaults(func=_cmd_make_shifted)
 
@@ -476,6 +490,8 @@ def _cmd_make_shifted(args) -> int:
         for c in CORRUPTIONS.values():
             print(f"{c.name:18s} {c.family}")
         return 0
+    if args.preview_out and not args.preview:
+        raise ArgumentError("--preview-out goes with --preview FRAME (the frame to draw)")
     if args.preview:
         if not args.preview_out:
             raise _config_error("--preview needs --preview-out PNG")
@@ -490,14 +506,17 @@ def _cmd_make_shifted(args) -> int:
                                    format=args.format, class_table=args.class_table, split=args.split,
                                    corruptions=tuple(args.corruptions), severities=tuple(args.severities),
                                    copies=args.copies, seed=args.seed, resize=args.resize, ood_id=args.ood_id,
-                                   ignore_id=args.ignore_id, limit=args.limit, progress=progress)
+                                   ignore_id=args.ignore_id, limit=args.limit, overwrite=args.overwrite,
+                                   progress=progress)
     frames = sum(1 for _ in (out / "images").glob("*.png"))
     print(f"selseg: wrote {frames} shifted frames to {out}/images, {out}/labels and {out}/manifest.json")
     return 0
 
 
 def _report_run(run) -> None:
-    if run.metrics is not None:
+    if run.already_finished:
+        print(f"selseg: {run.run_dir} is finished (every stage done): nothing to resume, nothing changed")
+    elif run.metrics is not None:
         print(f"selseg: report {run.run_dir / 'report.md'}, metrics {run.run_dir / 'metrics.json'}, "
               f"figures {run.run_dir}/*.png")
     print(f"selseg: run folder {run.run_dir} (checkpoints in {run.run_dir / 'checkpoints'})")
@@ -566,6 +585,10 @@ def _cmd_experiment(args) -> int:
     check_non_negative(args.examples, "--examples")
     if args.summary_only and (args.tasks or args.reevaluate or args.examples):
         raise _config_error("--summary-only evaluates nothing: drop --tasks, --reevaluate and --examples")
+    if args.publish:
+        from selseg.api.paths import check_output_folder
+
+        check_output_folder(args.publish, "--publish")
     spec = load_experiment(args.file)
     if args.restore:
         from selseg.experiment.run import check_selection, restore
@@ -597,8 +620,9 @@ def _add_data(sub) -> None:
                                                    "(ImageNet or any image folder), coco")
     c.add_argument("--splits", nargs="+", help="splits to check (default: every split the format has)")
     c.add_argument("--class-table", help="the label maps' class table (default: the format's own)")
-    c.add_argument("--verify", default="header", choices=("header", "full"),
-                   help="images: open headers (default) or decode every file")
+    c.add_argument("--verify", default="full", choices=("header", "full"),
+                   help="images: decode every file (default: a truncated or corrupt image is found here, not in "
+                        "training) or only open the headers (faster)")
     c.add_argument("--workers", type=int, default=2, help="reader processes (default 2)")
     c.add_argument("--images", help="coco: the image folder (default: ROOT/SPLIT beside ROOT/annotations/)")
     c.add_argument("--json", help="also write the summary to this JSON file")
@@ -610,10 +634,21 @@ def _cmd_data_check(args) -> int:
 
     from selseg.data.check import check_dataset, format_report, has_errors
 
+    from selseg.api.paths import check_input_file, check_input_folder, check_output_file
+
     check_non_negative(args.workers, "--workers")
+    if args.format == "coco":
+        check_input_file(args.path, "path", "COCO annotation file")
+    else:
+        check_input_folder(args.path, "path")
+    if args.images is not None and args.format != "coco":
+        raise ArgumentError(f"--images {args.images} is for --format coco (the image folder of an annotation file)")
+    if args.json:
+        check_output_file(args.json, "--json")
     report = check_dataset(args.path, args.format, args.splits, args.class_table, args.verify, args.workers, args.images)
     print(format_report(report))
     if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(report, indent=2))
     return 1 if has_errors(report) else 0
 

@@ -78,6 +78,9 @@ def check_coco(annotations: str | Path, images: str | Path | None = None, verify
     annotations = Path(annotations)
     if images is None:
         images = annotations.parent.parent / annotations.stem.removeprefix("instances_")
+        if not images.is_dir():
+            raise DatasetError(f"{annotations}: no image folder given (--images) and none where COCO keeps it "
+                               f"beside the annotations ({images}); pass --images DIR")
     objects = CocoObjects(annotations, images)
     coco = objects.coco
     files = [Path(images) / im["file_name"] for im in coco.loadImgs(coco.getImgIds())]

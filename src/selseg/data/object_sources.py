@@ -3,6 +3,8 @@ natural images cut with random shape masks."""
 
 from __future__ import annotations
 
+from selseg.files import read_json
+
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Optional
@@ -72,7 +74,13 @@ class CocoObjects:
             raise DatasetError(f"{annotations}: COCO annotation file not found")
         if not self.images.is_dir():
             raise DatasetError(f"{self.images}: folder not found")
-        self.coco = COCO(str(annotations))
+        data = read_json(annotations, "COCO annotation file (JSON)")
+        if not isinstance(data, dict) or not {"images", "annotations", "categories"} <= set(data):
+            raise DatasetError(f"{annotations}: not a COCO instances file (needs 'images', 'annotations' and "
+                               "'categories')")
+        self.coco = COCO()  # pycocotools' own index over the file read once here
+        self.coco.dataset = data
+        self.coco.createIndex()
         names = {c["name"] for c in self.coco.loadCats(self.coco.getCatIds())}
         unknown = sorted(set(exclude or ()) - names)
         exclude = DRIVING_CATEGORIES if exclude is None else tuple(exclude)

@@ -11,6 +11,9 @@ configurations by. The test metrics at those thresholds come from :func:`calibra
 
 from __future__ import annotations
 
+from selseg.errors import InputFileError
+from selseg.files import read_json
+
 import json
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -58,7 +61,10 @@ class Calibration:
         if not path.is_file():
             raise FileNotFoundError(f"{path}: calibration file not found (run selseg calibrate first)")
         try:
-            d = json.loads(path.read_text())
+            d = read_json(path, "calibration file")
+        except InputFileError as err:
+            raise ResultFileError(str(err)) from None
+        try:
             return cls(**{k: d[k] for k in ("checkpoint", "class_table", "validation_images", "validation_labels",
                                              "image_count", "tpr", "resize", "scorers")}, path=path)
         except (json.JSONDecodeError, KeyError, TypeError) as err:
@@ -108,8 +114,10 @@ class Calibration:
         if self.class_table != class_table:
             return f"calibrated for class table {self.class_table!r}, the checkpoint has {class_table!r}"
         if self.resize != size:
+            fix = (f"give --resize {self.resize[0]} {self.resize[1]} (resize={self.resize})" if self.resize
+                   else "leave --resize out (resize=None)")
             return (f"calibrated at resize {self.resize}, {doing} at {size}: thresholds do not transfer across "
-                    f"resolutions ({doing} at the calibration's resize)")
+                    f"resolutions; {fix}, or calibrate at {size}")
         return None
 
     def settings(self) -> dict:

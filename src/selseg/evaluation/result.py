@@ -19,6 +19,9 @@ without a calibration file.
 
 from __future__ import annotations
 
+from selseg.errors import InputFileError
+from selseg.files import read_json
+
 import json
 import math
 from dataclasses import dataclass, field
@@ -139,9 +142,9 @@ class EvaluationResult:
         if not file.is_file():
             raise FileNotFoundError(f"{file}: no metrics.json (train with evaluation, or run selseg evaluate)")
         try:
-            data = json.loads(file.read_text())
-        except json.JSONDecodeError as err:
-            raise ResultFileError(f"{file}: not valid JSON ({err})") from None
+            data = read_json(file, "metrics file")
+        except InputFileError as err:
+            raise ResultFileError(str(err)) from None
         return cls.from_dict(data, str(file))
 
     def settings(self) -> dict:

@@ -137,6 +137,11 @@ def load_experiment(path: str | Path) -> ExperimentSpec:
     except OmegaConfBaseException as err:
         raise ConfigError(f"{path}: invalid experiment key {getattr(err, 'full_key', None)!r}: "
                           f"{str(err).splitlines()[0]}") from None
+    except TypeError as err:  # OmegaConf: a list where the schema has a mapping, or the other way round
+        wrong = [k for k, v in raw.items() if k in ("test_sets", "tasks", "schedules") and not isinstance(v, dict)
+                 or k == "rows" and not isinstance(v, list)]
+        raise ConfigError(f"{path}: {wrong or 'a key'} has the wrong shape: test_sets, tasks and schedules are "
+                          f"mappings (name: ...), rows a list ({err})") from None
     spec: ExperimentSpec = OmegaConf.to_object(node)
     names = [r.name for r in spec.rows]
     if len(set(names)) != len(names) or not names:
