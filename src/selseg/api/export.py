@@ -8,13 +8,13 @@ from pathlib import Path
 
 import torch
 
-from selseg.api.paths import check_input_file, check_input_folder, check_output_file
+from selseg.api.network import check_tta, checkpoint_list, load_network
+from selseg.api.paths import check_input_folder, check_output_file
 from selseg.api.arguments import ArgumentError, check_frame_size, check_label_ids, check_positive, check_resize, check_scorer
 from selseg.conventions import DEFAULT_SCORER, IGNORE_INDEX, OOD_LABEL
 from selseg.deployment.graph_metadata import write_graph_metadata
 from selseg.evaluation.calibration import calibration_path
 from selseg.files import atomic_output
-from selseg.model.checkpoint import load_checkpoint
 from selseg.model.deployed import DeployedSegmenter
 
 
@@ -32,9 +32,10 @@ def int8_path(out: str | Path) -> Path:
     return out.with_name(f"{out.stem}.int8{out.suffix or '.onnx'}")
 
 
-def export_onnx(checkpoint: str | Path, *, out: str | Path, height: int = 360, width: int = 480,
+def export_onnx(checkpoint: str | Path | list, *, out: str | Path, height: int = 360, width: int = 480,
                 opset: int = 17, int8: bool = False, calibration_images: str | Path | None = None,
-                calibration_count: int = 200, calibration_method: str = "minmax") -> ExportResult:
+                calibration_count: int = 200, calibration_method: str = "minmax",
+                tta_scales: tuple[float, ...] | None = None, tta_flip: bool = False) -> ExportResult:
     """Writes ``out``: RGB in [0, 1] ``images`` [B, 3, H, W] -> ``seg_logits``, ``ood_logits``,
     with dynamic batch, height and width (the example size only traces the graph); checks it
     with onnxruntime on another size. With ``int8``, also ``NAME.int8.onnx``: onnxruntime's
@@ -47,7 +48,14 @@ def export_onnx(checkpoint: str | Path, *, out: str | Path, height: int = 360, w
     (``CHECKPOINT.calibration.json``, from ``selseg calibrate``) is copied beside each graph as
     ``GRAPH.calibration.json``, so ``predict --coverage`` works from the graph alone (its
     thresholds are the PyTorch network's: the parity report says how far the int8 graph's
-    rejected mask moves at them)."""
+    rejected mask moves at them).
+
+    ``checkpoint`` a list of several: their ensemble as one graph (every member inside it, the
+    outputs the log of the mean probabilities and the logit of the mean OoD probability, as
+    :class:`~selseg.model.ensemble.Ensemble` gives them); ``tta_flip`` / ``tta_scales``: the
+    views of test-time augmentation inside the graph too. Such a graph serves the softmax and
+    OoD-decoder scores (its ``seg_logits`` are log-probabilities: MaxLogit and energy of them
+    are not the members'); no single checkpoint's calibration is copied beside it."""
     check_positive(height, "height")
     check_positive(width, "width")
     check_frame_size(height, width, "height x width")
@@ -69,9 +77,12 @@ def export_onnx(checkpoint: str | Path, *, out: str | Path, height: int = 360, w
     elif calibration_images is not None:
         raise ArgumentError(f"calibration_images={calibration_images} is for int8 (--int8): the fp32 graph needs no "
                             "calibration")
-    check_input_file(checkpoint, "checkpoint", "checkpoint file")
+    tta = check_tta(tta_scales, tta_flip)
+    paths = checkpoint_list(checkpoint)  # each checked: a file that exists
     check_output_file(out)
-    model, meta = load_checkpoint(checkpoint)
+    model, meta, _ = load_network(paths if len(paths) > 1 else paths[0], None, tta)
+    combined = len(paths) > 1 or tta is not None
+    source = " + ".join(p.name for p in paths) + (f" (test-time augmentation {tta})" if tta else "")
     deployed = DeployedSegmenter(model).eval()
     example = torch.rand(1, 3, height, width)
     with atomic_output(out) as partial:  # the graph appears at out only once it is whole, metadata included
@@ -81,11 +92,11 @@ def export_onnx(checkpoint: str | Path, *, out: str | Path, height: int = 360, w
                                         "seg_logits": {0: "batch", 2: "height", 3: "width"},
                                         "ood_logits": {0: "batch", 2: "height", 3: "width"}},
                           opset_version=opset, dynamo=False)
-        write_graph_metadata(partial, meta.class_table, checkpoint)
+        write_graph_metadata(partial, meta.class_table, source)
     try:
         import onnxruntime
     except ImportError:
-        return _with_calibrations(ExportResult(Path(out), None), checkpoint)
+        return _with_calibrations(ExportResult(Path(out), None), None if combined else paths[0])
     session = onnxruntime.InferenceSession(str(out), providers=["CPUExecutionProvider"])
     probe = torch.rand(2, 3, height // 2 + 8, width // 2 + 8)  # another size: the axes are dynamic
     got = session.run(None, {"images": probe.numpy()})
@@ -99,14 +110,15 @@ def export_onnx(checkpoint: str | Path, *, out: str | Path, height: int = 360, w
             result.int8_path = quantize_int8(out, int8_path(out), frames, (height, width), calibration_method)
         except ValueError as err:
             raise ArgumentError(str(err)) from None
-        write_graph_metadata(result.int8_path, meta.class_table, checkpoint)
-    return _with_calibrations(result, checkpoint)
+        write_graph_metadata(result.int8_path, meta.class_table, source)
+    return _with_calibrations(result, None if combined else paths[0])
 
 
-def _with_calibrations(result: ExportResult, checkpoint: str | Path) -> ExportResult:
+def _with_calibrations(result: ExportResult, checkpoint: str | Path | None) -> ExportResult:
     """The checkpoint's calibration beside each graph; a calibration left there by an earlier
-    export (of another checkpoint, perhaps) removed when this checkpoint has none."""
-    source = calibration_path(checkpoint)
+    export (of another checkpoint, perhaps) removed when this checkpoint has none (or when the
+    graph is an ensemble's or test-time-augmented, ``checkpoint`` None)."""
+    source = calibration_path(checkpoint) if checkpoint is not None else Path("/nonexistent/none")
     for graph in (result.path, result.int8_path):
         if graph is None:
             continue

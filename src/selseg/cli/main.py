@@ -121,7 +121,10 @@ def _cmd_preview(args) -> int:
 
 def _add_export(sub) -> None:
     p = sub.add_parser("export", help="export a checkpoint to ONNX (checked with onnxruntime)")
-    p.add_argument("--checkpoint", required=True, help="a selseg checkpoint, e.g. RUN/checkpoints/stage2.ckpt")
+    p.add_argument("--checkpoint", required=True, nargs="+", metavar="CKPT",
+                   help="a selseg checkpoint, e.g. RUN/checkpoints/stage2.ckpt; several of one class table: their "
+                        "ensemble as one graph")
+    _tta_args(p)
     p.add_argument("--out", required=True, help="the .onnx file to write")
     p.add_argument("--height", type=int, default=360, help="example input height (the axes stay dynamic)")
     p.add_argument("--width", type=int, default=480)
@@ -150,14 +153,19 @@ def _cmd_export(args) -> int:
                        ood_labels=args.parity_ood_labels, score=args.parity_score, resize=_size(args.parity_resize),
                        ignore_id=IGNORE_INDEX if args.parity_ignore_id is None else args.parity_ignore_id)
     measure = args.parity_images or args.parity_labels or args.parity_ood_images or args.parity_ood_labels
+    combined = len(args.checkpoint) > 1 or args.tta_flip or args.tta_scales
+    if measure and combined:
+        raise ArgumentError("--parity-images measures a graph against its one checkpoint; an ensemble's or a "
+                            "test-time-augmented graph is not measured (export each member to measure it)")
     if measure:
         check_parity_inputs(**parity_sets)  # before anything is exported
     elif args.parity_resize or args.parity_ignore_id is not None or args.parity_score != DEFAULT_SCORER:
         raise ArgumentError("--parity-resize, --parity-ignore-id and --parity-score go with --parity-images / "
                             "--parity-labels (the folder to measure on)")
-    result = export_onnx(args.checkpoint, out=args.out, height=args.height, width=args.width, int8=args.int8,
-                         calibration_images=args.calibration_images, calibration_count=args.calibration_count,
-                         calibration_method=args.calibration_method)
+    result = export_onnx(_one_or_list(args.checkpoint), out=args.out, height=args.height, width=args.width,
+                         int8=args.int8, calibration_images=args.calibration_images,
+                         calibration_count=args.calibration_count, calibration_method=args.calibration_method,
+                         tta_scales=args.tta_scales, tta_flip=args.tta_flip)
     diff = result.max_abs_difference
     check = "onnxruntime not installed: not checked" if diff is None else f"max |onnxruntime - torch| = {diff:.2e}"
     print(f"selseg: wrote {args.out} ({check})")
@@ -168,7 +176,7 @@ def _cmd_export(args) -> int:
     if measure:
         graphs = {"onnx_fp32": result.path, **({"onnx_int8": result.int8_path} if result.int8_path else {})}
         out = Path(result.path).with_suffix(".parity.json")
-        report = measure_parity(args.checkpoint, graphs, out=out, **parity_sets)
+        report = measure_parity(args.checkpoint[0], graphs, out=out, **parity_sets)
         for name, row in report["paths"].items():
             cells = ", ".join(f"{k} {format_number(v)}" for k, v in row.items())
             print(f"selseg:   {name}: {cells}")

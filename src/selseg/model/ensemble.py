@@ -38,7 +38,7 @@ class Ensemble(nn.Module):
 def combine(outs: list[dict[str, torch.Tensor]]) -> dict[str, torch.Tensor]:
     """The outputs of several networks (or of one network on several views of the frames) as
     one: mean probabilities and the disagreement scores (see :class:`Ensemble`)."""
-    if len({tuple(o["seg_logits"].shape) for o in outs}) != 1:
+    if not torch.jit.is_tracing() and len({tuple(o["seg_logits"].shape) for o in outs}) != 1:  # (an ONNX export traces)
         raise ValueError(f"ensemble members disagree on their outputs: {[tuple(o['seg_logits'].shape) for o in outs]}")
     logits = torch.stack([o["seg_logits"].float() for o in outs])  # [M, B, K, H, W]
     log_p = torch.log_softmax(logits, dim=2)
