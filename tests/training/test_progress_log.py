@@ -3,7 +3,10 @@ and the step and ETA in status.json."""
 
 import io
 import json
+import logging
 import re
+
+import pytest
 
 from selseg.api.training import train
 from tests.fakedata import tiny_overrides, write_ood_folder, write_segnet_tree
@@ -33,6 +36,34 @@ def test_a_run_without_a_terminal_logs_its_progress_and_status(tmp_path, capsys)
     assert status["state"] == "finished" and status["steps"] == 2 and status["eta_s"] == 0.0
     assert status["seconds_per_step"] > 0
     assert run.run_dir == tmp_path / "run"
+
+
+class _Records(logging.Handler):
+    def __init__(self):
+        super().__init__(logging.DEBUG)
+        self.messages = []
+
+    def emit(self, record):
+        self.messages.append(record.getMessage())
+
+
+@pytest.mark.parametrize("verbose", [False, True])
+def test_lightnings_info_lines_only_when_asked_for(tmp_path, verbose):
+    id_root, ood_root = write_segnet_tree(tmp_path / "id"), write_ood_folder(tmp_path / "ood")
+    overrides = tiny_overrides(tmp_path, id_root, ood_root, (2, 1)) + [f"trainer.verbose={str(verbose).lower()}"]
+    from importlib import resources
+
+    records, logger = _Records(), logging.getLogger("lightning.pytorch")
+    level = logger.level
+    logger.addHandler(records)
+    try:
+        train(str(resources.files("selseg") / "configs" / "demo.yaml"), overrides=overrides, run_dir=tmp_path / "run",
+              evaluate=False)
+    finally:
+        logger.removeHandler(records)
+    said = "\n".join(records.messages)
+    assert ("GPU available" in said) is verbose  # Trainer's INFO line, emitted while it is built
+    assert logger.level == level  # the level is put back for whatever runs next
 
 
 def test_lines_only_where_no_progress_bar_shows(tmp_path):

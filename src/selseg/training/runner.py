@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
+import logging
 import sys
 import time
 import warnings
@@ -75,6 +77,26 @@ def _trainer(cfg, stage_name: str, stage, run: RunFolder, callbacks: list) -> L.
                      enable_model_summary=t.verbose,
                      callbacks=[checkpoints, LearningRateMonitor("step"), *callbacks], logger=loggers,
                      default_root_dir=run.path, plugins=[AtomicCheckpointIO()], **val)
+
+
+_DEPENDENCY_LOGGERS = ("lightning.pytorch", "lightning.fabric")
+
+
+@contextlib.contextmanager
+def _dependency_notes(verbose: bool):
+    """Lightning's INFO lines ("GPU available: False", its litlogger tip, the limit_val_batches
+    note) only with ``trainer.verbose``: without it a run's log holds our progress lines and the
+    warnings that matter, and the levels are put back afterwards."""
+    loggers = [logging.getLogger(name) for name in _DEPENDENCY_LOGGERS]
+    levels = [logger.level for logger in loggers]
+    if not verbose:
+        for logger in loggers:
+            logger.setLevel(max(logger.getEffectiveLevel(), logging.WARNING))
+    try:
+        yield
+    finally:
+        for logger, level in zip(loggers, levels):
+            logger.setLevel(level)
 
 
 class TrainingInterrupted(KeyboardInterrupt):
@@ -178,10 +200,11 @@ def _train_stages(cfg, run: RunFolder, model, datamodule, class_weights, resume:
                 compile=cfg.trainer.compile, encoder_lr_factor=stage.encoder_lr_factor)
             progress = ProgressLog(run, stage_name, stage.max_steps, cfg.trainer.progress_every_n_steps,
                                    cfg.trainer.progress_every_s)
-            trainer = _trainer(cfg, stage_name, stage, run, [WallTimeHeartbeat(run, stage_name, elapsed), stop,
-                                                             progress, *callbacks])
+            with _dependency_notes(cfg.trainer.verbose):
+                trainer = _trainer(cfg, stage_name, stage, run, [WallTimeHeartbeat(run, stage_name, elapsed), stop,
+                                                                 progress, *callbacks])
             resume_from = _resume_point(run, stage_name) if resume else None
-            with warnings.catch_warnings(), stop.handling_signals():
+            with warnings.catch_warnings(), stop.handling_signals(), _dependency_notes(cfg.trainer.verbose):
                 # frozen parts are in eval mode on purpose (their BatchNorm statistics stay fixed)
                 warnings.filterwarnings("ignore", message=r".*module\(s\) in eval mode at the start of training.*")
                 if not cfg.trainer.verbose:  # the dependencies' deprecation notes, not the run's
