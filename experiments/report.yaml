@@ -195,6 +195,34 @@ questions:
           | PyTorch checkpoint (fp32) | 2.8 |
           | ONNX fp32 (onnxruntime) | 5.8 |
           | ONNX int8 (onnxruntime) | 10.3 |
+  - title: On the field's anomaly benchmarks
+    question: What does selseg score on SegmentMeIfYouCan, Fishyscapes and RoadAnomaly?
+    short: >-
+      Not measured: none of these benchmarks is on this project's machine. `selseg benchmark`
+      reads each as published and computes its leaderboard's numbers (docs/benchmarks.md).
+    regime: none yet
+    answer: |
+      The published anchors (leaderboards as quoted in the methods' own READMEs) are networks
+      trained on Cityscapes at full resolution; selseg's networks here are trained on CamVid
+      (11 classes, 360x480 frames, 180x240 training) on a 2-core CPU: a selseg row on these
+      benchmarks would be low for that reason (another training domain, and road obstacles
+      far smaller than CamVid's objects at its resolution), not only for its method. The
+      command and its submission files (`--export smiyc`, `--export fishyscapes`) are tested on
+      generated copies in the published layouts; the numbers come from the independent check
+      on the real validation sets.
+    tables:
+      - caption: AuPRC / FPR95 in percent; selseg rows not measured here
+        source: the methods' READMEs (leaderboard values as quoted there)
+        markdown: |
+          | method | training data | SMIYC AnomalyTrack AuPRC / FPR95 | RoadAnomaly AP / FPR95 |
+          |---|---|---|---|
+          | max-softmax | Cityscapes | 28.0 / 72.1 | |
+          | ObsNet | Cityscapes | 75.4 / 26.7 | |
+          | DenseHybrid | Cityscapes | 78.0 / 9.8 | |
+          | RbA | Cityscapes | 90.9 / 11.6 | 85.4 / 6.9 |
+          | UNO | Cityscapes | 96.3 / 2.0 | |
+          | PEBAL | Cityscapes | | 45.1 / 44.6 |
+          | selseg baseline (max-softmax), OoDCon + DomainMix (every score) | CamVid | not measured (no copy here) | not measured (no copy here) |
 not_measured: |
   The paper's own regime (training on Cityscapes + BDD100K, testing on WildDash) and its GPU
   schedule: no GPU and none of those datasets were on this project's machines (the readers and

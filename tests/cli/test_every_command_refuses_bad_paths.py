@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 
 from selseg.cli.main import build_parser, main
+from tests.anomaly_layouts import write_anomaly_folder
 from tests.fakedata import tiny_overrides, write_ood_folder, write_segnet_tree
 
 DEMO = str(resources.files("selseg") / "configs" / "demo.yaml")
@@ -37,7 +38,8 @@ KINDS = {
     "preview": "in_file", "file": "in_file",
     "images": "in_dir", "labels": "in_dir", "in_dist": "in_dir", "coco_images": "in_dir", "cutouts": "in_dir",
     "shapes_from": "in_dir", "calibration_images": "in_dir", "parity_images": "in_dir", "parity_labels": "in_dir",
-    "parity_ood_images": "in_dir", "parity_ood_labels": "in_dir", "restore": "in_dir",
+    "parity_ood_images": "in_dir", "parity_ood_labels": "in_dir", "restore": "in_dir", "root": "in_dir",
+    "images_root": "in_dir",
     "inputs": "in_path", "runs": "in_path", "path": "in_path",
     "run_dir": "out_dir", "copy_to": "out_dir", "publish": "out_dir",
     "json": "out_file", "preview_out": "out_file",
@@ -47,14 +49,15 @@ KINDS = {
     "coverages": "number", "threshold": "number", "coverage": "number", "fps": "number", "max_frames": "number",
     "threads": "number", "limit": "number", "in_dist_pastes": "number", "feather": "number", "objects": "number",
     "shapes_holdout_fraction": "number", "copies": "number", "severities": "number", "tta_scales": "number",
-    "workers": "number", "parity_ignore_id": "number", "parity_resize": "number", "parity_ood_id": "number",
+    "workers": "number", "in_dist_values": "number", "anomaly_values": "number", "figure_frames": "number",
+    "parity_ignore_id": "number", "parity_resize": "number", "parity_ood_id": "number",
 }
 OUT_FILE_COMMANDS = {"calibrate", "select-hardest", "export", "preview-augment"}  # their --out is a file
 NOT_PATHS = {"help", "overrides", "resume", "no_eval", "verbose", "quiet", "format", "class_table", "split", "part",
              "exclude", "shapes_part", "shapes_half", "score", "label_map", "tta_flip", "group_by", "by", "int8",
              "calibration_method", "parity_score", "video", "ood_only", "corruptions", "list", "overwrite",
              "schedule", "rows", "seeds", "tasks", "no_train", "summary_only", "reevaluate", "splits", "verify",
-             "test_set", "scores", "data_command", "command"}
+             "test_set", "scores", "data_command", "command", "suite", "export", "method"}
 
 
 def commands() -> dict[str, object]:
@@ -91,6 +94,7 @@ def world(tmp_path_factory):
     (tmp / "binary.bin").write_bytes(os.urandom(2048))
     (tmp / "a_file.txt").write_text("not a folder\n")
     (tmp / "a_folder").mkdir()
+    anomaly_folder, _ = write_anomaly_folder(tmp / "anomaly")
     metrics = tmp / "metrics.json"
     metrics.write_text(json.dumps({"not": "metrics"}))
     experiment = tmp / "e.yaml"
@@ -116,6 +120,8 @@ def world(tmp_path_factory):
         "select-hardest": ["select-hardest", "--checkpoint", CHECKPOINT, "--images", str(images), "--labels",
                            str(labels), "--count", "1", "--out", new("h.json")],
         "compare": ["compare", str(metrics), "--out", new("compare")],
+        "benchmark": ["benchmark", "folder", "--root", str(anomaly_folder), "--checkpoint", CHECKPOINT,
+                      "--out", new("bench")],
         "experiment": ["experiment", str(experiment), "--summary-only", "--publish", new("published")],
         "data check": ["data", "check", str(seg), "--format", "segnet", "--json", new("check.json")],
         "weights": ["weights"],
