@@ -40,7 +40,7 @@ KINDS = {
     "shapes_from": "in_dir", "calibration_images": "in_dir", "parity_images": "in_dir", "parity_labels": "in_dir",
     "parity_ood_images": "in_dir", "parity_ood_labels": "in_dir", "restore": "in_dir", "root": "in_dir",
     "images_root": "in_dir",
-    "inputs": "in_path", "runs": "in_path", "path": "in_path",
+    "inputs": "in_path", "runs": "in_path", "pool": "in_dir", "path": "in_path",
     "run_dir": "out_dir", "copy_to": "out_dir", "publish": "out_dir",
     "json": "out_file", "preview_out": "out_file",
     "count": "number", "seed": "number", "height": "number", "width": "number", "opset": "number",
@@ -49,7 +49,7 @@ KINDS = {
     "coverages": "number", "threshold": "number", "coverage": "number", "fps": "number", "max_frames": "number",
     "threads": "number", "limit": "number", "in_dist_pastes": "number", "feather": "number", "objects": "number",
     "shapes_holdout_fraction": "number", "copies": "number", "severities": "number", "tta_scales": "number",
-    "workers": "number", "in_dist_values": "number", "anomaly_values": "number", "figure_frames": "number",
+    "workers": "number", "in_dist_values": "number", "anomaly_values": "number", "figure_frames": "number", "candidates": "number",
     "parity_ignore_id": "number", "parity_resize": "number", "parity_ood_id": "number",
 }
 OUT_FILE_COMMANDS = {"calibrate", "select-hardest", "export", "preview-augment"}  # their --out is a file
@@ -57,7 +57,7 @@ NOT_PATHS = {"help", "overrides", "resume", "no_eval", "verbose", "quiet", "form
              "exclude", "shapes_part", "shapes_half", "score", "label_map", "tta_flip", "group_by", "by", "int8",
              "calibration_method", "parity_score", "video", "ood_only", "corruptions", "list", "overwrite",
              "schedule", "rows", "seeds", "tasks", "no_train", "summary_only", "reevaluate", "splits", "verify",
-             "test_set", "scores", "data_command", "command", "suite", "export", "method"}
+             "test_set", "scores", "data_command", "command", "suite", "export", "method", "rule"}
 
 
 def commands() -> dict[str, object]:
@@ -120,6 +120,8 @@ def world(tmp_path_factory):
         "select-hardest": ["select-hardest", "--checkpoint", CHECKPOINT, "--images", str(images), "--labels",
                            str(labels), "--count", "1", "--out", new("h.json")],
         "compare": ["compare", str(metrics), "--out", new("compare")],
+        "select-for-labelling": ["select-for-labelling", str(images), "--checkpoint", CHECKPOINT, "--count", "1",
+                                 "--rule", "random", "--out", new("queue.csv")],
         "benchmark": ["benchmark", "folder", "--root", str(anomaly_folder), "--checkpoint", CHECKPOINT,
                       "--out", new("bench")],
         "experiment": ["experiment", str(experiment), "--summary-only", "--publish", new("published")],
@@ -162,7 +164,7 @@ def test_a_bad_value_stops_the_command_before_it_writes(world, command, action, 
         elif flag is not None:
             argv += [flag, *[value] * n]
         else:  # a positional: replace the base's (predict's images, compare's run, the experiment file, the data root)
-            positional = {"predict": 3, "compare": 1, "experiment": 1, "data check": 2}[command]
+            positional = {"predict": 3, "compare": 1, "experiment": 1, "data check": 2, "select-for-labelling": 1}[command]
             argv[positional] = value
         if command == "train" and action.dest == "config":
             argv = [a for a in argv if a != "--set"][:1] + ["--config", value, "--run-dir", str(new / "run")]

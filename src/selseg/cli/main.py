@@ -337,6 +337,49 @@ def _add_select_hardest(sub) -> None:
     p.set_defaults(func=_cmd_select_hardest)
 
 
+# selseg.evaluation.frame_selection.SELECTION_RULES (written out: --help imports no numpy; a test compares them)
+SELECTION_RULES = ("random", "mean-score", "rejected-share", "mutual-information", "k-center")
+
+
+def _add_select_for_labelling(sub) -> None:
+    p = sub.add_parser("select-for-labelling", help="order a pool of unlabelled frames for labelling by what the "
+                                                     "network rejects in them (active learning)")
+    _checkpoints_arg(p)
+    p.add_argument("pool", help="folder of unlabelled frames (searched recursively; give it before --checkpoint)")
+    p.add_argument("--count", type=int, required=True, help="the queue's length")
+    p.add_argument("--rule", choices=SELECTION_RULES, default="rejected-share",
+                   help="rejected-share (default: share of pixels rejected at the calibration's threshold), "
+                        "mean-score, mutual-information (an ensemble's), k-center (diverse among the uncertain), "
+                        "random (the control)")
+    p.add_argument("--score", default=DEFAULT_SCORER, help="the pixel score the rule reads")
+    p.add_argument("--calibration", help="rejected-share: a calibration file (its threshold of --score at --coverage)")
+    p.add_argument("--coverage", type=float, default=0.6, help="rejected-share: the validation coverage (default 0.6)")
+    p.add_argument("--resize", type=int, nargs=2, metavar=("H", "W"))
+    p.add_argument("--seed", type=int, default=0, help="random: the permutation's seed")
+    p.add_argument("--candidates", type=float, default=4.0,
+                   help="k-center: choose among this many times --count most uncertain frames (default 4)")
+    p.add_argument("--exclude", nargs="+", default=[], metavar="FRAME",
+                   help="frames (paths under the pool) already labelled")
+    _label_map_arg(p)
+    _tta_args(p)
+    p.add_argument("--out", required=True, help="the queue: a .csv or .json file (rank, frame, rule, value, mean_score)")
+    _quiet(p)
+    p.set_defaults(func=_cmd_select_for_labelling)
+
+
+def _cmd_select_for_labelling(args) -> int:
+    from selseg.api import select_for_labelling
+
+    with progress_bar(args.quiet) as progress:
+        rows = select_for_labelling(_one_or_list(args.checkpoint), pool=args.pool, count=args.count, out=args.out,
+                                    rule=args.rule, score=args.score, calibration=args.calibration,
+                                    coverage=args.coverage, resize=_size(args.resize), label_map=args.label_map,
+                                    seed=args.seed, candidates=args.candidates, exclude=args.exclude,
+                                    tta_scales=args.tta_scales, tta_flip=args.tta_flip, progress=progress)
+    print(f"selseg: {len(rows)} frames queued for labelling by {args.rule} -> {args.out}")
+    return 0
+
+
 def _cmd_select_hardest(args) -> int:
     from selseg.api import select_hardest
 
@@ -752,6 +795,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_calibrate(sub)
     _add_predict(sub)
     _add_select_hardest(sub)
+    _add_select_for_labelling(sub)
     _add_compare(sub)
     _add_benchmark(sub)
     _add_experiment(sub)
