@@ -17,9 +17,10 @@ import importlib
 __version__ = "0.1.0"
 
 _EXPORTS = {
-    "selseg.api": ("ArgumentError", "ExportResult", "PredictionRun", "TrainOutcome", "VideoRun", "calibrate",
+    "selseg.api": ("ArgumentError", "BenchmarkResult", "ExportResult", "PredictionRun", "TrainOutcome", "VideoRun", "calibrate",
                    "compare", "evaluate_checkpoint", "export_onnx", "make_ood_testset", "make_shifted_testset",
-                   "predict", "predict_video", "predict_videos", "preview_corruptions", "run_demo", "select_hardest", "train"),
+                   "predict", "predict_video", "predict_videos", "preview_corruptions", "run_benchmark", "run_demo",
+                   "select_for_labelling", "select_hardest", "train"),
     "selseg.config": ("ConfigError", "load_config", "packaged_config"),
     "selseg.deployment.predictor": ("FramePrediction", "Predictor"),
     "selseg.evaluation.calibration": ("Calibration",),
