@@ -14,21 +14,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
-
-
-def cpu_name() -> str:
-    try:
-        for line in open("/proc/cpuinfo"):
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown CPU"
 
 
 def write_frames(root: Path, count: int, size: tuple[int, int]) -> None:
@@ -70,7 +59,9 @@ def main() -> None:
         subprocess.run(command, check=True)
         manifest = json.loads((Path(tmp) / "out" / "benchmark.json").read_text())["manifest"]
     wall = manifest["wall_time_s"]
-    print(json.dumps({"cpu": cpu_name(), "frames": args.frames, "size": args.size, "resize": args.resize,
+    from selseg.provenance import machine
+
+    print(json.dumps({"machine": machine(), "frames": args.frames, "size": args.size, "resize": args.resize,
                       "export": args.export, "wall_s": wall, "s_per_frame_two_passes": round(wall / args.frames, 2),
                       "peak_rss_mib": manifest["peak_rss_mib"]}))
 

@@ -145,7 +145,11 @@ def main() -> None:
     paths = [item.split("=", 1) for item in args.paths]
     sizes = [tuple(int(v) for v in size.split("x")) for size in args.sizes]
     rng = np.random.default_rng(0)
-    figures: dict = {"paths": [], "ood_share": [], "upsample_cost": []}
+    from selseg.provenance import describe_machine, machine
+
+    figures: dict = {"machine": machine(), "paths": [], "ood_share": [], "upsample_cost": []}
+    # absolute times hold on this CPU only; the ratios between paths carry across machines
+    print(f"machine: {describe_machine(figures['machine'])}")
     if paths:
         print("| path | size | threads | median (ms) | p95 (ms) | frames/s |")
         print("|---|---|---|---|---|---|")

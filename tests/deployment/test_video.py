@@ -71,6 +71,9 @@ def test_each_frame_is_segmented_as_the_predictor_segments_it_alone(clip, tmp_pa
     assert record["frames"] == 6 and [f["rejected_fraction"] for f in record["per_frame"]] == run.rejected_fractions
     assert record["network_seconds_median"] == run.network_seconds_quantile(0.5) > 0
     assert record["frames_per_second"] == pytest.approx(6 / record["seconds"])
+    from selseg.provenance import cpu_model
+
+    assert record["machine"]["cpu"] == cpu_model() and record["machine"]["cores"] >= 1  # frames/s hold on this CPU
     slower = selseg.predict_video(graph, video, out=tmp_path / "slow", fps=12.5, max_frames=3)
     assert decoded(slower.video)[1] == 12.5 and slower.frames == 3 and not slower.short  # fps: the video's rate
     assert sorted(p.name for p in (tmp_path / "slow").iterdir()) == ["drive_overlay.mp4", "drive_video.json"]
@@ -169,6 +172,9 @@ def test_the_cli_streams_a_folder_with_video_and_prints_the_rate(clip, tmp_path,
                  "--out", str(tmp_path), "--quiet"]) == 0
     printed = capsys.readouterr().out
     assert "6 frames ->" in printed and "frames/s overall; network" in printed and "p95" in printed
+    from selseg.provenance import cpu_model
+
+    assert f"ms; on {cpu_model()}, " in printed and " cores" in printed
     assert len(decoded(tmp_path / "train_overlay.mp4")[0]) == 6
 
 

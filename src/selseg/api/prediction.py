@@ -28,6 +28,7 @@ from selseg.api.network import class_map_argument
 from selseg.evaluation.scores import ALL_SCORERS, ENSEMBLE_SCORERS, NATIVE_SCORERS
 from selseg.files import atomic_output, atomic_write_text
 from selseg.progress import ProgressCallback, tracked
+from selseg.provenance import machine
 
 
 OUTPUT_SUFFIXES = ("_seg_ids.png", "_seg.png", "_ood.npy", "_ood.png", "_rejected.png", "_overlay.png")
@@ -200,6 +201,7 @@ class VideoRun:
     network_seconds: list[float]
     rejected_fractions: list[float | None]
     frames_expected: int | None = None  # the container's frame count (or max_frames); None: it did not say
+    machine: dict = field(default_factory=dict)  # the CPU it ran on (selseg.provenance.machine): frames/s hold there
 
     @property
     def short(self) -> bool:
@@ -299,7 +301,7 @@ def predict_video(checkpoint: str | Path, source: str | Path, *, out: str | Path
                 if progress is not None:
                     progress("predicting", i + 1, total or 0)
         run = VideoRun(source, video, record, writer.frames, t, time.perf_counter() - start, network_seconds,
-                       rejected, total)
+                       rejected, total, machine=machine(threads))
         if not run.frames:
             raise DatasetError(f"{source}: no frames could be read")
         atomic_write_text(record, json.dumps({
@@ -309,7 +311,7 @@ def predict_video(checkpoint: str | Path, source: str | Path, *, out: str | Path
             "seconds": run.seconds, "frames_per_second": run.frames_per_second,
             "network_frames_per_second": run.network_frames_per_second,
             "network_seconds_median": run.network_seconds_quantile(0.5),
-            "network_seconds_p95": run.network_seconds_quantile(0.95),
+            "network_seconds_p95": run.network_seconds_quantile(0.95), "machine": run.machine,
             "per_frame": [{"frame": i, "network_seconds": s, "rejected_fraction": r}
                           for i, (s, r) in enumerate(zip(network_seconds, rejected))]}, indent=2))
     return run

@@ -295,6 +295,12 @@ def _add_predict(sub) -> None:
     p.set_defaults(func=_cmd_predict)
 
 
+def describe_machine(m: dict) -> str:
+    from selseg.provenance import describe_machine as describe
+
+    return describe(m)
+
+
 def _cmd_predict(args) -> int:
     from selseg.api.prediction import predict, predict_videos, split_inputs
 
@@ -313,7 +319,8 @@ def _cmd_predict(args) -> int:
     for run in runs:
         print(f"selseg: {run.source}: {run.frames} frames -> {run.video} ({run.frames_per_second:.1f} frames/s "
               f"overall; network {run.network_frames_per_second:.1f} frames/s, median "
-              f"{1000 * run.network_seconds_quantile(0.5):.0f} ms, p95 {1000 * run.network_seconds_quantile(0.95):.0f} ms)")
+              f"{1000 * run.network_seconds_quantile(0.5):.0f} ms, p95 {1000 * run.network_seconds_quantile(0.95):.0f} ms; "
+              f"on {describe_machine(run.machine)})")
         if run.short:
             print(f"selseg: warning: {run.source} announced {run.frames_expected} frames, {run.frames} decoded "
                   f"(a damaged or truncated file?)", file=sys.stderr)
