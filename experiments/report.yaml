@@ -23,6 +23,7 @@ summaries:
   scratch-shift: docs/results-scratch-shift-2026-12-18/summary.json
   scratch-shift-17: docs/results-scratch-shift-2026-12-17/summary.json
   idd: docs/results-idd-imagenet/summary.json
+  idd-scratch: docs/results-idd-scratch/summary.json
 regimes:
   scratch: >-
     ResNet-18, output stride 8, from scratch (the paper's encoder; no ImageNet ResNet-18 weights
@@ -135,11 +136,17 @@ questions:
   - title: Under real shift, CamVid to Indian roads
     question: On real frames of another country and camera (IDD Lite), does a score chosen on validation beat max-softmax at 60% coverage by 0.05 or more?
     short: >-
-      No. The validation choice, OoDCon + DomainMix's own max-softmax, keeps
+      From scratch, yes, through the segmenter: the validation choice, OoDCon + DomainMix's
+      frame max-softmax, keeps
+      {{m:docs/results-idd-scratch/oodcon-domainmix/seed0/coverage-idd.json|frame_max_softmax|miou@0.6}}
+      against the baseline's {{s:idd-scratch|coverage-idd|baseline|miou@0.6}} (+0.138, disjoint),
+      mostly because its segmentation transfers better (mIoU
+      {{s:idd-scratch|coverage-idd|oodcon-domainmix|miou}} against {{s:idd-scratch|coverage-idd|baseline|miou}}
+      at full coverage). From ImageNet Lite0, no: the choice keeps
       {{m:docs/results-idd-imagenet/oodcon-domainmix/seed0/coverage-idd.json|max_softmax|miou@0.6}}
-      against the baseline's {{s:idd|coverage-idd|baseline|miou@0.6}} (+0.017, overlapping
-      intervals); the OoD decoders are the worst scores ({{s:idd|coverage-idd|oodcon-domainmix|miou@0.6}}).
-    regime: ImageNet Lite0, seed 0
+      against {{s:idd|coverage-idd|baseline|miou@0.6}} (+0.017, overlapping). The OoD decoders are
+      never the best score.
+    regime: ResNet-18 from scratch and ImageNet Lite0, seed 0 each
     answer: |
       Networks trained on clean CamVid only, scored on IDD Lite's 7 level-1 classes through the
       class map `camvid:idd_level1` (each IDD class's CamVid probabilities summed). IDD Lite's
@@ -168,10 +175,41 @@ questions:
       (IDD mIoU {{s:idd|coverage-idd|baseline|miou}} / {{s:idd|coverage-idd|oodcon-domainmix|miou}} /
       {{s:idd|coverage-idd|oodcon-cutmix|miou}} for the baseline / DomainMix / CutMix).
 
+      **From scratch (ResNet-18, the paper's encoder) the paper's claims hold on this shift, one
+      seed.** Chosen on the validation part among 36 (row, score) pairs, `oodcon-domainmix`'s
+      frame max-softmax keeps
+      {{m:docs/results-idd-scratch/oodcon-domainmix/seed0/coverage-idd.json|frame_max_softmax|miou@0.6}}
+      {{m:docs/results-idd-scratch/oodcon-domainmix/seed0/coverage-idd.json|frame_max_softmax|miou@0.6|ci}}
+      on the test part against the baseline's max-softmax {{s:idd-scratch|coverage-idd|baseline|miou@0.6}}
+      {{s:idd-scratch|coverage-idd|baseline|miou@0.6|ci}}, and
+      {{m:docs/results-idd-scratch/oodcon-domainmix/seed0/coverage-idd-hardest.json|frame_max_softmax|miou@0.6}}
+      against {{s:idd-scratch|coverage-idd-hardest|baseline|miou@0.6}} on the hardest quarter: the
+      goal's +0.05 with disjoint intervals is met. It is met by the network DomainMix and OoDCon
+      trained, not by its OoD decoder: that network segments IDD better with nothing rejected (mIoU
+      {{s:idd-scratch|coverage-idd|oodcon-domainmix|miou}} against {{s:idd-scratch|coverage-idd|baseline|miou}}),
+      while on clean CamVid it is the worse one (the same score keeps
+      {{m:docs/results-idd-scratch/oodcon-domainmix/seed0/coverage.json|frame_max_softmax|miou@0.6}} against the
+      baseline's {{s:idd-scratch|coverage|baseline|miou@0.6}} at 60%), and its own decoder
+      ({{s:idd-scratch|coverage-idd|oodcon-domainmix|miou@0.6}}) ranks below its softmax scores.
+      From scratch the baseline's features are the ones that break under the shift; the natural
+      image pastes and the contrastive term make them transfer (the ImageNet encoder already
+      transfers, and there the rows are level). **DomainMix against CutMix from scratch**: DomainMix
+      wins on IDD, decoder {{s:idd-scratch|coverage-idd|oodcon-domainmix|miou@0.6}} against
+      {{s:idd-scratch|coverage-idd|oodcon-cutmix|miou@0.6}} and segmentation
+      {{s:idd-scratch|coverage-idd|oodcon-domainmix|miou}} against {{s:idd-scratch|coverage-idd|oodcon-cutmix|miou}}
+      (the decoders' intervals disjoint), the reverse of the ImageNet regime and of clean CamVid, where CutMix's
+      network is the better one ({{s:idd-scratch|coverage|oodcon-cutmix|miou}} against
+      {{s:idd-scratch|coverage|oodcon-domainmix|miou}}). One seed each: a second seed is the next check.
+
       ![IDD predictions](figures/idd_predict.png)
     tables:
       - caption: ImageNet Lite0, seed 0; clean CamVid test, the IDD test part and its hardest quarter
         summary: idd
+        kind: coverage
+        tasks: [coverage, coverage-idd, coverage-idd-hardest]
+        rows: [baseline, baseline+energy, baseline+max-logit, baseline+frame, oodcon-domainmix, oodcon-domainmix+combined, oodcon-cutmix, oodcon-cutmix+combined]
+      - caption: ResNet-18 from scratch, seed 0; the same protocol (the validation choice is oodcon-domainmix's frame_max_softmax, not a row of this table's own scores)
+        summary: idd-scratch
         kind: coverage
         tasks: [coverage, coverage-idd, coverage-idd-hardest]
         rows: [baseline, baseline+energy, baseline+max-logit, baseline+frame, oodcon-domainmix, oodcon-domainmix+combined, oodcon-cutmix, oodcon-cutmix+combined]
@@ -226,5 +264,5 @@ questions:
 not_measured: |
   The paper's own regime (training on Cityscapes + BDD100K, testing on WildDash) and its GPU
   schedule: no GPU and none of those datasets were on this project's machines (the readers and
-  the GPU schedule are in place). The from-scratch regime on IDD, second seeds on IDD, and
-  ensembles of two seeds are open work (issues 33, 34).
+  the GPU schedule are in place). Second seeds on IDD and ensembles of two seeds are open work
+  (issue 34); the field's anomaly benchmarks have no copy here (issue 35).
