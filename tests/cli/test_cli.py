@@ -70,7 +70,7 @@ def test_ddp_on_two_cpu_processes(tmp_path, overrides):
     cmd = [sys.executable, "-m", "selseg.cli.main", "train", "--config", DEMO, *sets(items)]
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr[-3000:]
-    assert "Starting with 2 processes" in done.stderr + done.stdout
+    assert "starts at step 0 of 2" in done.stderr and ", on 2 processes (DDPStrategy)" in done.stderr  # both ranks ran
     status = json.loads((tmp_path / "run" / "status.json").read_text())
     assert status["state"] == "finished" and status["stages_done"] == ["stage1", "stage2"]
     assert (tmp_path / "run" / "metrics.json").is_file()
@@ -100,7 +100,7 @@ def test_ddp_trains_the_shipped_cityscapes_bdd100k_config(tmp_path):
     done = subprocess.run([sys.executable, "-m", "selseg.cli.main", "train", "--config", str(tmp_path / "resolved.yaml"),
                            "--no-eval"], capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-3000:]
-    assert "Starting with 2 processes" in done.stderr + done.stdout
+    assert "starts at step 0 of 2" in done.stderr and ", on 2 processes (DDPStrategy)" in done.stderr  # both ranks ran
     status = json.loads((Path(cfg.run_dir) / "status.json").read_text())
     assert status["state"] == "finished" and status["stages_done"] == list(cfg.stages)
     assert len(json.loads((Path(cfg.run_dir) / "dataset_scans.json").read_text())) == 3  # cityscapes, bdd100k, val

@@ -486,7 +486,7 @@ def test_experiment_under_ddp_trains_on_two_ranks_and_evaluates_on_rank_zero(exp
     done = subprocess.run([sys.executable, "-m", "selseg.cli.main", "experiment", str(experiment), "--quiet"],
                           capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-3000:]
-    assert "Starting with 2 processes" in done.stderr + done.stdout
+    assert "starts at step 0 of 2" in done.stderr and ", on 2 processes (DDPStrategy)" in done.stderr  # both ranks ran
     spec = load_experiment(experiment)
     for row in spec.rows:
         run = row_runs(spec, row)[0]

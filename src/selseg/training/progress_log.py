@@ -37,8 +37,11 @@ class ProgressLog(L.Callback):
         self._start_time = self._last_time = time.monotonic()
         self._start_step = self._last_step = trainer.global_step
         if trainer.is_global_zero and self.lines:
+            # Lightning's own "Starting with N processes" is an INFO line, shown only with trainer.verbose
+            ranks = (f", on {trainer.world_size} processes ({type(trainer.strategy).__name__})"
+                     if trainer.world_size > 1 else "")
             print(f"selseg train: {self.stage} starts at step {trainer.global_step} of {self.steps} "
-                  f"({self.run.path})", file=self.stream, flush=True)
+                  f"({self.run.path}){ranks}", file=self.stream, flush=True)
 
     def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx) -> None:
         step, now = trainer.global_step, time.monotonic()
