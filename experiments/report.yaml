@@ -191,9 +191,11 @@ questions:
       {{m:docs/results-idd-scratch/oodcon-domainmix/seed0/coverage.json|frame_max_softmax|miou@0.6}} against the
       baseline's {{s:idd-scratch|coverage|baseline|miou@0.6}} at 60%), and its own decoder
       ({{s:idd-scratch|coverage-idd|oodcon-domainmix|miou@0.6}}) ranks below its softmax scores.
-      From scratch the baseline's features are the ones that break under the shift; the natural
-      image pastes and the contrastive term make them transfer (the ImageNet encoder already
-      transfers, and there the rows are level). **DomainMix against CutMix from scratch**: DomainMix
+      One reading, not tested by an ablation here: from scratch the baseline's features are the
+      ones that break under the shift, and training on pasted natural images with the
+      contrastive term makes them transfer (CutMix's network transfers too, less: IDD mIoU
+      {{s:idd-scratch|coverage-idd|oodcon-cutmix|miou}}); the ImageNet encoder already transfers,
+      and there the rows are level. **DomainMix against CutMix from scratch**: DomainMix
       wins on IDD, decoder {{s:idd-scratch|coverage-idd|oodcon-domainmix|miou@0.6}} against
       {{s:idd-scratch|coverage-idd|oodcon-cutmix|miou@0.6}} and segmentation
       {{s:idd-scratch|coverage-idd|oodcon-domainmix|miou}} against {{s:idd-scratch|coverage-idd|oodcon-cutmix|miou}}
