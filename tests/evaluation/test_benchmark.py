@@ -134,6 +134,8 @@ def test_refusals_name_what_is_wrong(tmp_path):
         run_benchmark("fishyscapes-laf", root, CHECKPOINT)
     with pytest.raises(ArgumentError, match="images_root is for fishyscapes-laf"):
         run_benchmark("road-anomaly", root, CHECKPOINT, images_root=root)
+    with pytest.raises(ArgumentError, match="figure_frames"):
+        run_benchmark("road-anomaly", root, CHECKPOINT, figure_frames=-1)
     with pytest.raises(ArgumentError, match="no benchmark suite 'nope'"):
         run_benchmark("nope", root, CHECKPOINT)
     smiyc, _ = write_smiyc_anomaly(tmp_path / "s", validation=0, test=2)

@@ -25,7 +25,7 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader
 
-from selseg.api.arguments import ArgumentError, check_positive, check_resize, check_scorer
+from selseg.api.arguments import ArgumentError, check_non_negative, check_resize, check_scorer
 from selseg.api.network import check_tta, checkpoint_list, is_ensemble, load_network
 from selseg.api.paths import check_input_folder, check_output_folder
 from selseg.conventions import DEFAULT_SCORER, IGNORE_INDEX, OOD
@@ -131,7 +131,7 @@ def run_benchmark(suite: str, root: str | Path, checkpoint, *, out: str | Path |
     start = time.time()
     check_scorer(score)
     resize = check_resize(resize)
-    check_positive(figure_frames + 1, "figure_frames + 1")
+    check_non_negative(figure_frames, "figure_frames")
     if export is not None and export not in EXPORT_FORMATS:
         raise ArgumentError(f"export={export!r}: one of {', '.join(EXPORT_FORMATS)}")
     if export is not None and out is None:
