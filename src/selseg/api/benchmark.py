@@ -27,9 +27,10 @@ from torch.utils.data import DataLoader
 
 from selseg.api.arguments import ArgumentError, check_non_negative, check_resize, check_scorer
 from selseg.api.network import check_tta, checkpoint_list, is_ensemble, load_network
+from selseg.api.evaluation import check_component_sizes
 from selseg.api.paths import check_input_folder, check_output_folder
 from selseg.conventions import DEFAULT_SCORER, IGNORE_INDEX, OOD
-from selseg.data.anomaly_benchmarks import BenchmarkFrames, BenchmarkSuite, suite_named
+from selseg.data.anomaly_benchmarks import BenchmarkFrames, suite_named
 from selseg.evaluation.evaluate import Evaluator
 from selseg.evaluation.ood_metrics import ood_metrics
 from selseg.evaluation.scores import ALL_SCORERS, scorer_names
@@ -90,25 +91,6 @@ def _fmt(v: float) -> str:
     return "" if v != v else f"{v:.6f}"
 
 
-class _Frames(BenchmarkFrames):
-    """Every frame of the suite; a frame without labels is all void (exported, not scored)."""
-
-    def __init__(self, suite: BenchmarkSuite, frames) -> None:
-        super().__init__(suite, frames)
-        self.frames = self.pairs = list(frames)
-
-    def __getitem__(self, i: int) -> dict:
-        frame = self.frames[i]
-        if frame.label is not None:
-            return {**super().__getitem__(i), "labelled": True}
-        from selseg.data.image_io import read_rgb
-
-        image = read_rgb(frame.image)
-        void = torch.full(image.shape[:2], IGNORE_INDEX, dtype=torch.int64)
-        return {"image": torch.from_numpy(np.ascontiguousarray(image.transpose(2, 0, 1))), "seg": void,
-                "ood_target": void.clone(), "name": frame.name, "labelled": False}
-
-
 def run_benchmark(suite: str, root: str | Path, checkpoint, *, out: str | Path | None = None,
                   images_root: str | Path | None = None, in_dist: tuple[int, ...] = (0,),
                   anomaly: tuple[int, ...] = (1,), component_sizes: tuple[int, int] | None = None,
@@ -136,15 +118,14 @@ def run_benchmark(suite: str, root: str | Path, checkpoint, *, out: str | Path |
         raise ArgumentError(f"export={export!r}: one of {', '.join(EXPORT_FORMATS)}")
     if export is not None and out is None:
         raise ArgumentError("export needs out (the folder the submission files go under)")
-    try:
+    if component_sizes is not None:
+        component_sizes = check_component_sizes(component_sizes)
+    try:  # (the label values and sizes are the folder suite's; every other suite has its own)
         chosen = suite_named(suite, in_dist=tuple(in_dist), anomaly=tuple(anomaly),
-                             **({"component_sizes": tuple(component_sizes)} if component_sizes else {})) \
-            if suite == "folder" else suite_named(suite)
+                             **({"component_sizes": component_sizes} if component_sizes else {}))
     except (KeyError, ValueError) as err:
         raise ArgumentError(str(err).strip('"')) from None
-    sizes = tuple(component_sizes) if component_sizes is not None else chosen.component_sizes
-    if len(sizes) != 2 or any(int(v) != v or v < 0 for v in sizes):
-        raise ArgumentError(f"component_sizes={list(sizes)} must be two sizes in pixels (predicted, ground truth)")
+    sizes = component_sizes or chosen.component_sizes
     check_input_folder(root, "root")
     if "images_root" in chosen.options:
         if images_root is None:
@@ -170,15 +151,14 @@ def run_benchmark(suite: str, root: str | Path, checkpoint, *, out: str | Path |
     scorers = scorer_names(ensemble=ensemble or tta is not None)
     if score not in scorers:
         raise ArgumentError(f"score={score!r} is not computed for this network; one of {', '.join(scorers)}")
-    data = _Frames(chosen, frames if export is not None else labelled)
+    data = BenchmarkFrames(chosen, frames, labelled_only=export is None)
     first = Evaluator(table.class_names, scorers)
     rows, exported = [], []
     with torch.no_grad():
         for batch in tracked(DataLoader(data, batch_size=1), "benchmark", len(data), progress, lambda b: 1):
             outputs = model(batch["image"])
-            first.update(outputs, batch)
+            scores = {n: s[0] for n, s in first.update(outputs, batch).items()}  # computed once, for both
             name = batch["name"][0]
-            scores = {n: ALL_SCORERS[n](outputs)[0].float() for n in scorers}
             if bool(batch["labelled"][0]):
                 target = batch["ood_target"][0]
                 valid = target != IGNORE_INDEX

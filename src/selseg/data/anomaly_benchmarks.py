@@ -245,26 +245,33 @@ def suite_named(name: str, **folder_values) -> BenchmarkSuite:
 
 
 class BenchmarkFrames(Dataset):
-    """The labelled frames of a suite at native resolution: items ``{"image": uint8 [3, H, W],
-    "seg": IGNORE_INDEX everywhere (no classes), "ood_target": 0 / 1 / IGNORE_INDEX, "name"}``.
-    A label of another size than its image is an error naming both."""
+    """The frames of a suite at native resolution: items ``{"image": uint8 [3, H, W],
+    "seg": IGNORE_INDEX everywhere (no classes), "ood_target": 0 / 1 / IGNORE_INDEX, "name",
+    "labelled"}``. Only the labelled frames, unless ``labelled_only`` is False: a frame without
+    labels is then all void (exported, not scored). A label of another size than its image is
+    an error naming both."""
 
-    def __init__(self, suite: BenchmarkSuite, frames: list[Frame]) -> None:
-        self.suite, self.frames = suite, [f for f in frames if f.label is not None]
-        self.pairs = self.frames  # (image, label) records, as the labelled folders have them
+    def __init__(self, suite: BenchmarkSuite, frames: list[Frame], labelled_only: bool = True) -> None:
+        self.suite = suite
+        self.frames = [f for f in frames if f.label is not None or not labelled_only]
 
     def __len__(self) -> int:
         return len(self.frames)
 
     def __getitem__(self, i: int) -> dict:
         frame = self.frames[i]
-        image, label = read_rgb(frame.image), read_label(frame.label)
-        if label.shape != image.shape[:2]:
-            raise DatasetError(f"{frame.label}: label is {label.shape[1]}x{label.shape[0]} but its image "
-                               f"{frame.image} is {image.shape[1]}x{image.shape[0]}")
-        target = torch.from_numpy(self.suite.labels.target(label).astype(np.int64))
+        image = read_rgb(frame.image)
+        if frame.label is None:
+            target = torch.full(image.shape[:2], IGNORE_INDEX, dtype=torch.int64)
+        else:
+            label = read_label(frame.label)
+            if label.shape != image.shape[:2]:
+                raise DatasetError(f"{frame.label}: label is {label.shape[1]}x{label.shape[0]} but its image "
+                                   f"{frame.image} is {image.shape[1]}x{image.shape[0]}")
+            target = torch.from_numpy(self.suite.labels.target(label).astype(np.int64))
         return {"image": torch.from_numpy(np.ascontiguousarray(image.transpose(2, 0, 1))),
-                "seg": torch.full_like(target, IGNORE_INDEX), "ood_target": target, "name": frame.name}
+                "seg": torch.full_like(target, IGNORE_INDEX), "ood_target": target, "name": frame.name,
+                "labelled": frame.label is not None}
 
 
 __all__ = ["ANOMALY_SIZES", "OBSTACLE_SIZES", "BenchmarkFrames", "BenchmarkSuite", "Frame", "LabelValues",

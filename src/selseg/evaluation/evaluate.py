@@ -52,7 +52,9 @@ class Evaluator:
         self.components = {name: ComponentMetrics(t, *component_sizes)
                            for name, t in (component_thresholds or {}).items() if name in scorers}
 
-    def update(self, outputs: dict[str, torch.Tensor], batch: dict) -> None:
+    def update(self, outputs: dict[str, torch.Tensor], batch: dict) -> dict[str, torch.Tensor]:
+        """Counts one batch; returns the per-pixel score of every scorer ([B, H, W], on the CPU)
+        for callers that also need the maps (a benchmark's per-frame metrics and export)."""
         prediction = outputs["seg_logits"].argmax(1).cpu()
         seg = batch["seg"].cpu()
         k = len(self.class_names)
@@ -90,6 +92,7 @@ class Evaluator:
                 self.per_image.update_image({n: s[i] for n, s in scores.items()},
                                             None if ood is None else ood[i] == OOD,
                                             None if ood is None else ood[i] != IGNORE_INDEX, prediction[i], seg[i])
+        return scores
 
     def segmentation(self) -> dict:
         """mIoU, per-class IoU, and per scorer the coverage curve, mIoU at 90/80/60/40% and AURC,
