@@ -77,9 +77,12 @@ def check_component_sizes(sizes, name: str = "component_sizes") -> tuple[int, in
     return check_non_negative(pred, f"{name}[0]"), check_non_negative(gt, f"{name}[1]")
 
 
-def _read_matching_calibration(calibration: str | Path, table: ClassTable, resize) -> Calibration:
+def read_matching_calibration(calibration: str | Path, table: ClassTable, resize, doing: str = "evaluating"
+                              ) -> Calibration:
+    """The calibration file, refused when its thresholds do not hold for a network of ``table``
+    run at ``resize`` (another class table, another resolution)."""
     cal = Calibration.read(calibration)
-    reason = cal.mismatch(table.name, resize, "evaluating")
+    reason = cal.mismatch(table.name, resize, doing)
     if reason is not None:
         raise ArgumentError(f"{calibration}: {reason}")
     return cal
@@ -205,7 +208,7 @@ def evaluate_checkpoint(checkpoint: str | Path | list, *, images: str | Path | N
         if unlisted:
             raise ArgumentError(f"group_by={group_by!r}: {len(unlisted)} images of {images} are not in its manifest, "
                                 f"e.g. {unlisted[0]}")
-    cal = _read_matching_calibration(calibration, table, resize) if calibration is not None else None
+    cal = read_matching_calibration(calibration, table, resize) if calibration is not None else None
     # the classwise scorers rank within the classes by the calibration's validation counts
     cdfs = cal.class_cdfs() if cal is not None else {}
     base_scorers = scorer_names(class_mapped=label_map is not None, ensemble=ensemble or tta is not None)

@@ -14,13 +14,13 @@ import torch
 
 from selseg.api.arguments import (ArgumentError, check_fraction, check_non_negative, check_positive, check_resize,
                                   check_scorer)
+from selseg.api.evaluation import read_matching_calibration
 from selseg.api.network import check_tta, checkpoint_list, is_ensemble, load_network
 from selseg.api.paths import check_input_file, check_input_folder, check_output_file
 from selseg.conventions import DEFAULT_SCORER
 from selseg.data.class_map import ClassMap
 from selseg.data.errors import DatasetError
 from selseg.data.image_io import IMAGE_EXTENSIONS, list_images, read_rgb, resized
-from selseg.evaluation.calibration import Calibration
 from selseg.evaluation.frame_selection import SELECTION_RULES, FrameStats, order_frames
 from selseg.evaluation.scores import ALL_SCORERS, scorer_names
 from selseg.files import atomic_write_text
@@ -83,10 +83,7 @@ def select_for_labelling(checkpoint, *, pool: str | Path, count: int, out: str |
         check_input_file(calibration, "calibration", "calibration file")
     model, meta, table = load_network(checkpoint, label_map, tta)
     if calibration is not None:
-        cal = Calibration.read(calibration)
-        reason = cal.mismatch(table.name, resize, "selecting")
-        if reason is not None:
-            raise ArgumentError(f"{calibration}: {reason}")
+        cal = read_matching_calibration(calibration, table, resize, "selecting")
         try:
             threshold = cal.coverage_threshold(score, coverage)
         except KeyError as err:
