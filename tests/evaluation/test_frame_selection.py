@@ -11,15 +11,16 @@ from selseg.evaluation.frame_selection import FrameStats, k_center_greedy, order
 def test_k_center_greedy_is_the_farthest_point_sequence():
     rng = np.random.default_rng(0)
     points = rng.normal(size=(12, 3))
-    chosen = k_center_greedy(points, 5, first=2)
-    assert chosen[0] == 2 and len(set(chosen)) == 5
-    for j in range(1, 5):  # each pick is the point whose nearest chosen point is farthest
+    picked = k_center_greedy(points, 5, first=2)
+    chosen = [i for i, _ in picked]
+    assert chosen[0] == 2 and len(set(chosen)) == 5 and np.isnan(picked[0][1])
+    for j in range(1, 5):  # each pick is the point whose nearest chosen point is farthest, at that distance
         d = np.array([min(np.linalg.norm(p - points[c]) for c in chosen[:j]) for p in points])
-        assert chosen[j] == int(np.argmax(d))
+        assert chosen[j] == int(np.argmax(d)) and picked[j][1] == pytest.approx(d.max())
     # on well separated clusters it takes one point of each before a second of any
     clusters = np.concatenate([c + 0.01 * rng.normal(size=(5, 2)) for c in ([0, 0], [10, 0], [0, 10], [10, 10])])
     picked = k_center_greedy(clusters, 4)
-    assert sorted(p // 5 for p in picked) == [0, 1, 2, 3]
+    assert sorted(p // 5 for p, _ in picked) == [0, 1, 2, 3]
 
 
 def test_score_rules_rank_highest_first_with_name_ties():

@@ -33,18 +33,19 @@ class FrameStats:
     features: np.ndarray | None = None  # [N, C] pooled encoder features, for k-center
 
 
-def k_center_greedy(features: np.ndarray, count: int, first: int = 0) -> list[int]:
+def k_center_greedy(features: np.ndarray, count: int, first: int = 0) -> list[tuple[int, float]]:
     """Greedy k-center: ``first``, then repeatedly the point farthest (Euclidean) from its
-    nearest chosen point (ties: the lower index)."""
+    nearest chosen point (ties: the lower index). Returns (point, its distance to the nearest
+    point chosen before it; NaN for the first)."""
     n = len(features)
     count = min(count, n)
     if count <= 0:
         return []
-    chosen = [first]
+    chosen = [(first, float("nan"))]
     nearest = np.linalg.norm(features - features[first], axis=1)
     while len(chosen) < count:
         nxt = int(np.argmax(nearest))
-        chosen.append(nxt)
+        chosen.append((nxt, float(nearest[nxt])))
         nearest = np.minimum(nearest, np.linalg.norm(features - features[nxt], axis=1))
     return chosen
 
@@ -75,9 +76,5 @@ def order_frames(stats: FrameStats, rule: str, count: int, seed: int = 0, candid
         pool = np.lexsort((names, -stats.mean_score))[: max(count, int(round(candidates * count)))]
         f = stats.features[pool].astype(np.float64)
         f = f / np.maximum(np.linalg.norm(f, axis=1, keepdims=True), 1e-12)
-        picked = k_center_greedy(f, count, first=0)
-        distance = [float("nan")]
-        for j in range(1, len(picked)):
-            distance.append(float(np.min(np.linalg.norm(f[picked[:j]] - f[picked[j]], axis=1))))
-        return [(int(pool[p]), d) for p, d in zip(picked, distance)]
+        return [(int(pool[p]), d) for p, d in k_center_greedy(f, count, first=0)]
     raise ValueError(f"rule {rule!r} is not one of {', '.join(SELECTION_RULES)}")
