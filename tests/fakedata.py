@@ -45,21 +45,67 @@ def tiny_shipped_config(path, tmp: Path, id_root: Path, ood_root: Path, steps: i
     of its own formats under ``tmp`` instead of ``id_root``."""
     from selseg.config import load_config
 
-    shipped = load_config(path, [f"data.in_dist.root={id_root}", f"data.ood.root={ood_root}"])
+    # a fine-tuning config's network to start from is the user's: here an untrained one
+    shipped = load_config(path, [f"data.in_dist.root={id_root}", f"data.ood.root={ood_root}",
+                                 "model.init_checkpoint=none.ckpt"])
+    unset = []
+    if shipped.data.label_map:
+        from selseg.data.class_map import get_class_map
+
+        start = write_untrained_checkpoint(tmp / "start.ckpt", shipped.model, get_class_map(shipped.data.label_map).source)
+        unset = [f"model.init_checkpoint={start}"]
     ood_part = "none" if shipped.data.ood.part == "none" else "all"
     segnet = shipped.data.in_dist.format == "segnet"
     root = id_root if segnet else _official_fixture(shipped.data.in_dist.format, tmp / "in_dist")
     cfg = load_config(path, tiny_overrides(tmp, root, ood_root, (steps,) * len(shipped.stages),
                                            tuple(shipped.stages), ood_part)
                       + (["data.in_dist.class_table=synthetic_streets"] if segnet else [])
-                      + ["data.resize=null", "data.num_workers=0", "trainer.accelerator=cpu", "trainer.precision=32-true"])
+                      + ["data.resize=null", "data.num_workers=0", "trainer.accelerator=cpu", "trainer.precision=32-true",
+                         *unset])
     for i, extra in enumerate(cfg.data.extra_in_dist):
         extra.root, extra.resize = str(_official_fixture(extra.format, tmp / f"extra{i}")), None
     return cfg
 
 
 def _official_fixture(fmt: str, root: Path) -> Path:
-    from tests.official_layouts import write_bdd100k, write_cityscapes, write_wilddash
+    from tests.official_layouts import write_bdd100k, write_cityscapes, write_idd, write_wilddash
 
-    writers = {"cityscapes": write_cityscapes, "bdd100k": write_bdd100k, "wilddash": write_wilddash}
+    def idd_lite(root):  # frames the tiny crop fits, a batch of them
+        return write_idd(root, {"0": ["000011", "000012", "000013"], "4": ["000021", "000022", "000023"]}, size=(40, 48))
+
+    writers = {"cityscapes": write_cityscapes, "bdd100k": write_bdd100k, "wilddash": write_wilddash, "idd_lite": idd_lite}
     return writers[fmt](root)[0]
+
+
+def write_untrained_checkpoint(path: Path, model_cfg, table) -> Path:
+    """A selseg checkpoint of the network ``model_cfg`` describes, in ``table``, untrained."""
+    import torch
+    from omegaconf import OmegaConf
+
+    from selseg.model.checkpoint import CHECKPOINT_VERSION, MODEL_PREFIX, model_from_config
+
+    model_dict = OmegaConf.to_container(model_cfg, resolve=True) if OmegaConf.is_config(model_cfg) else dict(model_cfg)
+    model = model_from_config({**model_dict, "pretrained": False}, table.num_classes)
+    torch.save({"state_dict": {MODEL_PREFIX + k: v for k, v in model.state_dict().items()},
+                "selseg": {"class_table": table.to_dict(), "config": {"model": model_dict}, "stage": "untrained",
+                           "selseg_checkpoint_version": CHECKPOINT_VERSION}}, path)
+    return path
+
+
+# training overrides that keep a network tiny and fast (resnet18 from scratch, frames as written)
+SMALL_CPU = ["data.resize=null", "data.num_workers=0", "trainer.accelerator=cpu", "trainer.enable_progress_bar=false",
+             "model.backbone=resnet18", "model.pretrained=false"]
+
+
+def tiny_camvid_checkpoint(tmp: Path) -> tuple[Path, Path]:
+    """(a checkpoint of a network in CamVid's 11 classes, trained 2 + 2 steps on a fake SegNet
+    tree whose raw ids 0-5 are CamVid ids; the OoD folder it used)."""
+    from importlib import resources
+
+    from selseg.config import load_config
+    from selseg.training.runner import train
+
+    tree, ood = write_segnet_tree(tmp / "id"), write_ood_folder(tmp / "ood")
+    cfg = load_config(resources.files("selseg") / "configs" / "demo.yaml", tiny_overrides(tmp, tree, ood, (2, 2))
+                      + SMALL_CPU + ["data.in_dist.class_table=camvid", "evaluation.enabled=false"])
+    return train(cfg).run.stage_checkpoint("stage2"), ood

@@ -69,7 +69,8 @@ def test_shipped_configs_load():
 
     assert len(CONFIGS) >= 8
     for path in CONFIGS:
-        cfg = load_config(path, ["data.in_dist.root=/x", "data.ood.root=/y"])
+        # a fine-tuning config names its start network (model.init_checkpoint) when it is used
+        cfg = load_config(path, ["data.in_dist.root=/x", "data.ood.root=/y", "model.init_checkpoint=/z.ckpt"])
         assert cfg.stages
 
 

@@ -173,7 +173,7 @@ def test_every_shipped_config_and_the_demo_still_load():
 
     bases = sorted((Path(__file__).parents[1] / "configs").rglob("base.yaml"))
     for path in [*CONFIGS, *bases]:
-        assert load_config(path, [*ROOTS, "stages.extra.losses.ce=1"]).stages, path
+        assert load_config(path, [*ROOTS, "stages.extra.losses.ce=1", "model.init_checkpoint=/z.ckpt"]).stages, path
     assert DEMO in CONFIGS
 
 

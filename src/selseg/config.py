@@ -20,6 +20,7 @@ import yaml
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
+from selseg.data.class_map import class_map_names
 from selseg.evaluation.corruptions import CORRUPTIONS, HELD_OUT
 from selseg.losses.criterion import LOSS_TERMS
 from selseg.model.segmenter import PARTS
@@ -50,10 +51,13 @@ class InDistDataConfig:
     root: str = "???"
     class_table: Optional[str] = None  # null: the format's own (camvid, cityscapes, cityscapes_train_ids)
     train_split: str = "train"
-    val_split: str = "val"
+    val_split: Optional[str] = "val"  # null: no validation during training (a few labelled frames, no split to spare)
     test_split: str = "test"
     weight: float = 1.0  # share of the training samples drawn from this dataset when mixed (data.extra_in_dist)
     resize: Optional[tuple[int, int]] = None  # (H, W) for this dataset's frames; null: data.resize
+    # a file of the frames of train_split to train on (a labelling queue's CSV / JSON, or one per
+    # line: the end of an image path or a frame name; selseg.data.frame_list); null: all of them
+    train_frames: Optional[str] = None
 
 
 @dataclass
@@ -85,6 +89,10 @@ class DataConfig:
     val_batch_size: int = 4
     num_workers: int = 2
     void_is_ood: bool = True  # void pixels of the in-distribution data are OoD pixels
+    # SOURCE:TARGET (selseg.data.class_map): the labels are in TARGET's classes (data.in_dist's
+    # table) and the network keeps SOURCE's; the segmentation loss is on its probabilities summed
+    # per TARGET class (a CamVid network fine-tuned on IDD's level-1 labels); null: one table
+    label_map: Optional[str] = None
     # before training: "header" opens every image's header, "full" decodes every image
     # (slow on ImageNet-sized pools), "none" skips (label maps are always read in full)
     verify_images: str = "header"
@@ -125,6 +133,9 @@ class ModelConfig:
     # the network's input normalisation (part of the network); null: the backbone's own
     input_mean: Optional[tuple[float, float, float]] = None
     input_std: Optional[tuple[float, float, float]] = None
+    # a selseg checkpoint whose network weights start the run (fine-tuning): the same network
+    # (backbone, heads) in the network's class table; null: initialised by backbone/pretrained
+    init_checkpoint: Optional[str] = None
 
 
 @dataclass
@@ -315,6 +326,9 @@ def validate(cfg: DictConfig, source: str) -> None:
                       f"{_show(cfg.data.crop_size)}", f"stages.{name}.corruption.probability")
     _validate_augmentation(cfg.augmentation, cfg.data.ood.part, check)
     _validate_model(cfg.model, check)
+    check.require(cfg.data.label_map is None or cfg.model.init_checkpoint is not None, "model.init_checkpoint",
+                  f"must be set with data.label_map {cfg.data.label_map} (the network that already segments the "
+                  "map's source classes, to fine-tune through it)", "data.label_map")
     _validate_loss(cfg.loss, check)
     _validate_trainer(cfg.trainer, check)
     e = cfg.evaluation
@@ -452,6 +466,9 @@ def _validate_data(data: DictConfig, check: _Checks) -> None:
     check.number("data.batch_size", data.batch_size, AT_LEAST_2, integer=True, why="BatchNorm in training")
     check.number("data.val_batch_size", data.val_batch_size, AT_LEAST_1, integer=True)
     check.number("data.num_workers", data.num_workers, NON_NEGATIVE, integer=True)
+    if data.label_map is not None:
+        check.require(data.label_map in class_map_names(), "data.label_map",
+                      f"must be one of {list(class_map_names())} (SOURCE:TARGET) or null, got {_show(data.label_map)}")
 
 
 def _validate_stages(stages: DictConfig, check: _Checks) -> None:

@@ -64,6 +64,21 @@ def test_rejected_share_and_mean_score_match_the_network(world, tmp_path):
     assert written[0]["rule"] == "rejected-share" and "/" in written[0]["frame"]  # the path under the pool
 
 
+def test_rejected_share_without_calibration_takes_the_pools_own_threshold(world, tmp_path):
+    pool, _, _ = world
+    maps = _independent(pool, "max_softmax")  # frames of 40 x 48 < POOL_SAMPLE_PIXELS: every pixel
+    t = float(np.quantile(np.concatenate([m.ravel() for m in maps.values()]), 0.7))
+    rows = select_for_labelling(CHECKPOINT, pool=pool, count=6, out=tmp_path / "q.json", rule="rejected-share",
+                                score="max_softmax", coverage=0.7)
+    shares = {n: float((m >= t).mean()) for n, m in maps.items()}
+    assert [r["frame"] for r in rows] == sorted(shares, key=lambda n: (-shares[n], -maps[n].mean(), n))
+    assert all(r["value"] == pytest.approx(shares[r["frame"]], abs=1e-6) for r in rows)
+    manifest = json.loads((tmp_path / "q.json").read_text())["manifest"]
+    assert manifest["threshold_from"] == "pool" and manifest["threshold"] == pytest.approx(t, rel=1e-6)
+    # about 30% of the pool's pixels are at or above its 70% quantile
+    assert np.mean([shares[n] for n in maps]) == pytest.approx(0.3, abs=0.01)
+
+
 def test_json_queue_exclusions_random_and_k_center(world, tmp_path):
     pool, _, _ = world
     names = sorted(_independent(pool, "ood_decoder"))
@@ -83,8 +98,6 @@ def test_json_queue_exclusions_random_and_k_center(world, tmp_path):
 
 def test_refusals(world, tmp_path, capsys):
     pool, cal, _ = world
-    with pytest.raises(ArgumentError, match="needs calibration"):
-        select_for_labelling(CHECKPOINT, pool=pool, count=2, out=tmp_path / "q.csv")
     with pytest.raises(ArgumentError, match="needs an ensemble"):
         select_for_labelling(CHECKPOINT, pool=pool, count=2, out=tmp_path / "q.csv", rule="mutual-information")
     with pytest.raises(ArgumentError, match="must end in .csv or .json"):

@@ -28,6 +28,8 @@ from selseg.progress import ProgressCallback, tracked
 from selseg.provenance import command_line, git_commit
 
 QUEUE_FIELDS = ("rank", "frame", "rule", "value", "mean_score")
+# rejected-share without a calibration: the pool's own threshold, from this many pixels a frame
+POOL_SAMPLE_PIXELS = 4096
 
 
 def select_for_labelling(checkpoint, *, pool: str | Path, count: int, out: str | Path, rule: str = "rejected-share",
@@ -44,7 +46,10 @@ def select_for_labelling(checkpoint, *, pool: str | Path, count: int, out: str |
         rule: one of :data:`~selseg.evaluation.frame_selection.SELECTION_RULES`.
         score: the pixel score the rules read (``mutual-information`` uses the ensemble's).
         calibration: ``rejected-share``: the calibration whose ``score`` threshold at ``coverage``
-            decides which pixels are rejected (chosen on validation data).
+            decides which pixels are rejected (chosen on validation data). None: the pool's own
+            threshold, the ``coverage`` quantile of its pixel scores (no labels needed: a new
+            domain's pool), estimated from :data:`POOL_SAMPLE_PIXELS` pixels a frame, and the
+            shares from the same pixels.
         label_map: score the network in another class table (the pool's, e.g. ``camvid:idd_level1``).
         seed: the ``random`` rule's permutation.
         candidates: ``k-center``: the diverse choice is made among this many times ``count``
@@ -66,9 +71,6 @@ def select_for_labelling(checkpoint, *, pool: str | Path, count: int, out: str |
                                 "augmentation")
         score = "mutual_information"
     check_scorer(score)
-    if rule == "rejected-share" and calibration is None:
-        raise ArgumentError("rule='rejected-share' needs calibration (--calibration: the validation thresholds that "
-                            "decide which pixels are rejected)")
     if rule == "k-center" and ensemble:
         raise ArgumentError("rule='k-center' reads one network's encoder features: give one checkpoint, no TTA")
     if candidates < 1:
@@ -100,7 +102,9 @@ def select_for_labelling(checkpoint, *, pool: str | Path, count: int, out: str |
     kept = [(f, n) for f, n in zip(files, names) if n not in excluded]
     if not kept:
         raise DatasetError(f"{pool}: no images to select from" + (" (every one excluded)" if files else ""))
-    means, shares, feats = [], [], []
+    means, shares, feats, samples = [], [], [], []
+    from_pool = rule == "rejected-share" and threshold is None
+    pixels = np.random.default_rng(0)
     model.eval()
     with torch.no_grad():
         for f, _ in tracked(kept, "scoring the pool", len(kept), progress, lambda _: 1):
@@ -113,8 +117,14 @@ def select_for_labelling(checkpoint, *, pool: str | Path, count: int, out: str |
             means.append(float(s.mean()))
             if threshold is not None:
                 shares.append(float((s >= threshold).double().mean()))  # accepted: score < threshold
+            elif from_pool:
+                flat = s.flatten().numpy()
+                samples.append(flat[pixels.choice(flat.size, min(POOL_SAMPLE_PIXELS, flat.size), replace=False)])
             if rule == "k-center":
                 feats.append(outputs["features"][0].float().mean(dim=(1, 2)).numpy())
+    if from_pool:  # the coverage quantile of the pool's pixels (equal weight a frame)
+        threshold = float(np.quantile(np.concatenate(samples), coverage))
+        shares = [float((x >= threshold).mean()) for x in samples]
     stats = FrameStats([n for _, n in kept], np.array(means),
                        np.array(shares) if threshold is not None else None,
                        np.stack(feats) if feats else None)
@@ -125,7 +135,10 @@ def select_for_labelling(checkpoint, *, pool: str | Path, count: int, out: str |
         atomic_write_text(out, json.dumps({
             "rule": rule, "score": score, "count": len(rows), "of": len(kept), "queue": rows,
             "manifest": {"pool": str(pool), "checkpoint": [str(p) for p in checkpoint_list(checkpoint)],
-                         "class_table": table.name, "calibration": None if calibration is None else str(calibration),
+                         "class_table": table.name,
+                         "calibration": None if calibration is None else str(calibration),
+                         "threshold_from": ("calibration" if calibration is not None else "pool" if from_pool
+                                            else None),
                          "coverage": coverage if threshold is not None else None, "threshold": threshold,
                          "resize": list(resize) if resize else None, "seed": seed, "candidates": candidates,
                          "excluded": len(excluded), "git_commit": git_commit(), "command": command_line(),

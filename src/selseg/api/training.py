@@ -13,6 +13,7 @@ from selseg.config import apply_overrides, load_config
 from selseg.data.synthetic import write_ood_photos, write_street_dataset
 from selseg.evaluation.report import write_report
 from selseg.evaluation.result import EvaluationResult
+from selseg.model.class_mapped import ClassMappedModel
 from selseg.progress import ProgressCallback
 from selseg.api.paths import check_input_file, check_output_folder
 from selseg.training.run_folder import RunFolder, RunFolderError
@@ -67,7 +68,10 @@ def train(config: str | Path | DictConfig, *, overrides: list[str] = (), run_dir
     checkpoint = run.stage_checkpoint(list(cfg.stages)[-1])
     metrics = None
     if evaluate and cfg.evaluation.enabled and is_global_zero():
-        metrics = write_report(cfg, result.model, run.path, result.datamodule.class_table, result.wall_time_s,
+        model = result.model  # scored in the labels' classes (data.label_map: its grouped probabilities)
+        if result.datamodule.class_map is not None:
+            model = ClassMappedModel(model, result.datamodule.class_map)
+        metrics = write_report(cfg, model, run.path, result.datamodule.class_table, result.wall_time_s,
                                loss_csvs={s: run.metrics_csvs(s) for s in cfg.stages}, status=run.status(),
                                progress=progress)
     return TrainOutcome(run.path, checkpoint, metrics, result.wall_time_s)

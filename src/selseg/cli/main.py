@@ -359,7 +359,8 @@ def _add_select_for_labelling(sub) -> None:
                         "mean-score, mutual-information (an ensemble's), k-center (diverse among the uncertain), "
                         "random (the control)")
     p.add_argument("--score", default=DEFAULT_SCORER, help="the pixel score the rule reads")
-    p.add_argument("--calibration", help="rejected-share: a calibration file (its threshold of --score at --coverage)")
+    p.add_argument("--calibration", help="rejected-share: a calibration file (its threshold of --score at --coverage); "
+                   "without one, the pool's own --coverage quantile of its pixel scores")
     p.add_argument("--coverage", type=float, default=0.6, help="rejected-share: the validation coverage (default 0.6)")
     p.add_argument("--resize", type=int, nargs=2, metavar=("H", "W"))
     p.add_argument("--seed", type=int, default=0, help="random: the permutation's seed")

@@ -9,8 +9,10 @@ import lightning as L
 import torch
 from torch.utils.data import ConcatDataset, DataLoader, RandomSampler, WeightedRandomSampler
 
+from selseg.data.class_map import ClassMap, get_class_map
 from selseg.data.class_table import ClassTable, same_classes
 from selseg.data.errors import DatasetError
+from selseg.data.frame_list import only_frames, read_frame_list
 from selseg.data.formats import format_class_table, labelled_dataset
 from selseg.data.image_folder import UnlabelledImageFolder
 from selseg.data.paired_with_ood import WithOoDImage
@@ -61,6 +63,10 @@ class SelSegDataModule(L.LightningDataModule):
     """Builds and checks the datasets once, in the constructor, so a wrong path or a bad file
     fails before any training starts.
 
+    The labels are in :attr:`class_table` (data.in_dist's); the network's classes are
+    :attr:`network_table`: the same table, or with ``data.label_map`` the map's source
+    (:attr:`class_map`, whose target must be :attr:`class_table`).
+
     Args:
         data_cfg: a :class:`~selseg.config.DataConfig`.
         scans_from: a run folder's ``dataset_scans.json``: splits whose files are unchanged
@@ -73,15 +79,27 @@ class SelSegDataModule(L.LightningDataModule):
         self.cfg = data_cfg
         self.scans = ScanRecords(scans_from)
         self.class_table: ClassTable = format_class_table(data_cfg.in_dist.format, data_cfg.in_dist.class_table)
+        self.class_map: ClassMap | None = None
+        self.network_table: ClassTable = self.class_table
+        if data_cfg.label_map is not None:
+            self.class_map = get_class_map(data_cfg.label_map)
+            if not same_classes(self.class_map.target, self.class_table):
+                raise DatasetError(f"data.label_map {self.class_map.name} maps into {self.class_map.target.name!r}, but "
+                                   f"the labels of {data_cfg.in_dist.root} are in {self.class_table.name!r}")
+            self.network_table = self.class_map.source
         sources = [data_cfg.in_dist, *data_cfg.extra_in_dist]
         self.train_sets = [labelled_dataset(d.format, d.root, d.train_split, d.class_table, PairedTransform(
             resize=d.resize or data_cfg.resize, crop=data_cfg.crop_size, hflip=data_cfg.hflip,
             scale=data_cfg.random_scale)) for d in sources]
+        self.train_sets = [only_frames(ds, read_frame_list(d.train_frames), d.train_frames) if d.train_frames else ds
+                           for d, ds in zip(sources, self.train_sets)]
         for d, ds in zip(sources[1:], self.train_sets[1:]):
             if not same_classes(ds.class_table, self.class_table):
                 raise DatasetError(f"{d.root}: its class table {ds.class_table.name!r} has other classes than "
                                    f"{self.class_table.name!r} of data.in_dist; mixed datasets need one label space")
-        self.val_set = build_labelled(data_cfg, data_cfg.in_dist.val_split, eval_transform(data_cfg))
+        # no val_split: nothing is validated during training (the runner turns the loop off)
+        self.val_set = None if data_cfg.in_dist.val_split is None else build_labelled(
+            data_cfg, data_cfg.in_dist.val_split, eval_transform(data_cfg))
         ood_cfg = data_cfg.ood
         # part "none": training never reads an OoD image (the segmentation-only baseline)
         self.ood_set = None if ood_cfg.part == "none" else UnlabelledImageFolder(
@@ -99,7 +117,8 @@ class SelSegDataModule(L.LightningDataModule):
         weights = [float(d.weight) for d in sources]
         # [K] class pixels as training draws them (the class weights' frequencies)
         self.class_pixel_counts: torch.Tensor = mixed_pixel_counts(self.dataset_pixel_counts, weights)
-        self.val_set.scan(data_cfg.verify_images, workers, self.scans)
+        if self.val_set is not None:
+            self.val_set.scan(data_cfg.verify_images, workers, self.scans)
         if self.ood_set is not None:
             self.ood_set.verify(data_cfg.verify_images)
         self.sample_weights = None if len(self.train_sets) == 1 else mixing_weights(
@@ -140,6 +159,8 @@ class SelSegDataModule(L.LightningDataModule):
         whole = isinstance(t.limit_train_batches, float) and t.limit_train_batches == 1.0 and not t.overfit_batches
         return whole and t.world_size == 1
 
-    def val_dataloader(self) -> DataLoader:
+    def val_dataloader(self) -> DataLoader | list:
+        if self.val_set is None:
+            return []
         return DataLoader(self.val_set, batch_size=self.cfg.val_batch_size, shuffle=False,
                           num_workers=self.cfg.num_workers, persistent_workers=self.cfg.num_workers > 0)

@@ -13,6 +13,7 @@ from torch import nn
 from selseg.conventions import IGNORE_INDEX, IN_DIST, OOD
 from selseg.evaluation.confusion import ConfusionMatrix
 from selseg.losses.criterion import Criterion
+from selseg.model.class_mapped import mapped_outputs
 from selseg.model.checkpoint import MODEL_PREFIX, checkpoint_version, migrate_state_dict
 from selseg.training.freezing import apply_trainable, set_stage_modes
 
@@ -42,12 +43,15 @@ class SelSegModule(L.LightningModule):
         metadata: stored in every checkpoint under ``"selseg"`` (class table, config).
         channels_last: feed images in NHWC memory format (the model should be converted too).
         compile: run the network through ``torch.compile`` (the weights stay in ``model``).
+        class_map: the labels are in this map's target table and the network in its source:
+            the loss terms and the validation read the grouped probabilities
+            (:func:`~selseg.model.class_mapped.mapped_outputs`); ``num_classes`` is the target's.
     """
 
     def __init__(self, model: nn.Module, criterion: Criterion, augmentation, trainable: list[str], *,
                  lr: float, weight_decay: float, max_steps: int, lr_schedule: str, void_is_ood: bool,
                  num_classes: int, metadata: dict | None = None, channels_last: bool = False,
-                 compile: bool = False, encoder_lr_factor: float = 1.0) -> None:
+                 compile: bool = False, encoder_lr_factor: float = 1.0, class_map=None) -> None:
         super().__init__()
         self.model = model
         self.criterion = criterion
@@ -57,6 +61,7 @@ class SelSegModule(L.LightningModule):
         self.encoder_lr_factor = encoder_lr_factor
         self.void_is_ood = void_is_ood
         self.num_classes = num_classes
+        self.class_map = class_map
         self.metadata = metadata or {}
         self.memory_format = torch.channels_last if channels_last else torch.contiguous_format
         # kept out of the module tree, so parameters and state_dict keys stay those of `model`
@@ -92,6 +97,8 @@ class SelSegModule(L.LightningModule):
     def _common_step(self, batch: dict, stage: str) -> tuple[dict[str, torch.Tensor], dict[str, torch.Tensor]]:
         batch = self._prepare(batch, stage)
         outputs = self._network(self._inputs(batch["image"]), return_embeddings=self.criterion.needs_embeddings)
+        if self.class_map is not None:
+            outputs = mapped_outputs(outputs, self.class_map)
         terms = self.criterion(outputs, batch["seg"], batch["ood_target"])
         bs = batch["image"].shape[0]
         self.log_dict({f"{stage}/{k}": v.detach() for k, v in terms.items()}, batch_size=bs,

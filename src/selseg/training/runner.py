@@ -23,7 +23,9 @@ from selseg.data.datamodule import SelSegDataModule
 from selseg.data.scan_cache import SCANS_FILE
 from selseg.losses.criterion import Criterion
 from selseg.losses.weighted_ce import enet_class_weights
-from selseg.model.checkpoint import CHECKPOINT_VERSION, load_model_weights, model_from_config
+from selseg.data.class_table import same_classes
+from selseg.model.checkpoint import (CHECKPOINT_VERSION, CheckpointError, checkpoint_meta, load_model_weights,
+                                     load_weights, model_from_config, read_checkpoint)
 from selseg.training.checkpoint_io import AtomicCheckpointIO
 from selseg.training.graceful_stop import INTERRUPT_PREFIX, GracefulStop
 from selseg.training.module import SelSegModule
@@ -68,12 +70,13 @@ def _trainer(cfg, stage_name: str, stage, run: RunFolder, callbacks: list) -> L.
                TensorBoardLogger(run.log_dir(), name=stage_name, version="", default_hp_metric=False)]
     val = ({"val_check_interval": stage.val_every_n_steps, "check_val_every_n_epoch": None}
            if stage.val_every_n_steps else {})
+    validated = cfg.data.in_dist.val_split is not None  # no split: no validation loop
     return L.Trainer(accelerator=t.accelerator, devices=t.devices, num_nodes=t.num_nodes, strategy=t.strategy,
                      sync_batchnorm=t.sync_batchnorm, precision=t.precision,
                      max_steps=stage.max_steps, max_epochs=-1, log_every_n_steps=t.log_every_n_steps,
-                     limit_val_batches=t.limit_val_batches, deterministic=t.deterministic,
+                     limit_val_batches=t.limit_val_batches if validated else 0, deterministic=t.deterministic,
                      # not a terminal (a log file, nohup, a cluster job): ProgressLog's lines instead of the bar's redraws
-                     enable_progress_bar=t.enable_progress_bar and sys.stderr.isatty(), num_sanity_val_steps=1,
+                     enable_progress_bar=t.enable_progress_bar and sys.stderr.isatty(), num_sanity_val_steps=int(validated),
                      enable_model_summary=t.verbose,
                      callbacks=[checkpoints, LearningRateMonitor("step"), *callbacks], logger=loggers,
                      default_root_dir=run.path, plugins=[AtomicCheckpointIO()], **val)
@@ -139,13 +142,15 @@ def train(cfg, resume: bool = False, callbacks: list | None = None) -> TrainResu
     # Everything that can fail on user input fails here, before the run folder is claimed.
     # Rank 0 scans the datasets; DDP's later ranks (and a resumed run) read its record of them.
     datamodule = SelSegDataModule(cfg.data, scans_from=run.path / SCANS_FILE)
-    table = datamodule.class_table
+    table = datamodule.class_table  # the labels'; the network's is datamodule.network_table
     class_weights = enet_class_weights(datamodule.class_pixel_counts)
     L.seed_everything(cfg.seed, workers=True, verbose=False)  # the initial weights follow the seed
     for name, stage in cfg.stages.items():
         if stage.weights_from:
             check_reusable(to_dict(cfg), name, stage.weights_from)
-    model = model_from_config(cfg.model, table.num_classes)
+    model = model_from_config(cfg.model, datamodule.network_table.num_classes)
+    if cfg.model.init_checkpoint:
+        load_initial_weights(model, cfg.model.init_checkpoint, datamodule.network_table)
     if cfg.model.channels_last:
         model = model.to(memory_format=torch.channels_last)
     leader = is_global_zero()
@@ -164,11 +169,29 @@ def train(cfg, resume: bool = False, callbacks: list | None = None) -> TrainResu
             run.release_lock()
 
 
+def load_initial_weights(model: torch.nn.Module, path: str | Path, network_table) -> None:
+    """``model.init_checkpoint``: the network weights of a selseg checkpoint of the same
+    network in the same class table, loaded before the first stage."""
+    checkpoint = read_checkpoint(path)
+    meta = checkpoint_meta(checkpoint, path)
+    if not same_classes(meta.class_table, network_table):
+        raise CheckpointError(f"model.init_checkpoint {path}: its network segments the classes of "
+                              f"{meta.class_table.name!r} {list(meta.class_names)}, this run's network those of "
+                              f"{network_table.name!r} {list(network_table.class_names)} (data.label_map trains a "
+                              "network through a class map)")
+    try:
+        load_weights(model, checkpoint, path)
+    except CheckpointError as err:
+        theirs = meta.config.get("model", {})
+        raise CheckpointError(f"model.init_checkpoint {err} (it is a {theirs.get('backbone')} at output stride "
+                              f"{theirs.get('output_stride', 8)}: model.* must describe the same network)") from None
+
+
 def _train_stages(cfg, run: RunFolder, model, datamodule, class_weights, resume: bool, callbacks: list,
                   start: float, leader: bool) -> TrainResult:
     table = datamodule.class_table
     L.seed_everything(cfg.seed, workers=True, verbose=False)
-    metadata = {"class_table": table.to_dict(), "config": to_dict(cfg), "selseg_checkpoint_version": CHECKPOINT_VERSION}
+    metadata = {"class_table": datamodule.network_table.to_dict(), "config": to_dict(cfg), "selseg_checkpoint_version": CHECKPOINT_VERSION}
     previous = (run.status() or {}) if resume else {}
     done = list(previous.get("stages_done", []))
 
@@ -197,7 +220,8 @@ def _train_stages(cfg, run: RunFolder, model, datamodule, class_weights, resume:
                 weight_decay=stage.weight_decay, max_steps=stage.max_steps, lr_schedule=stage.lr_schedule,
                 void_is_ood=cfg.data.void_is_ood, num_classes=table.num_classes,
                 metadata={**metadata, "stage": stage_name}, channels_last=cfg.model.channels_last,
-                compile=cfg.trainer.compile, encoder_lr_factor=stage.encoder_lr_factor)
+                compile=cfg.trainer.compile, encoder_lr_factor=stage.encoder_lr_factor,
+                class_map=datamodule.class_map)
             progress = ProgressLog(run, stage_name, stage.max_steps, cfg.trainer.progress_every_n_steps,
                                    cfg.trainer.progress_every_s)
             with _dependency_notes(cfg.trainer.verbose):

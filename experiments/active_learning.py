@@ -1,0 +1,47 @@
+"""The active-learning loop of issue 36 (selseg.experiment.active_learning): a CamVid network
+chooses frames of IDD's validation part to be labelled, round after round, by each rule; the
+CamVid network is fine-tuned on every frame labelled so far (configs/camvid/finetune_idd.yaml,
+through the class map camvid:idd_level1) and evaluated on IDD's test part. The pool is the
+experiment's val-idd test-set folder (its frames named SEQ_ID.png, frames of IDD Lite's train
+split); the test part's sequences are disjoint from it (checked).
+
+    PYTHONPATH=ARCHIVE/src .venv/bin/python experiments/active_learning.py \\
+        --checkpoint runs/experiments/camvid-table1/baseline/seed0/checkpoints/stage1.ckpt \\
+        --pool runs/experiments/camvid-table1/test_sets/val-idd/images --out runs/al-idd/baseline \\
+        --rules random rejected-share --rounds 25 50 100 200 --seeds 0 \\
+        --set model.backbone=resnet18 --set model.pretrained=false
+"""
+
+from __future__ import annotations
+
+import argparse
+
+
+def main() -> None:
+    from selseg.experiment.active_learning import LoopPlan, run_active_learning
+
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--checkpoint", required=True, help="the network trained in the first domain")
+    p.add_argument("--pool", required=True, help="unlabelled frames of the new domain (named as frames of the split)")
+    p.add_argument("--out", required=True)
+    p.add_argument("--config", default="configs/camvid/finetune_idd.yaml")
+    p.add_argument("--test-set", default="idd_lite:../shared/data/idd-lite:train:test")
+    p.add_argument("--label-map", default="camvid:idd_level1")
+    p.add_argument("--rules", nargs="+", default=["random", "rejected-share"])
+    p.add_argument("--rounds", type=int, nargs="+", default=[25, 50, 100, 200])
+    p.add_argument("--seeds", type=int, nargs="+", default=[0])
+    p.add_argument("--score", default="max_softmax")
+    p.add_argument("--coverage", type=float, default=0.6)
+    p.add_argument("--resize", type=int, nargs=2, default=[180, 240])
+    p.add_argument("--bootstrap", type=int, default=1000)
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="fine-tuning config overrides")
+    a = p.parse_args()
+    plan = LoopPlan(checkpoint=a.checkpoint, config=a.config, pool=a.pool, test_set=a.test_set, out=a.out,
+                    rounds=tuple(a.rounds), rules=tuple(a.rules), seeds=tuple(a.seeds), score=a.score,
+                    coverage=a.coverage, resize=tuple(a.resize), label_map=a.label_map, overrides=tuple(a.set),
+                    bootstrap=a.bootstrap)
+    run_active_learning(plan, log=lambda line: print(f"active-learning: {line}", flush=True))
+
+
+if __name__ == "__main__":
+    main()
