@@ -104,6 +104,25 @@ def write_fishyscapes_laf(root: Path, laf_root: Path, seed: int = 0) -> tuple[Pa
     return root, labels
 
 
+def write_fishyscapes_static(root: Path, cityscapes_root: Path, seed: int = 0) -> tuple[Path, dict, dict]:
+    """Fishyscapes Static as ``fs_val_v3.zip`` unpacks: ``DDDD_CSID_labels.png`` (0 / 1, 255 void)
+    and ``DDDD_CSID_rgb.npz`` (an int16 overlay, non-zero on the pasted object, some of it
+    pushing pixels past 0 and 255) over Cityscapes frames written under ``cityscapes_root``
+    (val split). Returns the root, the labels and the frames the suite should read."""
+    rng, labels, frames = np.random.default_rng(seed), {}, {}
+    root.mkdir(parents=True, exist_ok=True)
+    for index, csid in enumerate(["frankfurt_000000_000294", "lindau_000012_000019", "munster_000087_000019"]):
+        base = _frame(rng)
+        _save(cityscapes_root / "leftImg8bit" / "val" / csid.split("_")[0] / f"{csid}_leftImg8bit.png", base)
+        name = f"{index:04d}"
+        labels[name] = _label(rng, {"in": 0, "anomaly": 1, "void": 255})
+        overlay = np.where((labels[name] == 1)[..., None], rng.integers(-300, 300, (*SIZE, 3)), 0).astype(np.int16)
+        np.savez_compressed(root / f"{name}_{csid}_rgb.npz", rgb=overlay)
+        _save(root / f"{name}_{csid}_labels.png", labels[name])
+        frames[name] = np.clip(base.astype(int) + overlay, 0, 255).astype(np.uint8)
+    return root, labels, frames
+
+
 def write_road_anomaly(root: Path, names: tuple[str, ...] = ("animals01_Guiguinto_railway_station_Calves",
                                                              "zebra_crossing01", "tractor02"),
                        seed: int = 0) -> tuple[Path, dict]:

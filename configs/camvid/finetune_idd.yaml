@@ -3,7 +3,7 @@
 # their probabilities summed per IDD class (data.label_map camvid:idd_level1), so it still
 # segments in CamVid's table. The OoD decoder is kept as the checkpoint has it (not trained);
 # finetune_idd_ood.yaml retrains it. Give the network and the labelled frames:
-#   selseg train configs/camvid/finetune_idd.yaml --set model.init_checkpoint=RUN/checkpoints/stage1.ckpt \
+#   selseg train --config configs/camvid/finetune_idd.yaml --set model.init_checkpoint=RUN/checkpoints/stage1.ckpt \
 #       --set data.in_dist.train_frames=queue.csv
 # model.* must describe the checkpoint's network (the experiment's cpu schedule: --set
 # model.backbone=resnet18 --set model.pretrained=false). No split is validated during training

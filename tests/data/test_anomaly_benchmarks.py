@@ -7,8 +7,8 @@ import pytest
 from selseg.data.anomaly_benchmarks import (LAF_KNOWN_OBJECTS, LAF_TEST_UNLABELLED, SUITE_NAMES, SUITES,
                                             BenchmarkFrames, LabelValues, folder_suite, suite_named)
 from selseg.data.errors import DatasetError
-from tests.anomaly_layouts import (laf_ids, write_anomaly_folder, write_fishyscapes_laf, write_lost_and_found,
-                                   write_road_anomaly, write_smiyc_anomaly, write_smiyc_obstacle)
+from tests.anomaly_layouts import (laf_ids, write_anomaly_folder, write_fishyscapes_laf, write_fishyscapes_static,
+                                   write_lost_and_found, write_road_anomaly, write_smiyc_anomaly, write_smiyc_obstacle)
 
 
 def _expected(label, in_dist, anomaly):
@@ -97,6 +97,28 @@ def test_fishyscapes_labels_find_their_lost_and_found_images(tmp_path):
     next((tmp_path / "laf").rglob("*Maurener*_leftImg8bit.png")).unlink()
     with pytest.raises(DatasetError, match="04_Maurener_Weg_8_000000_000030 is not under"):
         suite.find_frames(root, images_root=tmp_path / "laf")
+
+
+def test_fishyscapes_static_frames_are_cityscapes_frames_plus_their_overlays(tmp_path):
+    root, labels, images = write_fishyscapes_static(tmp_path / "fs_val_v3", tmp_path / "cityscapes")
+    suite = SUITES["fishyscapes-static"]
+    frames = suite.find_frames(root, images_root=tmp_path / "cityscapes")
+    assert [f.name for f in frames] == ["0000", "0001", "0002"]
+    assert frames[1].image.name == "lindau_000012_000019_leftImg8bit.png"
+    assert frames[1].overlay.name == "0001_lindau_000012_000019_rgb.npz"
+    items = _targets(suite, frames)
+    for name in labels:
+        assert np.array_equal(items[name]["ood_target"].numpy(), labels[name])
+        # the overlay is added and clipped: pixels off the object are the Cityscapes frame's own
+        assert np.array_equal(items[name]["image"].numpy().transpose(1, 2, 0), images[name])
+    with pytest.raises(DatasetError, match="needs the Cityscapes images"):
+        suite.find_frames(root)
+    np.savez(root / "0002_munster_000087_000019_rgb.npz", rgb=np.zeros((3, 3, 3), np.int16))
+    with pytest.raises(DatasetError, match="overlay is \\(3, 3, 3\\) but its image"):
+        _targets(suite, suite.find_frames(root, images_root=tmp_path / "cityscapes"))
+    (root / "0002_munster_000087_000019_rgb.npz").unlink()
+    with pytest.raises(DatasetError, match="no overlay 0002_\\*_rgb.npz beside it"):
+        suite.find_frames(root, images_root=tmp_path / "cityscapes")
 
 
 def test_folder_suite_takes_explicit_values(tmp_path):

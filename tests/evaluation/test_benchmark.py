@@ -18,14 +18,15 @@ from selseg.data.image_io import read_rgb
 from selseg.evaluation.scores import ALL_SCORERS
 from selseg.evaluation.submission_files import read_smiyc
 from selseg.model.checkpoint import load_checkpoint
-from tests.anomaly_layouts import write_anomaly_folder, write_road_anomaly, write_smiyc_anomaly
+from tests.anomaly_layouts import write_anomaly_folder, write_fishyscapes_static, write_road_anomaly, write_smiyc_anomaly
 
 CHECKPOINT = str(Path(__file__).parents[1] / "fixtures" / "legacy_v1" / "stage2.ckpt")
 
 
 def _scores(image_path, score="ood_decoder", size=None):
     model, _ = load_checkpoint(CHECKPOINT)
-    image = torch.from_numpy(read_rgb(image_path).transpose(2, 0, 1).copy())[None]
+    pixels = read_rgb(image_path) if isinstance(image_path, Path) else image_path  # a file, or the frame itself
+    image = torch.from_numpy(pixels.transpose(2, 0, 1).copy())[None]
     with torch.no_grad():
         if size is None:
             out = model.eval()(image)
@@ -108,6 +109,19 @@ def test_fishyscapes_export_and_a_resized_network(tmp_path):
     assert "components" not in result.scorers["ood_decoder"]  # not on RoadAnomaly's leaderboard
     row = next(r for r in result.frames if r["name"] == name)
     assert row["valid_pixels"] == labels[name].size  # RoadAnomaly has no void
+
+
+def test_fishyscapes_static_scores_the_overlaid_frames(tmp_path):
+    root, labels, images = write_fishyscapes_static(tmp_path / "fs", tmp_path / "cs")
+    result = run_benchmark("fishyscapes-static", root, CHECKPOINT, images_root=tmp_path / "cs", out=tmp_path / "out",
+                           export="fishyscapes", figure_frames=0)
+    for name, image in images.items():
+        exported = np.load(tmp_path / "out" / "fishyscapes" / f"{name}_anomaly.npy")
+        assert np.allclose(exported, _scores(image), atol=1e-5)  # the network saw Cityscapes + overlay
+        row = next(r for r in result.frames if r["name"] == name)
+        valid = labels[name] != 255
+        assert row["scorers"]["ood_decoder"]["ap"] == pytest.approx(
+            average_precision_score(labels[name][valid] == 1, _scores(image)[valid]), abs=1e-9)
 
 
 def test_the_command_prints_the_leaderboard_numbers(tmp_path, capsys):

@@ -106,7 +106,8 @@ def run_benchmark(suite: str, root: str | Path, checkpoint, *, out: str | Path |
     ``out/anomaly_p/METHOD/DATASET/``; ``fishyscapes``: under ``out/fishyscapes/``).
 
     Args:
-        images_root: the Lost & Found root (``fishyscapes-laf``: Fishyscapes publishes labels only).
+        images_root: the Lost & Found root (``fishyscapes-laf``) or the Cityscapes root
+            (``fishyscapes-static``): Fishyscapes publishes labels (and overlays) only.
         component_sizes: (predicted, ground truth) size filters in pixels; default the suite's.
         resize: (H, W) the network runs at; the metrics stay on the native pixels.
     """
@@ -129,10 +130,11 @@ def run_benchmark(suite: str, root: str | Path, checkpoint, *, out: str | Path |
     check_input_folder(root, "root")
     if "images_root" in chosen.options:
         if images_root is None:
-            raise ArgumentError(f"{suite} needs images_root (--images-root: Lost & Found's root, with leftImg8bit/)")
+            source = "Cityscapes" if suite == "fishyscapes-static" else "Lost & Found"
+            raise ArgumentError(f"{suite} needs images_root (--images-root: {source}'s root, with leftImg8bit/)")
         check_input_folder(images_root, "images_root")
     elif images_root is not None:
-        raise ArgumentError(f"images_root is for fishyscapes-laf, not {suite}")
+        raise ArgumentError(f"images_root is for fishyscapes-laf and fishyscapes-static, not {suite}")
     if out is not None:
         check_output_folder(out)
     tta = check_tta(tta_scales, tta_flip)

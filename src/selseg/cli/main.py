@@ -713,7 +713,8 @@ def _cmd_data_check(args) -> int:
 
 
 # selseg.data.anomaly_benchmarks.SUITE_NAMES, written out so that --help imports no torch (a test compares them)
-BENCHMARK_SUITES = ("smiyc-anomaly", "smiyc-obstacle", "smiyc-laf-noknown", "road-anomaly", "fishyscapes-laf", "folder")
+BENCHMARK_SUITES = ("smiyc-anomaly", "smiyc-obstacle", "smiyc-laf-noknown", "road-anomaly", "fishyscapes-laf",
+                    "fishyscapes-static", "folder")
 
 
 def _add_benchmark(sub) -> None:
@@ -722,8 +723,8 @@ def _add_benchmark(sub) -> None:
     p.add_argument("suite", choices=BENCHMARK_SUITES, help="the benchmark (docs/benchmarks.md gives each layout)")
     p.add_argument("--root", required=True, help="the benchmark's folder as its download unpacks")
     _checkpoints_arg(p)
-    p.add_argument("--images-root", help="fishyscapes-laf: Lost & Found's root (leftImg8bit/); Fishyscapes "
-                                         "publishes the labels only")
+    p.add_argument("--images-root", help="fishyscapes-laf: Lost & Found's root, fishyscapes-static: Cityscapes' root "
+                                         "(each with leftImg8bit/); Fishyscapes publishes the labels only")
     p.add_argument("--in-dist-values", type=int, nargs="+", default=[0], metavar="V",
                    help="folder suite: label values of in-distribution pixels (default 0)")
     p.add_argument("--anomaly-values", type=int, nargs="+", default=[1], metavar="V",

@@ -24,6 +24,11 @@ release read them:
 - ``fishyscapes-laf``: the Fishyscapes Lost & Found validation labels as published (a flat
   folder of ``DDDD_LAFID_labels.png``: 0 / 1, anything else void) and the Lost & Found images
   they are cut from (``leftImg8bit/{train,test}/SEQ/LAFID_leftImg8bit.png`` under ``images_root``).
+- ``fishyscapes-static``: the Fishyscapes Static validation release (``fs_val_v3.zip``, or v1 /
+  v2) as unpacked: a flat folder of ``DDDD_CSID_labels.png`` (0 / 1, anything else void) and
+  ``DDDD_CSID_rgb.npz`` (key ``rgb``: the overlay that pastes the objects), over the Cityscapes
+  frame ``CSID_leftImg8bit.png`` under ``images_root``'s ``leftImg8bit/``: the frame is
+  ``clip(cityscapes + overlay, 0, 255)``, as the Fishyscapes dataset builder makes it.
 - ``folder``: ``images/NAME.ext`` with ``labels/NAME.png`` and explicit label values.
 
 The component size filters are the toolkit's (predicted, ground truth) pixels at the
@@ -53,10 +58,12 @@ OBSTACLE_SIZES = (50, 10)
 @dataclass(frozen=True)
 class Frame:
     """One frame of a benchmark: ``name`` is its frame id (its submission file's stem);
-    ``label`` is None for a frame without published labels (a test frame)."""
+    ``label`` is None for a frame without published labels (a test frame); ``overlay``, where
+    set, an ``.npz`` whose ``rgb`` array is added to the image (Fishyscapes Static)."""
     name: str
     image: Path
     label: Path | None
+    overlay: Path | None = None
 
 
 @dataclass(frozen=True)
@@ -177,27 +184,68 @@ def _road_anomaly(root: Path) -> list[Frame]:
 _FISHY_LABEL = re.compile(r"^(\d{4})_(.+)_labels$")
 
 
-def _fishyscapes_laf(root: Path, images_root: str | Path | None = None) -> list[Frame]:
-    """Frames named by Fishyscapes' index (``DDDD``: its submission files ``DDDD_anomaly.npy``);
-    the image of each is Lost & Found's frame of the id the label names."""
-    if images_root is None:
-        raise DatasetError(f"{root}: fishyscapes-laf needs the Lost & Found images (images_root: the folder that "
-                           "holds leftImg8bit/): Fishyscapes publishes only the labels")
-    labels = [p for p in list_images(_folder(Path(root), "Fishyscapes' labels")) if _FISHY_LABEL.match(p.stem)]
-    base = _folder(Path(images_root) / "leftImg8bit", "Lost & Found's images")
-    found = {}
+def _cityscapes_like_images(images_root: Path, what: str) -> tuple[Path, dict[str, list[Path]]]:
+    """``ID`` -> the ``ID_leftImg8bit.*`` files under ``images_root/leftImg8bit`` (any split)."""
+    base = _folder(Path(images_root) / "leftImg8bit", what)
+    found: dict[str, list[Path]] = {}
     for p in list_images(base, recursive=True):
         if p.stem.endswith("_leftImg8bit"):
             found.setdefault(p.stem[: -len("_leftImg8bit")], []).append(p)
-    frames = []
+    return base, found
+
+
+def _fishyscapes_frames(root: Path, images_root, suite: str, source: str) -> list[tuple[str, Path, Path]]:
+    """(index, image, label) of every ``DDDD_ID_labels.png`` under ``root``, the image the
+    frame of ``ID`` under ``images_root/leftImg8bit``."""
+    if images_root is None:
+        raise DatasetError(f"{root}: {suite} needs the {source} images (images_root: the folder that holds "
+                           "leftImg8bit/): Fishyscapes publishes only the labels")
+    labels = [p for p in list_images(_folder(Path(root), "Fishyscapes' labels")) if _FISHY_LABEL.match(p.stem)]
+    base, found = _cityscapes_like_images(images_root, f"{source}'s images")
+    out = []
     for label in labels:
-        index, laf_id = _FISHY_LABEL.match(label.stem).groups()
-        images = found.get(laf_id, [])
+        index, frame_id = _FISHY_LABEL.match(label.stem).groups()
+        images = found.get(frame_id, [])
         if len(images) != 1:
-            raise DatasetError(f"{label}: Lost & Found frame {laf_id} is "
+            raise DatasetError(f"{label}: {source} frame {frame_id} is "
                                + ("not under " if not images else f"{len(images)} times under ") + str(base))
-        frames.append(Frame(index, images[0], label))
+        out.append((index, images[0], label))
+    return out
+
+
+def _fishyscapes_laf(root: Path, images_root: str | Path | None = None) -> list[Frame]:
+    """Frames named by Fishyscapes' index (``DDDD``: its submission files ``DDDD_anomaly.npy``);
+    the image of each is Lost & Found's frame of the id the label names."""
+    frames = [Frame(index, image, label) for index, image, label in
+              _fishyscapes_frames(Path(root), images_root, "fishyscapes-laf", "Lost & Found")]
     return _nonempty(frames, root, "DDDD_LAFID_labels.png")
+
+
+def _fishyscapes_static(root: Path, images_root: str | Path | None = None) -> list[Frame]:
+    """Frames named ``DDDD``; each image is its Cityscapes frame plus the overlay ``DDDD_*rgb.npz``."""
+    frames = []
+    for index, image, label in _fishyscapes_frames(Path(root), images_root, "fishyscapes-static", "Cityscapes"):
+        overlays = sorted(Path(root).glob(f"{index}_*rgb.npz"))
+        if len(overlays) != 1:
+            raise DatasetError(f"{label}: " + (f"no overlay {index}_*_rgb.npz beside it" if not overlays else
+                                                f"{len(overlays)} overlays {index}_*_rgb.npz beside it"))
+        frames.append(Frame(index, image, label, overlays[0]))
+    return _nonempty(frames, root, "DDDD_CSID_labels.png + DDDD_CSID_rgb.npz")
+
+
+def read_overlaid(frame: Frame) -> np.ndarray:
+    """The frame's image, with its overlay added (clipped to 0..255) when it has one."""
+    image = read_rgb(frame.image)
+    if frame.overlay is None:
+        return image
+    try:
+        with np.load(frame.overlay, allow_pickle=False) as data:
+            overlay = np.asarray(data["rgb"])
+    except (OSError, ValueError, KeyError) as err:
+        raise DatasetError(f"{frame.overlay}: not an overlay .npz with an 'rgb' array ({type(err).__name__})") from None
+    if overlay.shape != image.shape:
+        raise DatasetError(f"{frame.overlay}: overlay is {overlay.shape} but its image {frame.image} is {image.shape}")
+    return np.clip(image.astype(np.int64) + overlay.astype(np.int64), 0, 255).astype(np.uint8)
 
 
 def _folder_pairs(root: Path) -> list[Frame]:
@@ -223,6 +271,10 @@ SUITES: dict[str, BenchmarkSuite] = {s.name: s for s in (
                    LabelValues((0,), (1,)), "FishyscapesLAF", OBSTACLE_SIZES,
                    "DDDD_LAFID_labels.png (images_root: Lost & Found's leftImg8bit/)", component_metrics=False,
                    options=("images_root",)),
+    BenchmarkSuite("fishyscapes-static", "Fishyscapes Static (validation)", _fishyscapes_static,
+                   LabelValues((0,), (1,)), "FishyscapesStatic", ANOMALY_SIZES,
+                   "DDDD_CSID_labels.png + DDDD_CSID_rgb.npz (images_root: Cityscapes' leftImg8bit/)",
+                   component_metrics=False, options=("images_root",)),
 )}
 
 
@@ -260,7 +312,7 @@ class BenchmarkFrames(Dataset):
 
     def __getitem__(self, i: int) -> dict:
         frame = self.frames[i]
-        image = read_rgb(frame.image)
+        image = read_overlaid(frame)
         if frame.label is None:
             target = torch.full(image.shape[:2], IGNORE_INDEX, dtype=torch.int64)
         else:
@@ -275,4 +327,4 @@ class BenchmarkFrames(Dataset):
 
 
 __all__ = ["ANOMALY_SIZES", "OBSTACLE_SIZES", "BenchmarkFrames", "BenchmarkSuite", "Frame", "LabelValues",
-           "SUITES", "SUITE_NAMES", "folder_suite", "suite_named"]
+           "SUITES", "SUITE_NAMES", "folder_suite", "read_overlaid", "suite_named"]
