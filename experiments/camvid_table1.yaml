@@ -155,6 +155,14 @@ rows:
   - {name: oodcon-cutmix+combined-classwise, scores_of: oodcon-cutmix, score: combined_classwise}
   - {name: oodcon-cutmix-failure+classwise, scores_of: oodcon-cutmix-failure, score: ood_decoder_classwise}
   - {name: oodcon-cutmix-failure+combined-classwise, scores_of: oodcon-cutmix-failure, score: combined_classwise}
+  # issue 34: a row's two seeds as one network (mean probabilities; no new training), evaluated in
+  # OUT/ROW/ensemble: the ensemble's mean max-softmax, predictive entropy, mutual information (the
+  # expected KL of the members to their mean) and the members' mean OoD decoder
+  - {name: baseline-ensemble, ensemble_of: baseline, score: max_softmax, seeds: [0, 1]}
+  - {name: baseline-ensemble+entropy, scores_of: baseline-ensemble, score: entropy}
+  - {name: baseline-ensemble+mi, scores_of: baseline-ensemble, score: mutual_information}
+  - {name: oodcon-domainmix-ensemble, ensemble_of: oodcon-domainmix, score: ood_decoder, seeds: [0, 1]}
+  - {name: oodcon-domainmix-ensemble+max-softmax, scores_of: oodcon-domainmix-ensemble, score: max_softmax}
   # ablations of OoDCon + DomainMix
   - {name: abl-r0, config: configs/camvid/oodcon_domainmix.yaml, set: [loss.rejection_ratio=0.0], group: ablation}
   - {name: abl-supcon, config: configs/camvid/oodcon_domainmix.yaml, set: [stages.stage1.losses.oodcon=0.0, stages.stage1.losses.supcon=1.0], group: ablation}

@@ -493,3 +493,60 @@ def test_experiment_under_ddp_trains_on_two_ranks_and_evaluates_on_rank_zero(exp
         assert run.folder.is_finished() and (run.path / "eval" / "coverage" / "metrics.json").is_file()
     assert done.stdout.count("two-stage seed 0 evaluated") == 1  # rank 0 alone evaluated
     assert (tmp_path / "exp" / "summary.md").is_file()
+
+
+def test_an_ensemble_row_evaluates_its_members_as_one_network_and_is_published_and_restored(experiment, tmp_path):
+    import shutil
+
+    from selseg.api import evaluate_checkpoint
+    from selseg.experiment.run import publish, restore
+
+    raw = yaml.safe_load(experiment.read_text())
+    raw["rows"].append({"name": "two-stage-ensemble", "ensemble_of": "two-stage", "seeds": [0, 1],
+                        "score": "mutual_information"})
+    raw["rows"].append({"name": "two-stage-ensemble+entropy", "scores_of": "two-stage-ensemble", "score": "entropy"})
+    experiment.write_text(yaml.safe_dump(raw))
+    spec = load_experiment(experiment)
+    lines = []
+    run_experiment(spec, rows=["two-stage-ensemble"], train=False, tasks=["coverage"], log=lines.append)
+    assert any("ensemble two-stage-ensemble waits for two-stage seeds [0, 1]" in line for line in lines)
+    # naming the ensemble trains its members (the row it averages) and then evaluates it
+    run_experiment(spec, rows=["two-stage-ensemble+entropy"], tasks=["coverage"], log=lambda *_: None)
+    (ensemble,) = row_runs(spec, spec.rows[-2])
+    assert [r.path for r in row_runs(spec, spec.rows[-1])] == [ensemble.path]  # another score of the same run
+    assert ensemble.path == tmp_path / "exp" / "two-stage-ensemble" / "ensemble"
+    members = [str(m.folder.stage_checkpoint("stage2")) for m in ensemble.members]
+    metrics = json.loads((ensemble.path / "eval" / "coverage" / "metrics.json").read_text())
+    assert metrics["manifest"]["checkpoint"] == members and metrics["score"] == "mutual_information"
+    # the same numbers as evaluating the two checkpoints as one network by hand
+    by_hand = evaluate_checkpoint(members, images=tmp_path / "id" / "test", labels=tmp_path / "id" / "testannot",
+                                  ignore_id=5, calibration=ensemble.path / "eval" / "coverage" / "calibration.json")
+    assert metrics["seg"]["miou"] == pytest.approx(by_hand.seg["miou"], abs=1e-12)
+    assert (metrics["scorers"]["mutual_information"]["coverage"]["aurc"]
+            == pytest.approx(by_hand.scorers["mutual_information"]["coverage"]["aurc"], abs=1e-12))
+    summary = json.loads((tmp_path / "exp" / "summary.json").read_text())
+    assert summary["coverage"]["two-stage-ensemble"]["score"] == "mutual_information"
+    assert summary["coverage"]["two-stage-ensemble"]["numbers"]["miou"] == pytest.approx(metrics["seg"]["miou"])
+    assert summary["coverage"]["two-stage-ensemble"]["members"] == [0, 1]
+    assert "| two-stage-ensemble | mutual_information | ensemble of 2 |" in (tmp_path / "exp" / "summary.md").read_text()
+    assert summary["coverage"]["two-stage-ensemble+entropy"]["score"] == "entropy"
+    written = publish(spec, tmp_path / "exp", tmp_path / "pub")
+    assert tmp_path / "pub" / "two-stage-ensemble" / "ensemble" / "coverage.json" in written
+    shutil.rmtree(tmp_path / "exp")
+    restored = restore(spec, tmp_path / "pub")
+    assert ensemble.path / "eval" / "coverage" / "metrics.json" in restored
+    assert json.loads((ensemble.path / "eval" / "coverage" / "metrics.json").read_text())["seg"] == metrics["seg"]
+
+
+def test_bad_ensemble_rows_are_refused(experiment):
+    def add(row):
+        return lambda r: r["rows"].append({"name": "ens", **row})
+
+    _assert_refused(experiment, (
+        (add({"ensemble_of": "nope", "seeds": [0, 1]}), "ensemble_of 'nope' is not a trained row"),
+        (add({"scores_of": "two-stage", "score": "mutual_information"}), "score 'mutual_information'"),
+        (add({"ensemble_of": "two-stage", "seeds": [0]}), "two or more distinct seeds"),
+        (add({"ensemble_of": "two-stage", "seeds": [0, 5]}), "two or more distinct seeds"),
+        (add({"ensemble_of": "two-stage", "seeds": [0, 1], "set": ["seed=3"]}), "takes no set or stages_of"),
+        (add({"ensemble_of": "two-stage", "config": DEMO}), "exactly one of config / scores_of / ensemble_of"),
+        (lambda r: r["rows"][1].update(score="mutual_information"), "score 'mutual_information'")))

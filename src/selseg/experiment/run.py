@@ -33,10 +33,15 @@ class RowRun:
     path: Path
     overrides: list[str]
     reused: dict[str, Path] = field(default_factory=dict)  # stage -> the other row's checkpoint it loads
+    members: list["RowRun"] = field(default_factory=list)  # an ensemble row's: the runs it averages
 
     @property
     def folder(self) -> RunFolder:
         return RunFolder(self.path)
+
+    def is_ready(self) -> bool:
+        """Trained: a run's folder is finished, an ensemble's every member's."""
+        return all(m.folder.is_finished() for m in self.members) if self.members else self.folder.is_finished()
 
 
 def _scaled_steps(config: str, overrides: list[str], factor: float) -> list[str]:
@@ -61,7 +66,15 @@ def output_folder(spec: ExperimentSpec, schedule: str | None) -> Path:
 
 
 def row_runs(spec: ExperimentSpec, row: RowSpec, schedule: str | None = None) -> list[RowRun]:
-    """The runs of a row, one per seed: ``OUT/ROW/seedS`` with ``run_dir`` and ``seed`` set."""
+    """The runs of a row, one per seed: ``OUT/ROW/seedS`` with ``run_dir`` and ``seed`` set; an
+    ensemble row's one run ``OUT/ROW/ensemble`` (its seed the first member's) over its members'."""
+    if row.scores_of and next(r for r in spec.rows if r.name == row.scores_of).ensemble_of:
+        ensemble = next(r for r in spec.rows if r.name == row.scores_of)  # the ensemble's run, another score
+        return [dataclasses.replace(run, row=row) for run in row_runs(spec, ensemble, schedule)]
+    if row.ensemble_of:
+        source = next(r for r in spec.rows if r.name == row.ensemble_of)
+        members = [run for run in row_runs(spec, source, schedule) if run.seed in row.seeds]
+        return [RowRun(row, row.seeds[0], output_folder(spec, schedule) / row.name / "ensemble", [], members=members)]
     trained = row if row.config else next(r for r in spec.rows if r.name == row.scores_of)
     sched = spec.schedules[schedule] if schedule else None
     base = [*(sched.set if sched else []), *trained.set]
@@ -75,6 +88,15 @@ def row_runs(spec: ExperimentSpec, row: RowSpec, schedule: str | None = None) ->
         overrides += _scaled_steps(trained.config, overrides, sched.step_factor if sched else 1.0)
         runs.append(RowRun(row, seed, path, overrides, reused))
     return runs
+
+
+def trained_row(spec: ExperimentSpec, name: str) -> str:
+    """The trained row whose runs row ``name`` uses: itself, the row it scores, or the row whose
+    seeds its ensemble (or the ensemble it scores) averages."""
+    row = next(r for r in spec.rows if r.name == name)
+    if row.scores_of:
+        return trained_row(spec, row.scores_of)
+    return row.ensemble_of or row.name
 
 
 def _spawns_ranks(run: RowRun) -> bool:
@@ -276,8 +298,12 @@ def evaluate_run(spec: ExperimentSpec, run: RowRun, test_sets: TestSets, reevalu
     """Calibrates on each task's validation set (only ``tasks``, when given) and evaluates on
     its test set; returns {task: metrics.json}. A schedule's ``resize`` / ``component_sizes``
     replace the experiment's."""
-    run_cfg = load_config(run.folder.config_path)
-    checkpoint = final_checkpoint(run, run_cfg)
+    if run.members:  # an ensemble: its members' final checkpoints, one network
+        run_cfg = load_config(run.members[0].folder.config_path)
+        checkpoint = [str(final_checkpoint(m, load_config(m.folder.config_path))) for m in run.members]
+    else:
+        run_cfg = load_config(run.folder.config_path)
+        checkpoint = final_checkpoint(run, run_cfg)
     sched = spec.schedules.get(schedule) if schedule else None
     component_sizes = tuple(sched.component_sizes if sched is not None and sched.component_sizes is not None
                             else spec.component_sizes)
@@ -377,8 +403,8 @@ def run_experiment(spec: ExperimentSpec, schedule: str | None = None, rows: list
     out = output_folder(spec, schedule)
     out.mkdir(parents=True, exist_ok=True)
     test_sets = TestSets(spec, out, schedule, progress)
-    # a scores_of row is run by running the row it scores
-    wanted = {next((r.scores_of for r in spec.rows if r.name == n and r.scores_of), n) for n in rows or ()}
+    # a scores_of row is run by running the row it scores; an ensemble row's members are that row's runs
+    wanted = {trained_row(spec, n) for n in rows or ()}
     selected = [(row, run) for row in spec.rows if row.config and (not rows or row.name in wanted)
                 for run in row_runs(spec, row, schedule) if seeds is None or run.seed in seeds]
     if seeds is not None and not selected:
@@ -412,6 +438,22 @@ def run_experiment(spec: ExperimentSpec, schedule: str | None = None, rows: list
         for row, run in selected:
             if run.folder.is_finished():
                 evaluate_one(row, run)
+    if evaluate:
+        for row in spec.rows:  # the ensembles, once their members are trained (no training of their own)
+            named = {row.name, row.ensemble_of} | {r.name for r in spec.rows if r.scores_of == row.name}
+            if not row.ensemble_of or (rows and not named & set(rows)):
+                continue
+            for run in row_runs(spec, row, schedule):
+                if seeds is not None and not set(seeds) & {m.seed for m in run.members}:
+                    continue
+                if not run.is_ready():
+                    waiting = [m.seed for m in run.members if not m.folder.is_finished()]
+                    log(f"selseg experiment: ensemble {row.name} waits for {row.ensemble_of} seeds {waiting}")
+                    continue
+                start = time.time()
+                evaluate_run(spec, run, test_sets, reevaluate, 0, schedule, progress, tasks)
+                log(f"selseg experiment: {row.name} (ensemble of {row.ensemble_of} seeds {list(row.seeds)}) evaluated "
+                    f"({time.time() - start:.0f} s)")
     drop_restored_of_other_builds(spec, test_sets, [run for r in spec.rows if r.config for run in row_runs(spec, r, schedule)],
                                   log)
     summary = write_summary(spec, out, {r.name: row_runs(spec, r, schedule) for r in spec.rows}, log)
@@ -436,10 +478,10 @@ def restore(spec: ExperimentSpec, published: Path, schedule: str | None = None, 
     summary = read_json(published / "summary.json") if (published / "summary.json").is_file() else {}
     written = []
     for row in spec.rows:
-        if not row.config:
+        if not row.config and not row.ensemble_of:
             continue
         for run in row_runs(spec, row, schedule):
-            source = published / row.name / f"seed{run.seed}"
+            source = published / row.name / run.path.name
             if not source.is_dir() or run.folder.config_path.is_file():
                 continue
             # each published evaluation read once: its config for the comparison, its settings
@@ -481,7 +523,8 @@ def _published_config_differences(results: dict[str, EvaluationResult], source: 
         saved = result.manifest.get("config")
         if not isinstance(saved, dict):
             raise ConfigError(f"{metrics}: its manifest records no training config")
-        cfg = cfg if cfg is not None else load_config(run.row.config, run.overrides)
+        trained = run.members[0] if run.members else run  # an ensemble's evaluations record its first member's
+        cfg = cfg if cfg is not None else load_config(trained.row.config, trained.overrides)
         differing |= set(config_differences(saved, cfg, str(metrics)))
     return sorted(differing)
 
@@ -511,14 +554,14 @@ def publish(spec: ExperimentSpec, out: Path, target: Path, schedule: str | None 
         if (out / name).is_file():
             written.append(Path(shutil.copy2(out / name, target / name)))
     for row in spec.rows:
-        if not row.config:
+        if not row.config and not row.ensemble_of:
             continue
         for run in row_runs(spec, row, schedule):
             for task in spec.tasks:
                 folder = run.path / "eval" / task
                 if not (folder / "metrics.json").is_file():
                     continue
-                dest = target / row.name / f"seed{run.seed}"
+                dest = target / row.name / run.path.name  # seedS, or an ensemble's "ensemble"
                 dest.mkdir(parents=True, exist_ok=True)
                 metrics = json.loads((folder / "metrics.json").read_text())
                 (dest / f"{task}.json").write_text(json.dumps(metrics, separators=(",", ":")))

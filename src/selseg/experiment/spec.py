@@ -16,7 +16,7 @@ from selseg.data.errors import DatasetError
 from selseg.data.labelled import PARTS
 from selseg.data.object_sources import CocoSource, ShapeSource
 from selseg.evaluation.classwise import CLASSWISE_BASES, is_classwise
-from selseg.evaluation.scores import SCORERS
+from selseg.evaluation.scores import ENSEMBLE_SCORERS, SCORERS
 
 
 @dataclass
@@ -94,7 +94,10 @@ class TaskSpec:
 class RowSpec:
     name: str = "???"
     config: Optional[str] = None  # a training config; or
-    scores_of: Optional[str] = None  # another row's runs, scored differently (no training)
+    scores_of: Optional[str] = None  # another row's runs (a trained or an ensemble row's), scored differently
+    # another (trained) row's runs of ``seeds`` (two or more) as one network: their ensemble (mean
+    # probabilities; selseg.model.ensemble), evaluated in OUT/ROW/ensemble, never trained
+    ensemble_of: Optional[str] = None
     score: str = DEFAULT_SCORER
     set: list[str] = field(default_factory=list)  # config overrides
     seeds: list[int] = field(default_factory=lambda: [0])
@@ -148,10 +151,21 @@ def load_experiment(path: str | Path) -> ExperimentSpec:
         raise ConfigError(f"{path}: rows need unique names, got {names}")
     trained = {r.name for r in spec.rows if r.config}
     for row in spec.rows:
-        if bool(row.config) == bool(row.scores_of):
-            raise ConfigError(f"{path}: row {row.name!r} needs exactly one of config / scores_of")
-        if row.scores_of and row.scores_of not in trained:
-            raise ConfigError(f"{path}: row {row.name!r}: scores_of {row.scores_of!r} is not a trained row")
+        if bool(row.config) + bool(row.scores_of) + bool(row.ensemble_of) != 1:
+            raise ConfigError(f"{path}: row {row.name!r} needs exactly one of config / scores_of / ensemble_of")
+        if row.ensemble_of:
+            members = next((r for r in spec.rows if r.name == row.ensemble_of and r.config), None)
+            if members is None:
+                raise ConfigError(f"{path}: row {row.name!r}: ensemble_of {row.ensemble_of!r} is not a trained row")
+            if len(set(row.seeds)) < 2 or set(row.seeds) - set(members.seeds) or len(set(row.seeds)) != len(row.seeds):
+                raise ConfigError(f"{path}: row {row.name!r}: seeds {list(row.seeds)} must be two or more distinct seeds "
+                                  f"of {row.ensemble_of!r} (it trains {list(members.seeds)}): the ensemble's members")
+            if row.set or row.stages_of:
+                raise ConfigError(f"{path}: row {row.name!r} is an ensemble of {row.ensemble_of!r}'s runs: it takes no "
+                                  "set or stages_of")
+        ensembles = {r.name for r in spec.rows if r.ensemble_of}
+        if row.scores_of and row.scores_of not in trained | ensembles:
+            raise ConfigError(f"{path}: row {row.name!r}: scores_of {row.scores_of!r} is not a trained or ensemble row")
         if row.scores_of and (row.set or row.seeds != [0]):
             raise ConfigError(f"{path}: row {row.name!r} reuses {row.scores_of!r}'s runs: it takes no set or seeds")
         for stage, other in row.stages_of.items():
@@ -161,8 +175,9 @@ def load_experiment(path: str | Path) -> ExperimentSpec:
             if set(row.seeds) - set(source.seeds):
                 raise ConfigError(f"{path}: row {row.name!r} takes {stage} from {other!r}, which has no seeds "
                                   f"{sorted(set(row.seeds) - set(source.seeds))}")
-        if row.score not in SCORERS and not is_classwise(row.score):
-            raise ConfigError(f"{path}: row {row.name!r}: score {row.score!r} is not one of {sorted(SCORERS)} or "
+        known = {**SCORERS, **(ENSEMBLE_SCORERS if row.ensemble_of or row.scores_of in ensembles else {})}
+        if row.score not in known and not is_classwise(row.score):
+            raise ConfigError(f"{path}: row {row.name!r}: score {row.score!r} is not one of {sorted(known)} or "
                               f"NAME_classwise for NAME in {list(CLASSWISE_BASES)}")
         if row.config:
             cfg = load_config(row.config, list(row.set))  # fails now, naming the key, not after hours

@@ -149,6 +149,8 @@ def _table(spec, evaluations: _Evaluations, task_name: str, task, group: str | N
         first = evaluated[0][1]
         table[row.name] = {
             "score": row.score, "group": row.group, "seeds": [run.seed for run, _ in evaluated],
+            # an ensemble row: the seeds of the runs it averages (one evaluation)
+            "members": [m.seed for m in evaluated[0][0].members] or None,
             # a validation number missing for one seed leaves no mean: rows are chosen by them
             "numbers": {k: None if k.startswith("validation.") and any(p[k] is None for p in per_seed)
                         else _mean([p[k] for p in per_seed]) for k in keys},
@@ -201,8 +203,10 @@ def plot_coverage_panels(table: dict, path: Path, title: str) -> Path:
         for i, (name, entry) in enumerate(rows.items()):
             colour, style = cycle[i % len(cycle)], ("-", "--", "-.", ":")[i // len(cycle) % 4]
             curve = entry["curve"]
+            n = len(entry["seeds"])
+            runs = f"ensemble of {len(entry['members'])}" if entry.get("members") else f"{n} seed{'s' * (n > 1)}"
             ax.plot([p["coverage"] for p in curve], [p["miou"] for p in curve], style, color=colour, lw=1.3,
-                    label=f"{name} ({entry['score']}, {len(entry['seeds'])} seed{'s' * (len(entry['seeds']) > 1)})")
+                    label=f"{name} ({entry['score']}, {runs})")
             band = _band(entry)
             if band:
                 ax.fill_between(band[0], band[1], band[2], color=colour, alpha=0.12, lw=0)
@@ -241,7 +245,8 @@ def write_summary(spec, out: Path, row_runs: dict, log=print) -> Path:
             cells = [_cell(entry["numbers"][k], entry["per_seed"][k], entry["interval_seed0"][k]) for k in keys]
             walls = [w for w in entry["wall_time_s"] if w is not None]
             wall = f"{sum(walls) / len(walls) / 60:.1f} min" if walls else "n/a"
-            lines.append(f"| {name} | {entry['score']} | {len(entry['seeds'])} | " + " | ".join(cells) + f" | {wall} |")
+            seeds = f"ensemble of {len(entry['members'])}" if entry.get("members") else len(entry["seeds"])
+            lines.append(f"| {name} | {entry['score']} | {seeds} | " + " | ".join(cells) + f" | {wall} |")
         lines.append("")
         if task.kind == "coverage" and table:
             figure = f"coverage_{task_name.replace('/', '_')}.png"

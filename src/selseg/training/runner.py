@@ -231,6 +231,9 @@ def _train_stages(cfg, run: RunFolder, model, datamodule, class_weights, resume:
             with warnings.catch_warnings(), stop.handling_signals(), _dependency_notes(cfg.trainer.verbose):
                 # frozen parts are in eval mode on purpose (their BatchNorm statistics stay fixed)
                 warnings.filterwarnings("ignore", message=r".*module\(s\) in eval mode at the start of training.*")
+                # an epoch of a few labelled frames is shorter than the logging interval: the steps are
+                # still logged every log_every_n_steps (Lightning counts them across epochs)
+                warnings.filterwarnings("ignore", message=r".*smaller than the logging interval.*")
                 if not cfg.trainer.verbose:  # the dependencies' deprecation notes, not the run's
                     warnings.filterwarnings("ignore", category=DeprecationWarning)
                     warnings.filterwarnings("ignore", category=FutureWarning)
