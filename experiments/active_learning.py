@@ -18,7 +18,7 @@ import argparse
 
 
 def main() -> None:
-    from selseg.experiment.active_learning import LoopPlan, run_active_learning
+    from selseg.experiment.active_learning import LoopPlan, publish_loop, run_active_learning
 
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--checkpoint", required=True, help="the network trained in the first domain")
@@ -35,12 +35,16 @@ def main() -> None:
     p.add_argument("--resize", type=int, nargs=2, default=[180, 240])
     p.add_argument("--bootstrap", type=int, default=1000)
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="fine-tuning config overrides")
+    p.add_argument("--publish", metavar="DIR", help="then copy the curves and every round's queue and metrics to DIR")
     a = p.parse_args()
     plan = LoopPlan(checkpoint=a.checkpoint, config=a.config, pool=a.pool, test_set=a.test_set, out=a.out,
                     rounds=tuple(a.rounds), rules=tuple(a.rules), seeds=tuple(a.seeds), score=a.score,
                     coverage=a.coverage, resize=tuple(a.resize), label_map=a.label_map, overrides=tuple(a.set),
                     bootstrap=a.bootstrap)
     run_active_learning(plan, log=lambda line: print(f"active-learning: {line}", flush=True))
+    if a.publish:
+        written = publish_loop(a.out, a.publish)
+        print(f"active-learning: published {len(written)} files to {a.publish}")
 
 
 if __name__ == "__main__":

@@ -51,7 +51,8 @@ class Report:
     def metrics_number(self, path: str, scorer: str, key: str, ci: bool):
         metrics = json.loads((self.root / path).read_text())
         if ci:
-            return fmt_ci(metrics["bootstrap"]["coverage"][scorer][key])
+            boot = metrics["bootstrap"]
+            return fmt_ci(boot["seg.miou"] if key == "miou" else boot["coverage"][scorer][key])
         if key == "miou":
             return fmt(metrics["seg"]["miou"])
         cov = metrics["scorers"][scorer]["coverage"]
@@ -80,7 +81,7 @@ class Report:
 
     def table(self, t: dict) -> str:
         if "markdown" in t:
-            return t["markdown"].strip()
+            return self.fill(t["markdown"])
         summary = self.summaries[t["summary"]]
         tasks = t["tasks"]
         rows = t.get("rows") or [r for r, e in summary[tasks[0]].items() if e["group"] == "main"]

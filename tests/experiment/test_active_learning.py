@@ -12,7 +12,7 @@ import pytest
 
 from selseg.data.errors import DatasetError
 from selseg.data.labelled import part_of
-from selseg.experiment.active_learning import LoopPlan, run_active_learning
+from selseg.experiment.active_learning import LoopPlan, publish_loop, run_active_learning
 from tests.fakedata import SMALL_CPU, tiny_camvid_checkpoint
 from tests.official_layouts import write_idd
 
@@ -74,6 +74,12 @@ def test_the_loop_labels_nested_sets_and_fine_tunes_on_exactly_them(world, tmp_p
     assert [w["rule"] for w in written] == [r["rule"] for r in rows]
     assert float(written[1]["miou"]) == pytest.approx(rows[1]["miou"], abs=1e-6)
     assert (tmp_path / "al" / "curves.png").stat().st_size > 0
+    written = publish_loop(tmp_path / "al", tmp_path / "pub")
+    assert tmp_path / "pub" / "rejected-share" / "seed0" / "labelled0006.json" in written
+    published = json.loads((tmp_path / "pub" / "rejected-share" / "seed0" / "labelled0006.json").read_text())
+    assert published["seg"]["miou"] == pytest.approx(rows[-1]["miou"], abs=1e-12)
+    assert (tmp_path / "pub" / "random" / "seed0" / "labelled0004.queue.json").is_file()
+    assert json.loads((tmp_path / "pub" / "start.json").read_text())["seg"]["miou"] == rows[0]["miou"]
 
 
 def test_a_finished_loop_is_not_run_again_and_its_rows_are_the_same(world, tmp_path):

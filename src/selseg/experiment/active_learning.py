@@ -171,6 +171,33 @@ def _ordered(rows: list[dict], plan: LoopPlan) -> list[dict]:
                                        r["labelled"]))
 
 
+def publish_loop(out: str | Path, target: str | Path) -> list[Path]:
+    """Copies a loop's curves (``curves.csv``, ``.json``, ``.png``), each round's queue and
+    evaluation (``RULE/seedS/labelledK.json``, compact; ``RULE/seedS/labelledK.queue.json``) and the
+    start network's (``start.json``) into ``target`` (e.g. a docs folder to commit)."""
+    out, target = Path(out), Path(target)
+    if not (out / "curves.json").is_file():
+        raise DatasetError(f"{out}: no curves.json (not an active-learning loop's folder, or not run yet)")
+    target.mkdir(parents=True, exist_ok=True)
+    written = []
+    for name in ("curves.csv", "curves.json", "curves.png"):
+        written.append(target / name)
+        written[-1].write_bytes((out / name).read_bytes())
+
+    def compact(source: Path, dest: Path) -> None:
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        dest.write_text(json.dumps(json.loads(source.read_text()), separators=(",", ":")))
+        written.append(dest)
+
+    compact(out / "start" / "eval" / "metrics.json", target / "start.json")
+    for metrics in sorted(out.glob("*/seed*/labelled*/eval/metrics.json")):
+        round_dir = metrics.parent.parent
+        dest = target / round_dir.relative_to(out).parent / round_dir.name
+        compact(metrics, dest.with_suffix(".json"))
+        compact(round_dir / "queue.json", dest.with_suffix(".queue.json"))
+    return written
+
+
 def write_curves(rows: list[dict], out: Path, plan: LoopPlan) -> None:
     rows = _ordered(rows, plan)
     text = io.StringIO()
