@@ -263,8 +263,53 @@ questions:
           | UNO | Cityscapes | 96.3 / 2.0 | |
           | PEBAL | Cityscapes | | 45.1 / 44.6 |
           | selseg baseline (max-softmax), OoDCon + DomainMix (every score) | CamVid | not measured (no copy here) | not measured (no copy here) |
+  - title: Active learning in the new domain
+    question: Does a CamVid network that chooses which Indian frames to label by what it rejects learn IDD faster than with frames chosen at random?
+    short: >-
+      Not in the rounds measured so far: after 25 and 50 labelled frames, fine-tuning on the frames
+      the network rejects most reaches mIoU
+      {{m:docs/results-al-idd/rejected-share/seed0/labelled0050.json|max_softmax|miou}} against
+      random frames' {{m:docs/results-al-idd/random/seed0/labelled0050.json|max_softmax|miou}}
+      (disjoint intervals, random ahead); either is far above the CamVid network's
+      {{m:docs/results-al-idd/start.json|max_softmax|miou}}. Rounds of 100 and 200 frames are open.
+    regime: ResNet-18 from scratch (the baseline, seed 0), fine-tuned on IDD's validation part, one seed
+    answer: |
+      The paper's future work: the from-scratch CamVid baseline (trained on clean CamVid only)
+      chooses frames of IDD Lite's validation part (526 frames, 106 sequences) to be labelled;
+      after each round the CamVid checkpoint is fine-tuned on every frame labelled so far
+      (`configs/camvid/finetune_idd.yaml`: 300 steps, cross-entropy on the CamVid probabilities
+      summed per IDD class, so the network keeps CamVid's classes; the schedule fixed beforehand)
+      and evaluated on IDD's test part (877 frames, other sequences) through `camvid:idd_level1`.
+      `rejected-share` ranks frames by the share of their pixels at or above the pool's own
+      60%-coverage threshold of max-softmax (no labels needed); each round asks the network of the
+      round before. `random` is the control.
+
+      Labels of the new domain help enormously: 25 random frames lift mIoU from
+      {{m:docs/results-al-idd/start.json|max_softmax|miou}} to
+      {{m:docs/results-al-idd/random/seed0/labelled0025.json|max_softmax|miou}} and mIoU@60% from
+      {{m:docs/results-al-idd/start.json|max_softmax|miou@0.6}} to
+      {{m:docs/results-al-idd/random/seed0/labelled0025.json|max_softmax|miou@0.6}}. **Choosing them
+      by rejection is worse than choosing at random** at 25 and at 50 frames, by 0.04 mIoU with
+      disjoint intervals. Where it fails: the frames the network rejects most come in runs of one
+      street (its 50 frames come from 27 sequences, 8 from a single one; the random 50 from 35,
+      at most 3 from one), so the labels repeat one scene while the test part spans many: the
+      textbook cold-start failure of uncertainty sampling. The diversity-aware `k-center` rule
+      (built, `selseg select-for-labelling --rule k-center`) is the next to run; one seed, so the
+      random rule's own spread over seeds is not measured either.
+    tables:
+      - caption: IDD test part after each round (one seed; 95% bootstrap intervals over the 877 test frames)
+        source: "`docs/results-al-idd/` (`curves.csv`, each round's metrics and queue)"
+        markdown: |
+          | rule | labelled IDD frames | IDD test mIoU [95%] | mIoU@60% [95%] | AURC |
+          |---|---|---|---|---|
+          | start (CamVid only) | 0 | {{m:docs/results-al-idd/start.json|max_softmax|miou}} {{m:docs/results-al-idd/start.json|max_softmax|miou|ci}} | {{m:docs/results-al-idd/start.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/start.json|max_softmax|miou@0.6|ci}} | {{m:docs/results-al-idd/start.json|max_softmax|aurc}} |
+          | random | 25 | {{m:docs/results-al-idd/random/seed0/labelled0025.json|max_softmax|miou}} {{m:docs/results-al-idd/random/seed0/labelled0025.json|max_softmax|miou|ci}} | {{m:docs/results-al-idd/random/seed0/labelled0025.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/random/seed0/labelled0025.json|max_softmax|miou@0.6|ci}} | {{m:docs/results-al-idd/random/seed0/labelled0025.json|max_softmax|aurc}} |
+          | rejected-share | 25 | {{m:docs/results-al-idd/rejected-share/seed0/labelled0025.json|max_softmax|miou}} {{m:docs/results-al-idd/rejected-share/seed0/labelled0025.json|max_softmax|miou|ci}} | {{m:docs/results-al-idd/rejected-share/seed0/labelled0025.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/rejected-share/seed0/labelled0025.json|max_softmax|miou@0.6|ci}} | {{m:docs/results-al-idd/rejected-share/seed0/labelled0025.json|max_softmax|aurc}} |
+          | random | 50 | {{m:docs/results-al-idd/random/seed0/labelled0050.json|max_softmax|miou}} {{m:docs/results-al-idd/random/seed0/labelled0050.json|max_softmax|miou|ci}} | {{m:docs/results-al-idd/random/seed0/labelled0050.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/random/seed0/labelled0050.json|max_softmax|miou@0.6|ci}} | {{m:docs/results-al-idd/random/seed0/labelled0050.json|max_softmax|aurc}} |
+          | rejected-share | 50 | {{m:docs/results-al-idd/rejected-share/seed0/labelled0050.json|max_softmax|miou}} {{m:docs/results-al-idd/rejected-share/seed0/labelled0050.json|max_softmax|miou|ci}} | {{m:docs/results-al-idd/rejected-share/seed0/labelled0050.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/rejected-share/seed0/labelled0050.json|max_softmax|miou@0.6|ci}} | {{m:docs/results-al-idd/rejected-share/seed0/labelled0050.json|max_softmax|aurc}} |
 not_measured: |
   The paper's own regime (training on Cityscapes + BDD100K, testing on WildDash) and its GPU
   schedule: no GPU and none of those datasets were on this project's machines (the readers and
   the GPU schedule are in place). Second seeds on IDD and ensembles of two seeds are open work
-  (issue 34); the field's anomaly benchmarks have no copy here (issue 35).
+  (issue 34); the field's anomaly benchmarks have no copy here (issue 35); the active-learning
+  rounds of 100 and 200 frames, the k-center rule and a second seed (issue 36).
