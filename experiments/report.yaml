@@ -266,12 +266,14 @@ questions:
   - title: Active learning in the new domain
     question: Does a CamVid network that chooses which Indian frames to label by what it rejects learn IDD faster than with frames chosen at random?
     short: >-
-      Not in the rounds measured so far: after 25 and 50 labelled frames, fine-tuning on the frames
-      the network rejects most reaches mIoU
+      No, not so far (one seed, up to 100 frames): at 25 and 50 labelled frames the frames the
+      network rejects most train a worse network than random frames (mIoU
       {{m:docs/results-al-idd/rejected-share/seed0/labelled0050.json|max_softmax|miou}} against
-      random frames' {{m:docs/results-al-idd/random/seed0/labelled0050.json|max_softmax|miou}}
-      (disjoint intervals, random ahead); either is far above the CamVid network's
-      {{m:docs/results-al-idd/start.json|max_softmax|miou}}. Rounds of 100 and 200 frames are open.
+      {{m:docs/results-al-idd/random/seed0/labelled0050.json|max_softmax|miou}} at 50, disjoint);
+      at 100 it closes to {{m:docs/results-al-idd/rejected-share/seed0/labelled0100.json|max_softmax|miou}}
+      against {{m:docs/results-al-idd/random/seed0/labelled0100.json|max_softmax|miou}} (overlapping),
+      where random has stopped gaining. Either is far above the CamVid network's
+      {{m:docs/results-al-idd/start.json|max_softmax|miou}}. The 200-frame round is open.
     regime: ResNet-18 from scratch (the baseline, seed 0), fine-tuned on IDD's validation part, one seed
     answer: |
       The paper's future work: the from-scratch CamVid baseline (trained on clean CamVid only)
@@ -290,7 +292,11 @@ questions:
       {{m:docs/results-al-idd/start.json|max_softmax|miou@0.6}} to
       {{m:docs/results-al-idd/random/seed0/labelled0025.json|max_softmax|miou@0.6}}. **Choosing them
       by rejection is worse than choosing at random** at 25 and at 50 frames, by 0.04 mIoU with
-      disjoint intervals. Where it fails: the frames the network rejects most come in runs of one
+      disjoint intervals; at 100 frames the gap closes to 0.008 mIoU (intervals overlapping) while
+      random gains nothing from its 50 extra frames
+      ({{m:docs/results-al-idd/random/seed0/labelled0050.json|max_softmax|miou}} to
+      {{m:docs/results-al-idd/random/seed0/labelled0100.json|max_softmax|miou}}): the goal (random's
+      200-frame mIoU with at most 100) needs the 200-frame round, not run. Where it fails: the frames the network rejects most come in runs of one
       street (its 50 frames come from 27 sequences, 8 from a single one; the random 50 from 35,
       at most 3 from one), so the labels repeat one scene while the test part spans many: the
       textbook cold-start failure of uncertainty sampling. The diversity-aware `k-center` rule
@@ -307,6 +313,8 @@ questions:
           | rejected-share | 25 | {{m:docs/results-al-idd/rejected-share/seed0/labelled0025.json|max_softmax|miou}} {{m:docs/results-al-idd/rejected-share/seed0/labelled0025.json|max_softmax|miou|ci}} | {{m:docs/results-al-idd/rejected-share/seed0/labelled0025.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/rejected-share/seed0/labelled0025.json|max_softmax|miou@0.6|ci}} | {{m:docs/results-al-idd/rejected-share/seed0/labelled0025.json|max_softmax|aurc}} |
           | random | 50 | {{m:docs/results-al-idd/random/seed0/labelled0050.json|max_softmax|miou}} {{m:docs/results-al-idd/random/seed0/labelled0050.json|max_softmax|miou|ci}} | {{m:docs/results-al-idd/random/seed0/labelled0050.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/random/seed0/labelled0050.json|max_softmax|miou@0.6|ci}} | {{m:docs/results-al-idd/random/seed0/labelled0050.json|max_softmax|aurc}} |
           | rejected-share | 50 | {{m:docs/results-al-idd/rejected-share/seed0/labelled0050.json|max_softmax|miou}} {{m:docs/results-al-idd/rejected-share/seed0/labelled0050.json|max_softmax|miou|ci}} | {{m:docs/results-al-idd/rejected-share/seed0/labelled0050.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/rejected-share/seed0/labelled0050.json|max_softmax|miou@0.6|ci}} | {{m:docs/results-al-idd/rejected-share/seed0/labelled0050.json|max_softmax|aurc}} |
+          | random | 100 | {{m:docs/results-al-idd/random/seed0/labelled0100.json|max_softmax|miou}} {{m:docs/results-al-idd/random/seed0/labelled0100.json|max_softmax|miou|ci}} | {{m:docs/results-al-idd/random/seed0/labelled0100.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/random/seed0/labelled0100.json|max_softmax|miou@0.6|ci}} | {{m:docs/results-al-idd/random/seed0/labelled0100.json|max_softmax|aurc}} |
+          | rejected-share | 100 | {{m:docs/results-al-idd/rejected-share/seed0/labelled0100.json|max_softmax|miou}} {{m:docs/results-al-idd/rejected-share/seed0/labelled0100.json|max_softmax|miou|ci}} | {{m:docs/results-al-idd/rejected-share/seed0/labelled0100.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/rejected-share/seed0/labelled0100.json|max_softmax|miou@0.6|ci}} | {{m:docs/results-al-idd/rejected-share/seed0/labelled0100.json|max_softmax|aurc}} |
 not_measured: |
   The paper's own regime (training on Cityscapes + BDD100K, testing on WildDash) and its GPU
   schedule: no GPU and none of those datasets were on this project's machines (the readers and
