@@ -32,6 +32,13 @@ QUEUE_FIELDS = ("rank", "frame", "rule", "value", "mean_score")
 POOL_SAMPLE_PIXELS = 4096
 
 
+def pool_frames(pool: str | Path) -> tuple[list[Path], list[str]]:
+    """The images under ``pool`` (recursive) and their names in a queue: each one's path under ``pool``."""
+    root = Path(pool)
+    files = list_images(root, recursive=True, extensions=IMAGE_EXTENSIONS)
+    return files, [f.relative_to(root).as_posix() for f in files]
+
+
 def select_for_labelling(checkpoint, *, pool: str | Path, count: int, out: str | Path, rule: str = "rejected-share",
                          score: str = DEFAULT_SCORER, calibration: str | Path | None = None, coverage: float = 0.6,
                          resize: tuple[int, int] | None = None, label_map: str | ClassMap | None = None,
@@ -92,9 +99,7 @@ def select_for_labelling(checkpoint, *, pool: str | Path, count: int, out: str |
             raise ArgumentError(str(err).strip('"')) from None
     if score not in scorer_names(class_mapped=label_map is not None, ensemble=ensemble):
         raise ArgumentError(f"score={score!r} is not computed for this network")
-    root = Path(pool)
-    files = list_images(root, recursive=True, extensions=IMAGE_EXTENSIONS)
-    names = [f.relative_to(root).as_posix() for f in files]
+    files, names = pool_frames(pool)
     excluded = set(exclude)
     unknown = sorted(excluded - set(names))
     if unknown:

@@ -22,11 +22,10 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from selseg.api.evaluation import evaluate_checkpoint
-from selseg.api.labelling import select_for_labelling
+from selseg.api.labelling import pool_frames, select_for_labelling
 from selseg.api.training import train
 from selseg.data.errors import DatasetError
 from selseg.data.frame_list import read_frame_list
-from selseg.data.image_io import IMAGE_EXTENSIONS, list_images
 from selseg.data.split_test_set import SplitTestSet
 from selseg.evaluation.frame_selection import SELECTION_RULES
 from selseg.evaluation.result import EvaluationResult
@@ -80,15 +79,11 @@ class LoopPlan:
             raise ValueError(f"rounds {list(self.rounds)} must be labelled-frame counts > 0, increasing")
 
 
-def _pool_names(pool: Path) -> list[str]:
-    return [f.relative_to(pool).as_posix() for f in list_images(pool, recursive=True, extensions=IMAGE_EXTENSIONS)]
-
-
-def check_pool_apart_from_test(pool: str | Path, test_set: str) -> None:
-    """A DatasetError when a frame of the pool (by name: its file stem) is a frame of the test set."""
+def check_pool_apart_from_test(pool: str | Path, pool_names: list[str], test_set: str) -> None:
+    """A DatasetError when a frame of the pool (``pool_names``, by file stem) is a frame of the test set."""
     test = SplitTestSet(test_set)
     names = {test.data.name_of(p) for p in test.pairs}
-    shared = sorted(n for n in _pool_names(Path(pool)) if Path(n).stem in names)
+    shared = sorted(n for n in pool_names if Path(n).stem in names)
     if shared:
         raise DatasetError(f"{pool}: {len(shared)} frames of the pool are frames of the test set {test_set} "
                            f"(e.g. {shared[0]}): the loop would train on what it is measured on")
@@ -124,8 +119,9 @@ def run_active_learning(plan: LoopPlan, progress: ProgressCallback | None = None
     plan.check()
     out = Path(plan.out)
     out.mkdir(parents=True, exist_ok=True)
-    check_pool_apart_from_test(plan.pool, plan.test_set)
-    pool_size = len(_pool_names(Path(plan.pool)))
+    _, pool_names = pool_frames(plan.pool)  # listed once: the overlap check and the size check read it
+    check_pool_apart_from_test(plan.pool, pool_names, plan.test_set)
+    pool_size = len(pool_names)
     if plan.rounds[-1] > pool_size:
         raise DatasetError(f"{plan.pool}: {pool_size} frames, fewer than the last round's {plan.rounds[-1]}")
     start_result, start_eval = _evaluate(plan, plan.checkpoint, out / "start" / "eval")
