@@ -125,6 +125,10 @@ class ModelConfig:
     backbone: str = "resnet18"
     pretrained: bool = False
     output_stride: int = 8  # 8 (the paper's) or 16
+    # deeplabv3 (ASPP on the deep features: the paper's) | deeplabv3plus (ASPP, then a skip
+    # from the encoder's stride-4 features: detail back at output stride 16)
+    seg_decoder: str = "deeplabv3"
+    decoder_channels: int = 256  # the ASPP's width (256: DeepLabV3's)
     weights_path: Optional[str] = None
     ood_hidden: tuple[int, int, int] = (256, 256, 256)
     projection_hidden: tuple[int, int] = (256, 256)
@@ -532,6 +536,8 @@ def _validate_model(model: DictConfig, check: _Checks) -> None:
                   f"must be a timm model name (e.g. 'tf_efficientnet_lite0', 'resnet18'; timm.list_models() lists "
                   f"them), got {_show(model.backbone)}")
     check.choice("model.output_stride", model.output_stride, (8, 16))
+    check.choice("model.seg_decoder", model.seg_decoder, ("deeplabv3", "deeplabv3plus"))
+    check.number("model.decoder_channels", model.decoder_channels, AT_LEAST_1, integer=True)
     check.numbers("model.ood_hidden", model.ood_hidden, 3, AT_LEAST_1, integer=True, what="3 layer widths")
     check.numbers("model.projection_hidden", model.projection_hidden, 2, AT_LEAST_1, integer=True, what="2 layer widths")
     check.number("model.projection_dim", model.projection_dim, AT_LEAST_1, integer=True)

@@ -27,15 +27,17 @@ class DilatedEncoder(nn.Module):
             access or the Hugging Face cache).
         weights_path: a local weights file (timm's layout, or a registered package's).
         output_stride: 8 or 16.
+        low_level: also give the features of the first stride-4 stage
+            (:meth:`forward_with_low_level`), for a decoder with a skip (DeepLabV3+).
     """
 
     def __init__(self, backbone: str = "resnet18", pretrained: bool = False, weights_path: str | None = None,
-                 output_stride: int = 8) -> None:
+                 output_stride: int = 8, low_level: bool = False) -> None:
         super().__init__()
         if output_stride not in (8, 16):
             raise ValueError(f"output_stride must be 8 or 16, got {output_stride}")
         offline = pretrained and (weights_path is not None or backbone in PRETRAINED_WEIGHTS)
-        kwargs = {"features_only": True, "output_stride": output_stride, "out_indices": (-1,)}
+        kwargs = {"features_only": True, "output_stride": output_stride, "out_indices": (1, -1) if low_level else (-1,)}
         try:
             self.body = timm.create_model(backbone, pretrained=pretrained and not offline, **kwargs)
         except Exception as err:  # timm raises hub/network/file errors of many types
@@ -51,6 +53,11 @@ class DilatedEncoder(nn.Module):
         if offline:
             load_into(self.body, imagenet_state_dict(backbone, weights_path=weights_path))
         self.out_channels: int = self.body.feature_info.channels()[-1]
+        # the stride-4 stage's channels (None: not given)
+        self.low_level_channels: int | None = self.body.feature_info.channels()[0] if low_level else None
+        if low_level and self.body.feature_info.reduction()[0] != 4:
+            raise ValueError(f"{backbone}: its second feature stage has stride {self.body.feature_info.reduction()[0]}, "
+                             "not 4: it has no stride-4 features for a skip")
         self.output_stride = output_stride
         # the normalisation of the backbone's ImageNet training (registry, else timm's config)
         mean, std = normalization(backbone)
@@ -59,6 +66,13 @@ class DilatedEncoder(nn.Module):
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
         return self.body(images)[-1]
+
+    def forward_with_low_level(self, images: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(deepest features, stride-4 features) of one pass; needs ``low_level=True``."""
+        if self.low_level_channels is None:
+            raise RuntimeError("this encoder was built without low_level=True: it gives no stride-4 features")
+        low, deep = self.body(images)
+        return deep, low
 
 
 DilatedResNetEncoder = DilatedEncoder  # the name of selseg 0.1

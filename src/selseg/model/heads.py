@@ -1,11 +1,12 @@
-"""Decoder heads: the ASPP segmentation decoder, the OoD decoder and the projection head."""
+"""Decoder heads: the ASPP segmentation decoders (DeepLabV3's, and DeepLabV3+'s with a skip
+from the encoder's stride-4 features), the OoD decoder and the projection head."""
 
 from __future__ import annotations
 
 import torch
 import torch.nn.functional as F
 from torch import nn
-from torchvision.models.segmentation.deeplabv3 import DeepLabHead
+from torchvision.models.segmentation.deeplabv3 import ASPP
 
 
 def pointwise_mlp(in_channels: int, hidden: list[int], out_channels: int) -> nn.Sequential:
@@ -21,16 +22,53 @@ def pointwise_mlp(in_channels: int, hidden: list[int], out_channels: int) -> nn.
 
 
 class SegmentationDecoder(nn.Module):
-    """DeepLabV3 ASPP head (torchvision's ``DeepLabHead``, rates 12/24/36 for output stride
-    8), logits bilinearly upsampled to the input size: ``D^s`` of the paper."""
+    """DeepLabV3 ASPP head (the layout of torchvision's ``DeepLabHead``: ASPP, 3x3 conv + BN +
+    ReLU, 1x1 classifier; rates 12/24/36 for output stride 8), ``channels`` wide (256:
+    torchvision's), logits bilinearly upsampled to the input size: ``D^s`` of the paper."""
 
     def __init__(self, in_channels: int, num_classes: int,
-                 atrous_rates: tuple[int, int, int] = (12, 24, 36)) -> None:
+                 atrous_rates: tuple[int, int, int] = (12, 24, 36), channels: int = 256) -> None:
         super().__init__()
-        self.head = DeepLabHead(in_channels, num_classes, atrous_rates)
+        self.head = nn.Sequential(
+            ASPP(in_channels, list(atrous_rates), channels),
+            nn.Conv2d(channels, channels, 3, padding=1, bias=False), nn.BatchNorm2d(channels), nn.ReLU(),
+            nn.Conv2d(channels, num_classes, 1),
+        )
 
     def forward(self, features: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
         return F.interpolate(self.head(features), size=size, mode="bilinear", align_corners=False)
+
+
+class SkipSegmentationDecoder(nn.Module):
+    """DeepLabV3+'s decoder (Chen et al., ECCV 2018), light: the ASPP of the deep features
+    (``channels`` wide), bilinearly upsampled to the encoder's stride-4 features, concatenated
+    with their 1x1 projection to ``skip_channels``, refined by one depthwise-separable 3x3
+    convolution (depthwise, then 1x1 to ``channels``, BN + ReLU after each), a 1x1 classifier,
+    logits bilinearly upsampled to the input size.
+
+    The skip restores the detail an output stride of 16 loses, at a fraction of the cost of
+    computing the encoder's last stages at stride 8; DeepLabV3+'s own refinement (two dense
+    3x3 convolutions, 256 wide, at stride 4) would cost more than the encoder here.
+    """
+
+    def __init__(self, in_channels: int, low_level_channels: int, num_classes: int,
+                 atrous_rates: tuple[int, int, int] = (6, 12, 18), channels: int = 256,
+                 skip_channels: int = 48) -> None:
+        super().__init__()
+        self.aspp = ASPP(in_channels, list(atrous_rates), channels)
+        self.skip = nn.Sequential(nn.Conv2d(low_level_channels, skip_channels, 1, bias=False),
+                                  nn.BatchNorm2d(skip_channels), nn.ReLU())
+        joined = channels + skip_channels
+        self.refine = nn.Sequential(
+            nn.Conv2d(joined, joined, 3, padding=1, groups=joined, bias=False), nn.BatchNorm2d(joined), nn.ReLU(),
+            nn.Conv2d(joined, channels, 1, bias=False), nn.BatchNorm2d(channels), nn.ReLU(),
+        )
+        self.classifier = nn.Conv2d(channels, num_classes, 1)
+
+    def forward(self, features: torch.Tensor, low_level: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
+        context = F.interpolate(self.aspp(features), size=low_level.shape[-2:], mode="bilinear", align_corners=False)
+        logits = self.classifier(self.refine(torch.cat([context, self.skip(low_level)], dim=1)))
+        return F.interpolate(logits, size=size, mode="bilinear", align_corners=False)
 
 
 class OoDDecoder(nn.Module):

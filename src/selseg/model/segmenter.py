@@ -7,10 +7,11 @@ import torch
 from torch import nn
 
 from selseg.model.encoder import DilatedEncoder
-from selseg.model.heads import OoDDecoder, ProjectionHead, SegmentationDecoder
+from selseg.model.heads import OoDDecoder, ProjectionHead, SegmentationDecoder, SkipSegmentationDecoder
 from selseg.model.preprocessing import InputNormalization
 
 PARTS = ("encoder", "seg_decoder", "ood_decoder", "projection_head")
+SEG_DECODERS = ("deeplabv3", "deeplabv3plus")
 
 
 class SelectiveSegmenter(nn.Module):
@@ -42,9 +43,14 @@ class SelectiveSegmenter(nn.Module):
         if images.ndim != 4 or images.shape[1] != 3:
             raise ValueError(f"expected images [B, 3, H, W], got {tuple(images.shape)}")
         size = (images.shape[-2], images.shape[-1])
-        features = self.encoder(self.normalize(images))
+        if isinstance(self.seg_decoder, SkipSegmentationDecoder):
+            features, low_level = self.encoder.forward_with_low_level(self.normalize(images))
+            seg_logits = self.seg_decoder(features, low_level, size)
+        else:
+            features = self.encoder(self.normalize(images))
+            seg_logits = self.seg_decoder(features, size)
         out = {
-            "seg_logits": self.seg_decoder(features, size),
+            "seg_logits": seg_logits,
             "ood_logits": self.ood_decoder(features, size),
         }
         if self.training if return_embeddings is None else return_embeddings:
@@ -57,7 +63,8 @@ def build_model(num_classes: int, backbone: str = "resnet18", pretrained: bool =
                 weights_path: str | None = None, ood_hidden: tuple[int, ...] = (256, 256, 256),
                 projection_hidden: tuple[int, ...] = (256, 256), projection_dim: int = 64,
                 input_mean: tuple[float, float, float] | None = None,
-                input_std: tuple[float, float, float] | None = None, output_stride: int = 8) -> SelectiveSegmenter:
+                input_std: tuple[float, float, float] | None = None, output_stride: int = 8,
+                seg_decoder: str = "deeplabv3", decoder_channels: int = 256) -> SelectiveSegmenter:
     """DeepLabV3 (dilated encoder, output stride 8, ASPP) + OoD decoder + projection head.
 
     Args:
@@ -74,15 +81,26 @@ def build_model(num_classes: int, backbone: str = "resnet18", pretrained: bool =
             pretrained config of the backbone, ImageNet mean and std for the ResNets).
         output_stride: 8 (the paper's: ASPP rates 12/24/36) or 16 (rates 6/12/18, about a
             quarter of the decoder's work).
+        seg_decoder: ``deeplabv3`` (ASPP on the deep features: the paper's) or
+            ``deeplabv3plus`` (ASPP, then a skip from the encoder's stride-4 features:
+            :class:`~selseg.model.heads.SkipSegmentationDecoder`, for output stride 16).
+        decoder_channels: the ASPP's width (and the skip decoder's; 256: DeepLabV3's).
     """
     if num_classes < 1:
         raise ValueError(f"num_classes must be >= 1, got {num_classes}")
-    encoder = DilatedEncoder(backbone, pretrained=pretrained, weights_path=weights_path, output_stride=output_stride)
+    if seg_decoder not in SEG_DECODERS:
+        raise ValueError(f"seg_decoder must be one of {SEG_DECODERS}, got {seg_decoder!r}")
+    encoder = DilatedEncoder(backbone, pretrained=pretrained, weights_path=weights_path, output_stride=output_stride,
+                             low_level=seg_decoder == "deeplabv3plus")
     channels = encoder.out_channels
     rates = (12, 24, 36) if output_stride == 8 else (6, 12, 18)
+    if seg_decoder == "deeplabv3plus":
+        decoder = SkipSegmentationDecoder(channels, encoder.low_level_channels, num_classes, rates, decoder_channels)
+    else:
+        decoder = SegmentationDecoder(channels, num_classes, rates, decoder_channels)
     return SelectiveSegmenter(
         encoder=encoder,
-        seg_decoder=SegmentationDecoder(channels, num_classes, rates),
+        seg_decoder=decoder,
         ood_decoder=OoDDecoder(channels, tuple(ood_hidden)),
         projection_head=ProjectionHead(channels, tuple(projection_hidden), projection_dim),
         normalize=InputNormalization(tuple(input_mean or encoder.input_mean), tuple(input_std or encoder.input_std)),
