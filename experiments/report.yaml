@@ -266,14 +266,13 @@ questions:
   - title: Active learning in the new domain
     question: Does a CamVid network that chooses which Indian frames to label by what it rejects learn IDD faster than with frames chosen at random?
     short: >-
-      No, not so far (one seed, up to 100 frames): at 25 and 50 labelled frames the frames the
-      network rejects most train a worse network than random frames (mIoU
-      {{m:docs/results-al-idd/rejected-share/seed0/labelled0050.json|max_softmax|miou}} against
-      {{m:docs/results-al-idd/random/seed0/labelled0050.json|max_softmax|miou}} at 50, disjoint);
-      at 100 it closes to {{m:docs/results-al-idd/rejected-share/seed0/labelled0100.json|max_softmax|miou}}
-      against {{m:docs/results-al-idd/random/seed0/labelled0100.json|max_softmax|miou}} (overlapping),
-      where random has stopped gaining. Either is far above the CamVid network's
-      {{m:docs/results-al-idd/start.json|max_softmax|miou}}. The 200-frame round is open.
+      No (one seed, up to 200 frames): the frames the network rejects most never train a
+      better network than random frames. Behind at 25 and 50 labelled frames (mIoU
+      {{m:docs/results-al-idd/rejected-share/seed0/labelled0050.json|max_softmax|miou}} against {{m:docs/results-al-idd/random/seed0/labelled0050.json|max_softmax|miou}} at 50, disjoint), level at 100
+      ({{m:docs/results-al-idd/rejected-share/seed0/labelled0100.json|max_softmax|miou}} against {{m:docs/results-al-idd/random/seed0/labelled0100.json|max_softmax|miou}}, overlapping) and at 200
+      ({{m:docs/results-al-idd/rejected-share/seed0/labelled0200.json|max_softmax|miou}} against {{m:docs/results-al-idd/random/seed0/labelled0200.json|max_softmax|miou}}); random's 200-frame mIoU is
+      reached by random itself at 50 frames (overlapping intervals), by rejection only at 200.
+      Either is far above the CamVid network's {{m:docs/results-al-idd/start.json|max_softmax|miou}}.
     regime: ResNet-18 from scratch (the baseline, seed 0), fine-tuned on IDD's validation part, one seed
     answer: |
       The paper's future work: the from-scratch CamVid baseline (trained on clean CamVid only)
@@ -294,14 +293,20 @@ questions:
       by rejection is worse than choosing at random** at 25 and at 50 frames, by 0.04 mIoU with
       disjoint intervals; at 100 frames the gap closes to 0.008 mIoU (intervals overlapping) while
       random gains nothing from its 50 extra frames
-      ({{m:docs/results-al-idd/random/seed0/labelled0050.json|max_softmax|miou}} to
-      {{m:docs/results-al-idd/random/seed0/labelled0100.json|max_softmax|miou}}): the goal (random's
-      200-frame mIoU with at most 100) needs the 200-frame round, not run. Where it fails: the frames the network rejects most come in runs of one
-      street (its 50 frames come from 27 sequences, 8 from a single one; the random 50 from 35,
-      at most 3 from one), so the labels repeat one scene while the test part spans many: the
-      textbook cold-start failure of uncertainty sampling. The diversity-aware `k-center` rule
-      (built, `selseg select-for-labelling --rule k-center`) is the next to run; one seed, so the
-      random rule's own spread over seeds is not measured either.
+      ({{m:docs/results-al-idd/random/seed0/labelled0050.json|max_softmax|miou}} to {{m:docs/results-al-idd/random/seed0/labelled0100.json|max_softmax|miou}}). At 200 frames the two meet
+      ({{m:docs/results-al-idd/rejected-share/seed0/labelled0200.json|max_softmax|miou}} and {{m:docs/results-al-idd/random/seed0/labelled0200.json|max_softmax|miou}}; mIoU@60%
+      {{m:docs/results-al-idd/rejected-share/seed0/labelled0200.json|max_softmax|miou@0.6}} and {{m:docs/results-al-idd/random/seed0/labelled0200.json|max_softmax|miou@0.6}}). **The goal
+      (random's 200-frame mIoU with at most 100 frames chosen by rejection, disjoint at 100) is
+      not met**: rejection at 100 frames is below random at 200 with disjoint intervals. The rule
+      that comes closest is random itself: on this pool and this fixed fine-tuning schedule
+      (300 steps whatever the number of frames) mIoU saturates after about 50 random frames, so
+      no rule has room to be twice as label-efficient; what rejection loses comes from where it
+      looks: the frames the network rejects most come in runs of one street (its 50 frames come
+      from 27 sequences, 8 from a single one; the random 50 from 35, at most 3 from one; at 200
+      frames 68 sequences against 82), so the labels repeat one scene while the test part spans
+      many: the textbook cold-start failure of uncertainty sampling. The diversity-aware `k-center`
+      rule (built, `selseg select-for-labelling --rule k-center`) is the next to run; one seed, so
+      the random rule's own spread over seeds is not measured either.
     tables:
       - caption: IDD test part after each round (one seed; 95% bootstrap intervals over the 877 test frames)
         source: "`docs/results-al-idd/` (`curves.csv`, each round's metrics and queue)"
@@ -315,9 +320,11 @@ questions:
           | rejected-share | 50 | {{m:docs/results-al-idd/rejected-share/seed0/labelled0050.json|max_softmax|miou}} {{m:docs/results-al-idd/rejected-share/seed0/labelled0050.json|max_softmax|miou|ci}} | {{m:docs/results-al-idd/rejected-share/seed0/labelled0050.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/rejected-share/seed0/labelled0050.json|max_softmax|miou@0.6|ci}} | {{m:docs/results-al-idd/rejected-share/seed0/labelled0050.json|max_softmax|aurc}} |
           | random | 100 | {{m:docs/results-al-idd/random/seed0/labelled0100.json|max_softmax|miou}} {{m:docs/results-al-idd/random/seed0/labelled0100.json|max_softmax|miou|ci}} | {{m:docs/results-al-idd/random/seed0/labelled0100.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/random/seed0/labelled0100.json|max_softmax|miou@0.6|ci}} | {{m:docs/results-al-idd/random/seed0/labelled0100.json|max_softmax|aurc}} |
           | rejected-share | 100 | {{m:docs/results-al-idd/rejected-share/seed0/labelled0100.json|max_softmax|miou}} {{m:docs/results-al-idd/rejected-share/seed0/labelled0100.json|max_softmax|miou|ci}} | {{m:docs/results-al-idd/rejected-share/seed0/labelled0100.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/rejected-share/seed0/labelled0100.json|max_softmax|miou@0.6|ci}} | {{m:docs/results-al-idd/rejected-share/seed0/labelled0100.json|max_softmax|aurc}} |
+          | random | 200 | {{m:docs/results-al-idd/random/seed0/labelled0200.json|max_softmax|miou}} {{m:docs/results-al-idd/random/seed0/labelled0200.json|max_softmax|miou|ci}} | {{m:docs/results-al-idd/random/seed0/labelled0200.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/random/seed0/labelled0200.json|max_softmax|miou@0.6|ci}} | {{m:docs/results-al-idd/random/seed0/labelled0200.json|max_softmax|aurc}} |
+          | rejected-share | 200 | {{m:docs/results-al-idd/rejected-share/seed0/labelled0200.json|max_softmax|miou}} {{m:docs/results-al-idd/rejected-share/seed0/labelled0200.json|max_softmax|miou|ci}} | {{m:docs/results-al-idd/rejected-share/seed0/labelled0200.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/rejected-share/seed0/labelled0200.json|max_softmax|miou@0.6|ci}} | {{m:docs/results-al-idd/rejected-share/seed0/labelled0200.json|max_softmax|aurc}} |
 not_measured: |
   The paper's own regime (training on Cityscapes + BDD100K, testing on WildDash) and its GPU
   schedule: no GPU and none of those datasets were on this project's machines (the readers and
   the GPU schedule are in place). Second seeds on IDD and ensembles of two seeds are open work
   (issue 34); the field's anomaly benchmarks have no copy here (issue 35); the active-learning
-  rounds of 100 and 200 frames, the k-center rule and a second seed (issue 36).
+  loop's k-center rule and a second seed (issue 36).
