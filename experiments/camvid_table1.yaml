@@ -163,6 +163,10 @@ rows:
   - {name: baseline-ensemble+mi, scores_of: baseline-ensemble, score: mutual_information}
   - {name: oodcon-domainmix-ensemble, ensemble_of: oodcon-domainmix, score: ood_decoder, seeds: [0, 1]}
   - {name: oodcon-domainmix-ensemble+max-softmax, scores_of: oodcon-domainmix-ensemble, score: max_softmax}
+  # issue 39: the fast deployed network, oodcon-cutmix's recipe at output stride 16 with DeepLabV3+'s
+  # skip from the encoder's stride-4 features (model.seg_decoder=deeplabv3plus; docs/performance.md)
+  - {name: oodcon-cutmix-os16-skip, config: configs/camvid/oodcon_cutmix.yaml, score: ood_decoder,
+     set: [model.output_stride=16, model.seg_decoder=deeplabv3plus]}
   # ablations of OoDCon + DomainMix
   - {name: abl-r0, config: configs/camvid/oodcon_domainmix.yaml, set: [loss.rejection_ratio=0.0], group: ablation}
   - {name: abl-supcon, config: configs/camvid/oodcon_domainmix.yaml, set: [stages.stage1.losses.oodcon=0.0, stages.stage1.losses.supcon=1.0], group: ablation}
