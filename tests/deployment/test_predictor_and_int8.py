@@ -45,6 +45,21 @@ def test_fp32_and_int8_graphs_reject_what_pytorch_rejects(exported):
     assert fp32.ood_probability.dtype == np.float32 and fp32.seg_ids.dtype == np.uint8
 
 
+def test_the_ids_are_the_networks_argmax_of_the_frame(exported):
+    """The ids (taken by numpy, for speed) against torch's argmax of the network's own logits."""
+    import torch
+
+    from selseg.model.checkpoint import load_checkpoint
+
+    _, frame = exported
+    network, _ = load_checkpoint(CHECKPOINT)
+    images = torch.from_numpy(frame.astype(np.float32) / 255.0).permute(2, 0, 1)[None]
+    with torch.no_grad():
+        expected = network(images, return_embeddings=False)["seg_logits"].argmax(1)[0].numpy()
+    assert len(np.unique(expected)) > 1  # a frame with several classes: the order of the axes matters
+    assert np.array_equal(Predictor(CHECKPOINT)(frame).seg_ids, expected)
+
+
 def test_the_int8_graph_runs_at_other_sizes_than_its_calibration(exported):
     """Its shape arithmetic (the fixture's ResNet-D average-pool shortcuts pad by ceil of the
     size) stays in float: quantised at the calibration scale, the padded branch came out one

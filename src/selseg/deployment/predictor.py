@@ -147,7 +147,9 @@ class Predictor:
             from selseg.model.class_mapped import mapped_outputs
 
             outputs = mapped_outputs(outputs, self.class_map)
-        ids = outputs["seg_logits"].argmax(1)[0].numpy().astype(np.uint8)
+        # numpy's argmax over the class axis: torch's (over a strided dim, its threads contending
+        # with onnxruntime's spinning pool) cost as much as the int8 graph itself (docs/performance.md)
+        ids = np.asarray(outputs["seg_logits"][0].float().numpy()).argmax(0).astype(np.uint8)
         ood = torch.sigmoid(outputs["ood_logits"][:, 0].float())[0].numpy().astype(np.float32)
         if self._base is None:
             score = ALL_SCORERS[self.score_name](outputs)[0].numpy().astype(np.float32)
