@@ -2,8 +2,9 @@
 untrained network per architecture (weights do not change the time of a graph), exported the
 documented way (`selseg export`, fp32 and int8 calibrated on --calibration-images), each frame
 through ``selseg.Predictor`` (uint8 frame in: ids, OoD probability, rejection score and mask
-out, at the frame's size), the paths interleaved frame by frame so that a noisy machine slows
-every path alike. Median and p95 over --repeats after two warm-up frames; the CPU recorded.
+out, at the frame's size), one path after the other (interleaved frame by frame, the idle
+sessions' spinning thread pools slowed the running one by up to 2x). Median and p95 over
+--repeats after two warm-up frames; the CPU recorded.
 
     .venv/bin/python benchmarks/decoder_latency.py --backbone tf_efficientnet_lite0 \\
         --arch "OS8=output_stride=8" "OS16=output_stride=16" \\
@@ -36,7 +37,9 @@ def parse_arch(item: str) -> tuple[str, dict]:
     overrides = {}
     for field in filter(None, fields.split(",")):
         key, _, value = field.partition("=")
-        overrides[key.strip()] = int(value) if value.strip().lstrip("-").isdigit() else value.strip()
+        value = value.strip()
+        overrides[key.strip()] = (int(value) if value.lstrip("-").isdigit() else
+                                  {"true": True, "false": False}.get(value.lower(), value))
     return name, overrides
 
 
@@ -88,13 +91,15 @@ def main() -> None:
                 predictors[f"{name}, fp32"] = Predictor(result.path, threads=args.threads)
             predictors[f"{name}, int8"] = Predictor(result.int8_path, threads=args.threads)
         frame = np.random.default_rng(0).integers(0, 255, (h, w, 3), dtype=np.uint8)
-        times: dict[str, list[float]] = {name: [] for name in predictors}
-        for r in range(args.repeats + 2):
-            for name, predictor in predictors.items():
+        times: dict[str, list[float]] = {}
+        for name, predictor in predictors.items():  # one path at a time: interleaved, the sessions'
+            for _ in range(2):                       # spinning thread pools slow each other down
+                predictor(frame)
+            times[name] = []
+            for _ in range(args.repeats):
                 start = time.perf_counter()
                 predictor(frame)
-                if r >= 2:
-                    times[name].append(time.perf_counter() - start)
+                times[name].append(time.perf_counter() - start)
     print(f"| path | {args.size}, {args.threads} threads: median / p95 ms (frames/s) |\n|---|---|")
     figures["paths"] = []
     for name, t in times.items():

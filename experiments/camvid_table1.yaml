@@ -167,6 +167,10 @@ rows:
   # skip from the encoder's stride-4 features (model.seg_decoder=deeplabv3plus; docs/performance.md)
   - {name: oodcon-cutmix-os16-skip, config: configs/camvid/oodcon_cutmix.yaml, score: ood_decoder,
      set: [model.output_stride=16, model.seg_decoder=deeplabv3plus]}
+  # and the OoD decoder at stride 4 too (model.ood_decoder_skip): the stride-16 grid smeared the
+  # pasted objects' borders (COCO AUROC 0.930 against oodcon-cutmix's 0.963)
+  - {name: oodcon-cutmix-os16-skip-ood, config: configs/camvid/oodcon_cutmix.yaml, score: ood_decoder,
+     set: [model.output_stride=16, model.seg_decoder=deeplabv3plus, model.ood_decoder_skip=true]}
   # ablations of OoDCon + DomainMix
   - {name: abl-r0, config: configs/camvid/oodcon_domainmix.yaml, set: [loss.rejection_ratio=0.0], group: ablation}
   - {name: abl-supcon, config: configs/camvid/oodcon_domainmix.yaml, set: [stages.stage1.losses.oodcon=0.0, stages.stage1.losses.supcon=1.0], group: ablation}

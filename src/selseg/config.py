@@ -129,6 +129,9 @@ class ModelConfig:
     # from the encoder's stride-4 features: detail back at output stride 16)
     seg_decoder: str = "deeplabv3"
     decoder_channels: int = 256  # the ASPP's width (256: DeepLabV3's)
+    # the OoD decoder at stride 4 (its deep layers joined by the encoder's stride-4 features),
+    # for output stride 16; false: per vector of the deep features (the paper's)
+    ood_decoder_skip: bool = False
     weights_path: Optional[str] = None
     ood_hidden: tuple[int, int, int] = (256, 256, 256)
     projection_hidden: tuple[int, int] = (256, 256)

@@ -8,7 +8,7 @@ import torch.nn.functional as F
 from selseg import build_model
 from selseg.config import load_config
 from selseg.model.encoder import DilatedEncoder
-from selseg.model.heads import SegmentationDecoder, SkipSegmentationDecoder
+from selseg.model.heads import OoDDecoder, SegmentationDecoder, SkipOoDDecoder, SkipSegmentationDecoder
 
 
 @pytest.mark.parametrize("backbone, low_channels", [("resnet18", 64), ("tf_efficientnet_lite0", 24)])
@@ -30,6 +30,36 @@ def test_the_skip_network_reads_the_stride_4_features_of_its_encoder(backbone, l
         torch.testing.assert_close(out["seg_logits"], expected)
         # the OoD decoder reads the deep features, as in the plain network
         torch.testing.assert_close(out["ood_logits"], model.ood_decoder(deep, (64, 96)))
+
+
+def test_the_stride_4_ood_decoder_joins_its_deep_layers_to_the_stride_4_features():
+    torch.manual_seed(0)
+    model = build_model(5, "tf_efficientnet_lite0", output_stride=16, ood_decoder_skip=True,
+                        ood_hidden=(32, 16, 8)).eval()
+    assert isinstance(model.ood_decoder, SkipOoDDecoder) and isinstance(model.seg_decoder, SegmentationDecoder)
+    for m in model.modules():  # BN statistics away from the identity, so that every BN matters
+        if isinstance(m, torch.nn.BatchNorm2d):
+            m.running_mean.uniform_(-0.5, 0.5), m.running_var.uniform_(0.5, 2.0)
+    x = torch.rand(1, 3, 64, 96)
+    with torch.no_grad():
+        out = model(x)
+        low, deep = model.encoder.body(model.normalize(x))
+        d = model.ood_decoder
+        # by hand: conv-BN-ReLU, conv-BN-ReLU, conv-BN at stride 16; + conv-BN of the stride-4
+        # features; ReLU; conv to one logit
+        h = deep
+        for conv, bn, relu in ((d.deep[0], d.deep[1], True), (d.deep[3], d.deep[4], True), (d.deep[6], d.deep[7], False)):
+            h = bn(F.conv2d(h, conv.weight, conv.bias))
+            h = F.relu(h) if relu else h
+        assert h.shape[1] == 8 and d.deep[6].bias is None
+        joined = F.interpolate(h, size=(16, 24), mode="bilinear", align_corners=False) + d.skip[1](d.skip[0](low))
+        logit = F.conv2d(F.relu(joined), d.out[1].weight, d.out[1].bias)
+        torch.testing.assert_close(out["ood_logits"], F.interpolate(logit, size=(64, 96), mode="bilinear",
+                                                                    align_corners=False))
+        # the segmentation still reads the deep features alone
+        torch.testing.assert_close(out["seg_logits"], model.seg_decoder(deep, (64, 96)))
+    plain = build_model(5, "resnet18", output_stride=16)
+    assert isinstance(plain.ood_decoder, OoDDecoder) and plain.encoder.low_level_channels is None
 
 
 def test_the_skip_changes_the_logits_and_gets_gradients():
@@ -93,10 +123,11 @@ def test_a_skip_checkpoint_rebuilds_its_network_and_exports(tmp_path):
 
     from selseg.config import ModelConfig
 
-    model_cfg = {**asdict(ModelConfig()), "output_stride": 16, "seg_decoder": "deeplabv3plus", "decoder_channels": 64}
+    model_cfg = {**asdict(ModelConfig()), "output_stride": 16, "seg_decoder": "deeplabv3plus", "decoder_channels": 64,
+                 "ood_decoder_skip": True}
     ckpt = write_untrained_checkpoint(tmp_path / "skip.ckpt", model_cfg, get_class_table("camvid"))
     model, _ = load_checkpoint(ckpt)
     assert isinstance(model.seg_decoder, SkipSegmentationDecoder)
-    assert model.seg_decoder.aspp.project[0].out_channels == 64
+    assert model.seg_decoder.aspp.project[0].out_channels == 64 and isinstance(model.ood_decoder, SkipOoDDecoder)
     result = export_onnx(ckpt, out=tmp_path / "skip.onnx", height=64, width=96)
     assert result.max_abs_difference is not None and result.max_abs_difference < 1e-3  # onnxruntime on another size

@@ -127,7 +127,8 @@ def model_from_config(model_cfg, num_classes: int, *, pretrained: bool | None = 
                        projection_hidden=tuple(m["projection_hidden"]), projection_dim=m["projection_dim"],
                        input_mean=tuple(mean) if mean else None, input_std=tuple(std) if std else None,
                        output_stride=m.get("output_stride", 8), seg_decoder=m.get("seg_decoder", "deeplabv3"),
-                       decoder_channels=m.get("decoder_channels", 256))
+                       decoder_channels=m.get("decoder_channels", 256),
+                       ood_decoder_skip=m.get("ood_decoder_skip", False))
 
 
 def load_weights(model: nn.Module, checkpoint: dict, path: str | Path) -> None:

@@ -85,6 +85,30 @@ class OoDDecoder(nn.Module):
         return F.interpolate(self.mlp(features), size=size, mode="bilinear", align_corners=False)
 
 
+class SkipOoDDecoder(nn.Module):
+    """The OoD decoder at stride 4, for an output stride of 16: the per-pixel MLP's three hidden
+    layers on the deep features (the last one's ReLU held back), bilinearly upsampled to the
+    encoder's stride-4 features and added to their 1x1 projection (+ BN), then ReLU and the
+    1x1 to one logit, bilinearly upsampled to the input size. Higher = more OoD.
+
+    The deep features still decide what is OoD; the stride-4 features place its borders, which
+    a 16-pixel grid smears over the small objects a pasted-OoD test holds.
+    """
+
+    def __init__(self, in_channels: int, low_level_channels: int, hidden: tuple[int, ...] = (256, 256, 256)) -> None:
+        super().__init__()
+        if len(hidden) != 3:
+            raise ValueError(f"the OoD decoder has three hidden layers, got {len(hidden)}")
+        self.deep = nn.Sequential(*pointwise_mlp(in_channels, list(hidden[:2]), 1)[:-1],
+                                  nn.Conv2d(hidden[1], hidden[2], 1, bias=False), nn.BatchNorm2d(hidden[2]))
+        self.skip = nn.Sequential(nn.Conv2d(low_level_channels, hidden[2], 1, bias=False), nn.BatchNorm2d(hidden[2]))
+        self.out = nn.Sequential(nn.ReLU(), nn.Conv2d(hidden[2], 1, 1))
+
+    def forward(self, features: torch.Tensor, low_level: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
+        deep = F.interpolate(self.deep(features), size=low_level.shape[-2:], mode="bilinear", align_corners=False)
+        return F.interpolate(self.out(deep + self.skip(low_level)), size=size, mode="bilinear", align_corners=False)
+
+
 class ProjectionHead(nn.Module):
     """Per-pixel MLP with two hidden layers (BN + ReLU) mapping encoder features to the
     contrastive space ``z' = P(z)`` (64-d by default). Used in training only."""

@@ -7,7 +7,8 @@ import torch
 from torch import nn
 
 from selseg.model.encoder import DilatedEncoder
-from selseg.model.heads import OoDDecoder, ProjectionHead, SegmentationDecoder, SkipSegmentationDecoder
+from selseg.model.heads import (OoDDecoder, ProjectionHead, SegmentationDecoder, SkipOoDDecoder,
+                                SkipSegmentationDecoder)
 from selseg.model.preprocessing import InputNormalization
 
 PARTS = ("encoder", "seg_decoder", "ood_decoder", "projection_head")
@@ -43,15 +44,15 @@ class SelectiveSegmenter(nn.Module):
         if images.ndim != 4 or images.shape[1] != 3:
             raise ValueError(f"expected images [B, 3, H, W], got {tuple(images.shape)}")
         size = (images.shape[-2], images.shape[-1])
-        if isinstance(self.seg_decoder, SkipSegmentationDecoder):
+        if getattr(self.encoder, "low_level_channels", None) is not None:
             features, low_level = self.encoder.forward_with_low_level(self.normalize(images))
-            seg_logits = self.seg_decoder(features, low_level, size)
         else:
-            features = self.encoder(self.normalize(images))
-            seg_logits = self.seg_decoder(features, size)
+            features, low_level = self.encoder(self.normalize(images)), None
         out = {
-            "seg_logits": seg_logits,
-            "ood_logits": self.ood_decoder(features, size),
+            "seg_logits": (self.seg_decoder(features, low_level, size) if isinstance(self.seg_decoder, SkipSegmentationDecoder)
+                           else self.seg_decoder(features, size)),
+            "ood_logits": (self.ood_decoder(features, low_level, size) if isinstance(self.ood_decoder, SkipOoDDecoder)
+                           else self.ood_decoder(features, size)),
         }
         if self.training if return_embeddings is None else return_embeddings:
             out["features"] = features
@@ -64,7 +65,8 @@ def build_model(num_classes: int, backbone: str = "resnet18", pretrained: bool =
                 projection_hidden: tuple[int, ...] = (256, 256), projection_dim: int = 64,
                 input_mean: tuple[float, float, float] | None = None,
                 input_std: tuple[float, float, float] | None = None, output_stride: int = 8,
-                seg_decoder: str = "deeplabv3", decoder_channels: int = 256) -> SelectiveSegmenter:
+                seg_decoder: str = "deeplabv3", decoder_channels: int = 256,
+                ood_decoder_skip: bool = False) -> SelectiveSegmenter:
     """DeepLabV3 (dilated encoder, output stride 8, ASPP) + OoD decoder + projection head.
 
     Args:
@@ -85,13 +87,16 @@ def build_model(num_classes: int, backbone: str = "resnet18", pretrained: bool =
             ``deeplabv3plus`` (ASPP, then a skip from the encoder's stride-4 features:
             :class:`~selseg.model.heads.SkipSegmentationDecoder`, for output stride 16).
         decoder_channels: the ASPP's width (and the skip decoder's; 256: DeepLabV3's).
+        ood_decoder_skip: the OoD decoder at stride 4 (its deep layers joined by the encoder's
+            stride-4 features: :class:`~selseg.model.heads.SkipOoDDecoder`), else per feature
+            vector of the deep features (the paper's).
     """
     if num_classes < 1:
         raise ValueError(f"num_classes must be >= 1, got {num_classes}")
     if seg_decoder not in SEG_DECODERS:
         raise ValueError(f"seg_decoder must be one of {SEG_DECODERS}, got {seg_decoder!r}")
     encoder = DilatedEncoder(backbone, pretrained=pretrained, weights_path=weights_path, output_stride=output_stride,
-                             low_level=seg_decoder == "deeplabv3plus")
+                             low_level=seg_decoder == "deeplabv3plus" or ood_decoder_skip)
     channels = encoder.out_channels
     rates = (12, 24, 36) if output_stride == 8 else (6, 12, 18)
     if seg_decoder == "deeplabv3plus":
@@ -101,7 +106,8 @@ def build_model(num_classes: int, backbone: str = "resnet18", pretrained: bool =
     return SelectiveSegmenter(
         encoder=encoder,
         seg_decoder=decoder,
-        ood_decoder=OoDDecoder(channels, tuple(ood_hidden)),
+        ood_decoder=(SkipOoDDecoder(channels, encoder.low_level_channels, tuple(ood_hidden)) if ood_decoder_skip
+                     else OoDDecoder(channels, tuple(ood_hidden))),
         projection_head=ProjectionHead(channels, tuple(projection_hidden), projection_dim),
         normalize=InputNormalization(tuple(input_mean or encoder.input_mean), tuple(input_std or encoder.input_std)),
     )
