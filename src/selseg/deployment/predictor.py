@@ -151,7 +151,9 @@ class Predictor:
         # with onnxruntime's spinning pool) cost as much as the int8 graph itself (docs/performance.md)
         ids = np.asarray(outputs["seg_logits"][0].float().numpy()).argmax(0).astype(np.uint8)
         ood = torch.sigmoid(outputs["ood_logits"][:, 0].float())[0].numpy().astype(np.float32)
-        if self._base is None:
+        if self.score_name == "ood_decoder":  # the same sigmoid: computed once (each torch call
+            score = ood.copy()                # wakes its threads against onnxruntime's)
+        elif self._base is None:
             score = ALL_SCORERS[self.score_name](outputs)[0].numpy().astype(np.float32)
         else:  # the base score ranked among the validation pixels of the same predicted class
             if self.class_cdf.shape[0] != outputs["seg_logits"].shape[1]:
