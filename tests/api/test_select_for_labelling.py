@@ -96,6 +96,26 @@ def test_json_queue_exclusions_random_and_k_center(world, tmp_path):
     assert k[0]["frame"] == top[0] and {r["frame"] for r in k} <= set(top[:6])
 
 
+def test_k_center_starts_from_the_candidate_farthest_from_the_labelled_frames(world, tmp_path):
+    pool, _, _ = world
+    model, _ = load_checkpoint(CHECKPOINT)
+    feats = {}
+    with torch.no_grad():  # pooled encoder features, by hand
+        for f in list_images(pool, recursive=True):
+            x = torch.from_numpy(np.ascontiguousarray(read_rgb(f).transpose(2, 0, 1)))[None]
+            v = model(x, return_embeddings=True)["features"][0].mean(dim=(1, 2)).double().numpy()
+            feats[str(f.relative_to(pool))] = v / np.linalg.norm(v)
+    labelled = sorted(feats)[:2]
+    k = select_for_labelling(CHECKPOINT, pool=pool, count=2, out=tmp_path / "k.csv", rule="k-center", candidates=2,
+                             exclude=labelled)
+    top = [r["frame"] for r in select_for_labelling(CHECKPOINT, pool=pool, count=4, out=tmp_path / "m.csv",
+                                                    rule="mean-score", exclude=labelled)]
+    farthest = max(top, key=lambda n: min(np.linalg.norm(feats[n] - feats[m]) for m in labelled))
+    assert k[0]["frame"] == farthest and k[0]["value"] == pytest.approx(
+        min(np.linalg.norm(feats[farthest] - feats[m]) for m in labelled), rel=1e-4)
+    assert not set(r["frame"] for r in k) & set(labelled)
+
+
 def test_refusals(world, tmp_path, capsys):
     pool, cal, _ = world
     with pytest.raises(ArgumentError, match="needs an ensemble"):

@@ -23,6 +23,31 @@ def test_k_center_greedy_is_the_farthest_point_sequence():
     assert sorted(p // 5 for p, _ in picked) == [0, 1, 2, 3]
 
 
+def test_k_center_with_centres_starts_from_the_point_farthest_from_them():
+    rng = np.random.default_rng(1)
+    points, centres = rng.normal(size=(10, 3)), rng.normal(size=(3, 3))
+    picked = k_center_greedy(points, 4, first=7, centres=centres)  # first is ignored beside centres
+    chosen = [i for i, _ in picked]
+    for j in range(4):  # brute force: nearest over the centres and the points chosen before
+        before = [*centres, *(points[c] for c in chosen[:j])]
+        d = np.array([min(np.linalg.norm(p - q) for q in before) for p in points])
+        assert chosen[j] == int(np.argmax(d)) and picked[j][1] == pytest.approx(d.max())
+    # a labelled cluster is covered: the queue takes the other clusters first
+    clusters = np.concatenate([c + 0.01 * rng.normal(size=(4, 2)) for c in ([0, 0], [10, 0], [0, 10])])
+    picked = k_center_greedy(clusters, 2, centres=np.array([[0.0, 0.0]]))
+    assert sorted(p // 4 for p, _ in picked) == [1, 2]
+
+
+def test_k_center_rule_uses_the_labelled_frames_as_centres():
+    # 6 candidates in two directions of feature space; the labelled frame points along the first
+    features = np.array([[1, 0], [1, 0.01], [0.99, 0], [0, 1], [0.01, 1], [0, 0.99]], dtype=float)
+    stats = FrameStats([f"f{i}" for i in range(6)], np.array([0.9, 0.8, 0.7, 0.3, 0.2, 0.1]), features=features)
+    assert order_frames(stats, "k-center", 1, candidates=6)[0][0] == 0  # no centres: the most uncertain
+    stats.labelled_features = np.array([[2.0, 0.0]])  # normalised like the pool's
+    first = order_frames(stats, "k-center", 1, candidates=6)[0][0]
+    assert first in (3, 4, 5)  # the direction no labelled frame covers
+
+
 def test_score_rules_rank_highest_first_with_name_ties():
     stats = FrameStats(["b", "a", "c", "d"], np.array([0.2, 0.5, 0.5, 0.1]), np.array([0.3, 0.1, 0.1, 0.9]))
     assert [i for i, _ in order_frames(stats, "mean-score", 3)] == [1, 2, 0]  # a before c at 0.5

@@ -39,6 +39,18 @@ def pool_frames(pool: str | Path) -> tuple[list[Path], list[str]]:
     return files, [f.relative_to(root).as_posix() for f in files]
 
 
+def _network_input(path: Path, resize: tuple[int, int] | None) -> torch.Tensor:
+    image = read_rgb(path)
+    if resize is not None:
+        image = resized(image, resize)
+    return torch.from_numpy(np.ascontiguousarray(image.transpose(2, 0, 1)))[None]
+
+
+def pooled_features(outputs: dict[str, torch.Tensor]) -> np.ndarray:
+    """A frame's encoder features averaged over its positions, [C] (k-center's space)."""
+    return outputs["features"][0].float().mean(dim=(1, 2)).numpy()
+
+
 def select_for_labelling(checkpoint, *, pool: str | Path, count: int, out: str | Path, rule: str = "rejected-share",
                          score: str = DEFAULT_SCORER, calibration: str | Path | None = None, coverage: float = 0.6,
                          resize: tuple[int, int] | None = None, label_map: str | ClassMap | None = None,
@@ -113,10 +125,7 @@ def select_for_labelling(checkpoint, *, pool: str | Path, count: int, out: str |
     model.eval()
     with torch.no_grad():
         for f, _ in tracked(kept, "scoring the pool", len(kept), progress, lambda _: 1):
-            image = read_rgb(f)
-            if resize is not None:
-                image = resized(image, resize)
-            x = torch.from_numpy(np.ascontiguousarray(image.transpose(2, 0, 1)))[None]
+            x = _network_input(f, resize)
             outputs = model(x, return_embeddings=True) if rule == "k-center" else model(x)
             s = ALL_SCORERS[score](outputs)[0].double()
             means.append(float(s.mean()))
@@ -126,13 +135,19 @@ def select_for_labelling(checkpoint, *, pool: str | Path, count: int, out: str |
                 flat = s.flatten().numpy()
                 samples.append(flat[pixels.choice(flat.size, min(POOL_SAMPLE_PIXELS, flat.size), replace=False)])
             if rule == "k-center":
-                feats.append(outputs["features"][0].float().mean(dim=(1, 2)).numpy())
+                feats.append(pooled_features(outputs))
+        # k-center: the frames labelled already are its first centres (their features too)
+        labelled_feats = ([pooled_features(model(_network_input(f, resize), return_embeddings=True))
+                           for f, n in tracked([(f, n) for f, n in zip(files, names) if n in excluded],
+                                               "features of the labelled frames", len(excluded), progress,
+                                               lambda _: 1)]
+                          if rule == "k-center" and excluded else [])
     if from_pool:  # the coverage quantile of the pool's pixels (equal weight a frame)
         threshold = float(np.quantile(np.concatenate(samples), coverage))
         shares = [float((x >= threshold).mean()) for x in samples]
     stats = FrameStats([n for _, n in kept], np.array(means),
                        np.array(shares) if threshold is not None else None,
-                       np.stack(feats) if feats else None)
+                       np.stack(feats) if feats else None, np.stack(labelled_feats) if labelled_feats else None)
     queue = order_frames(stats, rule, count, seed=seed, candidates=candidates)
     rows = [{"rank": r + 1, "frame": stats.names[i], "rule": rule, "value": v, "mean_score": float(stats.mean_score[i])}
             for r, (i, v) in enumerate(queue)]

@@ -14,6 +14,9 @@ Every rule reads per-frame statistics of one pass over the pool (:class:`FrameSt
   score, then greedy k-center (Sener & Savarese, 2018) on their pooled encoder features
   (L2-normalised), starting from the most uncertain: each next frame is the one farthest from
   every frame chosen so far, so a queue does not spend its labels on twenty frames of one street.
+  With the frames labelled in earlier rounds (``FrameStats.labelled_features``) they are the
+  first centres (Sener & Savarese's core set): the first frame is then the candidate farthest
+  from every labelled one, not the most uncertain.
 """
 
 from __future__ import annotations
@@ -31,18 +34,26 @@ class FrameStats:
     mean_score: np.ndarray  # [N]
     rejected_share: np.ndarray | None = None  # [N], with a calibration threshold
     features: np.ndarray | None = None  # [N, C] pooled encoder features, for k-center
+    labelled_features: np.ndarray | None = None  # [M, C] those of the frames labelled already (k-center)
 
 
-def k_center_greedy(features: np.ndarray, count: int, first: int = 0) -> list[tuple[int, float]]:
+def k_center_greedy(features: np.ndarray, count: int, first: int = 0,
+                    centres: np.ndarray | None = None) -> list[tuple[int, float]]:
     """Greedy k-center: ``first``, then repeatedly the point farthest (Euclidean) from its
     nearest chosen point (ties: the lower index). Returns (point, its distance to the nearest
-    point chosen before it; NaN for the first)."""
+    point chosen before it; NaN for the first). With ``centres`` [M, C] (M >= 1: points chosen
+    before, e.g. the frames labelled already) ``first`` is ignored: every pick, the first
+    included, is the point farthest from its nearest centre or chosen point."""
     n = len(features)
     count = min(count, n)
     if count <= 0:
         return []
-    chosen = [(first, float("nan"))]
-    nearest = np.linalg.norm(features - features[first], axis=1)
+    if centres is not None and len(centres):
+        chosen: list[tuple[int, float]] = []
+        nearest = np.min(np.linalg.norm(features[:, None, :] - centres[None, :, :], axis=2), axis=1)
+    else:
+        chosen = [(first, float("nan"))]
+        nearest = np.linalg.norm(features - features[first], axis=1)
     while len(chosen) < count:
         nxt = int(np.argmax(nearest))
         chosen.append((nxt, float(nearest[nxt])))
@@ -74,7 +85,12 @@ def order_frames(stats: FrameStats, rule: str, count: int, seed: int = 0, candid
         if candidates < 1:
             raise ValueError(f"candidates={candidates} must be >= 1 (a multiple of count)")
         pool = np.lexsort((names, -stats.mean_score))[: max(count, int(round(candidates * count)))]
-        f = stats.features[pool].astype(np.float64)
-        f = f / np.maximum(np.linalg.norm(f, axis=1, keepdims=True), 1e-12)
-        return [(int(pool[p]), d) for p, d in k_center_greedy(f, count, first=0)]
+        f = _unit(stats.features[pool])
+        centres = _unit(stats.labelled_features) if stats.labelled_features is not None else None
+        return [(int(pool[p]), d) for p, d in k_center_greedy(f, count, first=0, centres=centres)]
     raise ValueError(f"rule {rule!r} is not one of {', '.join(SELECTION_RULES)}")
+
+
+def _unit(features: np.ndarray) -> np.ndarray:
+    f = features.astype(np.float64)
+    return f / np.maximum(np.linalg.norm(f, axis=1, keepdims=True), 1e-12)
