@@ -24,6 +24,8 @@ summaries:
   scratch-shift-17: docs/results-scratch-shift-2026-12-17/summary.json
   idd: docs/results-idd-imagenet/summary.json
   idd-scratch: docs/results-idd-scratch/summary.json
+  ensemble: docs/results-ensemble/summary.json
+  realtime: docs/results-realtime/summary.json
 regimes:
   scratch: >-
     ResNet-18, output stride 8, from scratch (the paper's encoder; no ImageNet ResNet-18 weights
@@ -216,25 +218,38 @@ questions:
         tasks: [coverage, coverage-idd, coverage-idd-hardest]
         rows: [baseline, baseline+energy, baseline+max-logit, baseline+frame, oodcon-domainmix, oodcon-domainmix+combined, oodcon-cutmix, oodcon-cutmix+combined]
   - title: The deployed network
-    question: How fast does the shipped network run on a 2-core CPU?
+    question: How fast does the shipped network run on a 2-core CPU, and what does 20 frames/s cost?
     short: >-
-      10.3 frames/s at 360x480 as an int8 ONNX graph of the Lite0 OS8 network with its OoD
-      decoder (fp32 ONNX 5.8, PyTorch 2.8), on 2 threads.
-    regime: ImageNet Lite0 OS8, this machine (AMD EPYC, 2 cores)
+      The shipped Lite0 OS8 network as an int8 ONNX graph with its OoD decoder: 12-18 frames/s at
+      360x480 on 2 threads. The real-time config (output stride 16, DeepLabV3+'s skip into both
+      decoders): 22-25 frames/s, level on clean CamVid and pasted objects, 0.05 mIoU worse under
+      synthetic shift.
+    regime: ImageNet Lite0, `--schedule cpu-imagenet`, seed 0; this machine (AMD EPYC, 2 cores)
     answer: |
       `selseg export` writes the network with its OoD decoder as an ONNX graph (fp32, or int8
       with activation ranges from training frames); `selseg predict` runs either. Measured by
-      `benchmarks/deployed_paths.py` (docs/performance.md, "Deployed paths", which also gives
-      the accuracy of each path against PyTorch).
+      `benchmarks/deployed_paths.py` through the predictor (docs/performance.md, "Deployed
+      paths" and "Real time", which give each path's accuracy against PyTorch and the
+      architectures' costs). Until issue 39 the predictor's own argmax cost as much as the int8
+      graph (the shipped network's 10.3 frames/s of 2026-12-15); without it the OS8 int8 graph
+      runs at 12-18 frames/s here. `configs/camvid/oodcon_cutmix_realtime.yaml` reaches 20: its
+      int8 graph is within 0.004 of its fp32 checkpoint on every metric, and against the OS8
+      network it keeps CamVid test mIoU ({{s:realtime|coverage|oodcon-cutmix-os16-skip-ood|miou}}
+      against {{s:idd|coverage|oodcon-cutmix|miou}}) and COCO AUROC
+      ({{s:realtime|coco|oodcon-cutmix-os16-skip-ood|auroc}} against {{s:imagenet|coco|oodcon-cutmix|auroc}})
+      but loses under synthetic shift (mIoU {{s:realtime|coverage-shifted|oodcon-cutmix-os16-skip-ood|miou}}
+      against {{s:imagenet|coverage-shifted|oodcon-cutmix|miou}}), pixel noise above all.
     tables:
-      - caption: latency per 360x480 frame, 2 threads
-        source: docs/performance.md, "Deployed paths"
+      - caption: latency per 360x480 frame through the predictor, 2 threads (docs/performance.md; three runs for the real-time graph)
+        source: docs/performance.md, "Real time"
         markdown: |
           | path | frames/s |
           |---|---|
-          | PyTorch checkpoint (fp32) | 2.8 |
-          | ONNX fp32 (onnxruntime) | 5.8 |
-          | ONNX int8 (onnxruntime) | 10.3 |
+          | Lite0 OS8, PyTorch checkpoint (fp32), 2026-12-15 | 2.8 |
+          | Lite0 OS8, ONNX int8, untrained weights, 2026-12-21 | 12.5-17.7 |
+          | real-time config, PyTorch checkpoint (fp32) | 6.4-6.8 |
+          | real-time config, ONNX fp32 | 13.2-14.5 |
+          | real-time config, ONNX int8 | 21.8-25.4 |
   - title: On the field's anomaly benchmarks
     question: What does selseg score on SegmentMeIfYouCan, Fishyscapes and RoadAnomaly?
     short: >-
@@ -263,6 +278,45 @@ questions:
           | UNO | Cityscapes | 96.3 / 2.0 | |
           | PEBAL | Cityscapes | | 45.1 / 44.6 |
           | selseg baseline (max-softmax), OoDCon + DomainMix (every score) | CamVid | not measured (no copy here) | not measured (no copy here) |
+  - title: Ensembles of two seeds
+    question: Does a 2-seed ensemble's uncertainty beat one network's max-softmax on the coverage task under shift?
+    short: >-
+      Not by the margin asked (one ensemble, from scratch): the ensemble's scores chosen on
+      validation (predictive entropy, lowest validation AURC on shifted CamVid and IDD) keep
+      mIoU@60% {{s:ensemble|coverage-shifted|baseline-ensemble+entropy|miou@0.6}} on shifted CamVid and
+      {{s:ensemble|coverage-idd|baseline-ensemble+entropy|miou@0.6}} on IDD against one network's max-softmax
+      {{s:ensemble|coverage-shifted|baseline|miou@0.6}} and {{s:ensemble|coverage-idd|baseline|miou@0.6}}: +0.01 at
+      most, the goal asked +0.05. Mutual information does best on shifted CamVid's test
+      ({{s:ensemble|coverage-shifted|baseline-ensemble+mi|miou@0.6}}) but is the worst on every validation set.
+    regime: ResNet-18 from scratch (the `baseline` row, seeds 0 and 1, `--schedule cpu`), trained on clean CamVid; two members
+    answer: |
+      Issue 34's first measurement. The `baseline-ensemble` rows of
+      `experiments/camvid_table1.yaml` average the two seeds' softmax probabilities (no new
+      training beyond the second seed) and score the mean: its max-softmax, its predictive
+      entropy, and the mutual information between prediction and member (where the two seeds
+      disagree); each threshold from the validation sets, as for every row. The score is chosen
+      on validation: the lowest validation AURC picks predictive entropy on shifted CamVid and on
+      IDD, and ties entropy with mean max-softmax on clean CamVid. The ensemble gains little: its
+      segmentation is 0.002-0.004 mIoU better than one seed's, and its ranking of pixels is about as
+      good as one network's max-softmax: +0.004-0.010 mIoU@60% on shifted and IDD with
+      overlapping intervals, level on clean. Mutual information, which the literature finds
+      strongest under shift, does rank shifted CamVid's test pixels best (+0.022 over one
+      network, intervals just apart) but it is the worst of the three on every validation set
+      and on clean CamVid (mIoU@60% 0.427 against 0.460), so a choice made on validation never
+      picks it (our reading, not measured: two members' disagreement is too coarse a signal to
+      rank pixels by alone). Not measured:
+      more members (each costs a training: ~12 min here), the ImageNet rows' ensembles,
+      test-time augmentation on these rows.
+    tables:
+      - caption: mIoU at 60% coverage (seed 0's or the ensemble's 95% bootstrap interval over test frames)
+        source: "`docs/results-ensemble/` (`selseg experiment experiments/camvid_table1.yaml --rows baseline baseline-ensemble baseline-ensemble+entropy baseline-ensemble+mi --tasks coverage coverage-shifted coverage-idd`)"
+        markdown: |
+          | network | score | clean CamVid mIoU@60% | shifted CamVid mIoU@60% | IDD mIoU@60% | validation AURC clean / shifted / IDD (lower: chosen) |
+          |---|---|---|---|---|---|
+          | baseline (one network; mean of 2 seeds) | max-softmax | {{s:ensemble|coverage|baseline|miou@0.6}} {{s:ensemble|coverage|baseline|miou@0.6|ci}} | {{s:ensemble|coverage-shifted|baseline|miou@0.6}} {{s:ensemble|coverage-shifted|baseline|miou@0.6|ci}} | {{s:ensemble|coverage-idd|baseline|miou@0.6}} {{s:ensemble|coverage-idd|baseline|miou@0.6|ci}} | {{s:ensemble|coverage|baseline|validation.aurc}} / {{s:ensemble|coverage-shifted|baseline|validation.aurc}} / {{s:ensemble|coverage-idd|baseline|validation.aurc}} |
+          | ensemble of the 2 seeds | mean max-softmax | {{s:ensemble|coverage|baseline-ensemble|miou@0.6}} {{s:ensemble|coverage|baseline-ensemble|miou@0.6|ci}} | {{s:ensemble|coverage-shifted|baseline-ensemble|miou@0.6}} {{s:ensemble|coverage-shifted|baseline-ensemble|miou@0.6|ci}} | {{s:ensemble|coverage-idd|baseline-ensemble|miou@0.6}} {{s:ensemble|coverage-idd|baseline-ensemble|miou@0.6|ci}} | {{s:ensemble|coverage|baseline-ensemble|validation.aurc}} / {{s:ensemble|coverage-shifted|baseline-ensemble|validation.aurc}} / {{s:ensemble|coverage-idd|baseline-ensemble|validation.aurc}} |
+          | ensemble of the 2 seeds | predictive entropy | {{s:ensemble|coverage|baseline-ensemble+entropy|miou@0.6}} {{s:ensemble|coverage|baseline-ensemble+entropy|miou@0.6|ci}} | {{s:ensemble|coverage-shifted|baseline-ensemble+entropy|miou@0.6}} {{s:ensemble|coverage-shifted|baseline-ensemble+entropy|miou@0.6|ci}} | {{s:ensemble|coverage-idd|baseline-ensemble+entropy|miou@0.6}} {{s:ensemble|coverage-idd|baseline-ensemble+entropy|miou@0.6|ci}} | {{s:ensemble|coverage|baseline-ensemble+entropy|validation.aurc}} / {{s:ensemble|coverage-shifted|baseline-ensemble+entropy|validation.aurc}} / {{s:ensemble|coverage-idd|baseline-ensemble+entropy|validation.aurc}} |
+          | ensemble of the 2 seeds | mutual information | {{s:ensemble|coverage|baseline-ensemble+mi|miou@0.6}} {{s:ensemble|coverage|baseline-ensemble+mi|miou@0.6|ci}} | {{s:ensemble|coverage-shifted|baseline-ensemble+mi|miou@0.6}} {{s:ensemble|coverage-shifted|baseline-ensemble+mi|miou@0.6|ci}} | {{s:ensemble|coverage-idd|baseline-ensemble+mi|miou@0.6}} {{s:ensemble|coverage-idd|baseline-ensemble+mi|miou@0.6|ci}} | {{s:ensemble|coverage|baseline-ensemble+mi|validation.aurc}} / {{s:ensemble|coverage-shifted|baseline-ensemble+mi|validation.aurc}} / {{s:ensemble|coverage-idd|baseline-ensemble+mi|validation.aurc}} |
   - title: Active learning in the new domain
     question: Does a CamVid network that chooses which Indian frames to label by what it rejects learn IDD faster than with frames chosen at random?
     short: >-
@@ -325,6 +379,6 @@ questions:
 not_measured: |
   The paper's own regime (training on Cityscapes + BDD100K, testing on WildDash) and its GPU
   schedule: no GPU and none of those datasets were on this project's machines (the readers and
-  the GPU schedule are in place). Second seeds on IDD and ensembles of two seeds are open work
-  (issue 34); the field's anomaly benchmarks have no copy here (issue 35); the active-learning
+  the GPU schedule are in place). Ensembles beyond the from-scratch baseline's two seeds and test-time
+  augmentation on the rows (issue 34); the field's anomaly benchmarks have no copy here (issue 35); the active-learning
   loop's k-center rule and a second seed (issue 36).
