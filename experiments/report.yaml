@@ -320,13 +320,14 @@ questions:
   - title: Active learning in the new domain
     question: Does a CamVid network that chooses which Indian frames to label by what it rejects learn IDD faster than with frames chosen at random?
     short: >-
-      No (one seed, up to 200 frames): the frames the network rejects most never train a
-      better network than random frames. Behind at 25 and 50 labelled frames (mIoU
-      {{m:docs/results-al-idd/rejected-share/seed0/labelled0050.json|max_softmax|miou}} against {{m:docs/results-al-idd/random/seed0/labelled0050.json|max_softmax|miou}} at 50, disjoint), level at 100
-      ({{m:docs/results-al-idd/rejected-share/seed0/labelled0100.json|max_softmax|miou}} against {{m:docs/results-al-idd/random/seed0/labelled0100.json|max_softmax|miou}}, overlapping) and at 200
-      ({{m:docs/results-al-idd/rejected-share/seed0/labelled0200.json|max_softmax|miou}} against {{m:docs/results-al-idd/random/seed0/labelled0200.json|max_softmax|miou}}); random's 200-frame mIoU is
-      reached by random itself at 50 frames (overlapping intervals), by rejection only at 200.
-      Either is far above the CamVid network's {{m:docs/results-al-idd/start.json|max_softmax|miou}}.
+      Only when it also chooses diverse frames (one seed): the rejected share alone is behind
+      random at 25 and 50 frames and level at 100 and 200; k-center among the most uncertain
+      frames (core set: the frames labelled before are its first centres) reaches random's
+      200-frame mIoU with 100 frames ({{m:docs/results-al-idd/k-center/seed0/labelled0100.json|max_softmax|miou}} against {{m:docs/results-al-idd/random/seed0/labelled0200.json|max_softmax|miou}}; mIoU@60%
+      {{m:docs/results-al-idd/k-center/seed0/labelled0100.json|max_softmax|miou@0.6}} against {{m:docs/results-al-idd/random/seed0/labelled0200.json|max_softmax|miou@0.6}}), but its
+      100-frame interval {{m:docs/results-al-idd/k-center/seed0/labelled0100.json|max_softmax|miou|ci}} still overlaps random's
+      {{m:docs/results-al-idd/random/seed0/labelled0100.json|max_softmax|miou|ci}}: the goal's twice the label efficiency is reached, its
+      disjoint intervals narrowly not.
     regime: ResNet-18 from scratch (the baseline, seed 0), fine-tuned on IDD's validation part, one seed
     answer: |
       The paper's future work: the from-scratch CamVid baseline (trained on clean CamVid only)
@@ -349,18 +350,32 @@ questions:
       random gains nothing from its 50 extra frames
       ({{m:docs/results-al-idd/random/seed0/labelled0050.json|max_softmax|miou}} to {{m:docs/results-al-idd/random/seed0/labelled0100.json|max_softmax|miou}}). At 200 frames the two meet
       ({{m:docs/results-al-idd/rejected-share/seed0/labelled0200.json|max_softmax|miou}} and {{m:docs/results-al-idd/random/seed0/labelled0200.json|max_softmax|miou}}; mIoU@60%
-      {{m:docs/results-al-idd/rejected-share/seed0/labelled0200.json|max_softmax|miou@0.6}} and {{m:docs/results-al-idd/random/seed0/labelled0200.json|max_softmax|miou@0.6}}). **The goal
-      (random's 200-frame mIoU with at most 100 frames chosen by rejection, disjoint at 100) is
-      not met**: rejection at 100 frames is below random at 200 with disjoint intervals. The rule
-      that comes closest is random itself: on this pool and this fixed fine-tuning schedule
-      (300 steps whatever the number of frames) mIoU saturates after about 50 random frames, so
-      no rule has room to be twice as label-efficient; what rejection loses comes from where it
+      {{m:docs/results-al-idd/rejected-share/seed0/labelled0200.json|max_softmax|miou@0.6}} and {{m:docs/results-al-idd/random/seed0/labelled0200.json|max_softmax|miou@0.6}}). **By the
+      rejected share alone the goal** (random's 200-frame mIoU with at most 100 frames, disjoint at
+      100) **is not met**: rejection at 100 frames is below random at 200 with disjoint intervals,
+      while random frames saturate after about 50 (the fine-tuning schedule is fixed at 300 steps
+      whatever the number of frames). What rejection loses comes from where it
       looks: the frames the network rejects most come in runs of one street (its 50 frames come
       from 27 sequences, 8 from a single one; the random 50 from 35, at most 3 from one; at 200
       frames 68 sequences against 82), so the labels repeat one scene while the test part spans
-      many: the textbook cold-start failure of uncertainty sampling. The diversity-aware `k-center`
-      rule (built, `selseg select-for-labelling --rule k-center`) is the next to run; one seed, so
-      the random rule's own spread over seeds is not measured either.
+      many: the textbook cold-start failure of uncertainty sampling.
+
+      The remedy, `k-center` (`selseg select-for-labelling --rule k-center`, run by the same loop
+      afterwards from commit 05ce90c): among the 4 x K frames of highest mean score, greedy
+      k-center on the network's pooled encoder features, the frames labelled in earlier rounds
+      being its first centres (Sener and Savarese's core set). It is behind random at 25 frames
+      ({{m:docs/results-al-idd/k-center/seed0/labelled0025.json|max_softmax|miou}} against {{m:docs/results-al-idd/random/seed0/labelled0025.json|max_softmax|miou}}) and level at 50 ({{m:docs/results-al-idd/k-center/seed0/labelled0050.json|max_softmax|miou}}
+      against {{m:docs/results-al-idd/random/seed0/labelled0050.json|max_softmax|miou}}), but at 100 it passes random's 200-frame network
+      ({{m:docs/results-al-idd/k-center/seed0/labelled0100.json|max_softmax|miou}} against {{m:docs/results-al-idd/random/seed0/labelled0200.json|max_softmax|miou}}; mIoU@60% {{m:docs/results-al-idd/k-center/seed0/labelled0100.json|max_softmax|miou@0.6}}
+      against {{m:docs/results-al-idd/random/seed0/labelled0200.json|max_softmax|miou@0.6}}) and ends at {{m:docs/results-al-idd/k-center/seed0/labelled0200.json|max_softmax|miou}} with 200. Against
+      random at 100 its interval {{m:docs/results-al-idd/k-center/seed0/labelled0100.json|max_softmax|miou|ci}} overlaps
+      {{m:docs/results-al-idd/random/seed0/labelled0100.json|max_softmax|miou|ci}} by 0.003 (mIoU@60% {{m:docs/results-al-idd/k-center/seed0/labelled0100.json|max_softmax|miou@0.6|ci}}
+      against {{m:docs/results-al-idd/random/seed0/labelled0100.json|max_softmax|miou@0.6|ci}}). So **the issue's goal holds for k-center in
+      its first half** (random's 200-frame mIoU with 100 frames) **and narrowly not in its second**
+      (disjoint intervals at 100). Diversity in feature space is not diversity of streets: its 100
+      frames come from 51 sequences, random's from 56. One seed: the spread of random choices over
+      seeds is not measured, and a second seed could move either rule by about the width of these
+      intervals.
     tables:
       - caption: IDD test part after each round (one seed; 95% bootstrap intervals over the 877 test frames)
         source: "`docs/results-al-idd/` (`curves.csv`, each round's metrics and queue)"
@@ -370,15 +385,19 @@ questions:
           | start (CamVid only) | 0 | {{m:docs/results-al-idd/start.json|max_softmax|miou}} {{m:docs/results-al-idd/start.json|max_softmax|miou|ci}} | {{m:docs/results-al-idd/start.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/start.json|max_softmax|miou@0.6|ci}} | {{m:docs/results-al-idd/start.json|max_softmax|aurc}} |
           | random | 25 | {{m:docs/results-al-idd/random/seed0/labelled0025.json|max_softmax|miou}} {{m:docs/results-al-idd/random/seed0/labelled0025.json|max_softmax|miou|ci}} | {{m:docs/results-al-idd/random/seed0/labelled0025.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/random/seed0/labelled0025.json|max_softmax|miou@0.6|ci}} | {{m:docs/results-al-idd/random/seed0/labelled0025.json|max_softmax|aurc}} |
           | rejected-share | 25 | {{m:docs/results-al-idd/rejected-share/seed0/labelled0025.json|max_softmax|miou}} {{m:docs/results-al-idd/rejected-share/seed0/labelled0025.json|max_softmax|miou|ci}} | {{m:docs/results-al-idd/rejected-share/seed0/labelled0025.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/rejected-share/seed0/labelled0025.json|max_softmax|miou@0.6|ci}} | {{m:docs/results-al-idd/rejected-share/seed0/labelled0025.json|max_softmax|aurc}} |
+          | k-center | 25 | {{m:docs/results-al-idd/k-center/seed0/labelled0025.json|max_softmax|miou}} {{m:docs/results-al-idd/k-center/seed0/labelled0025.json|max_softmax|miou|ci}} | {{m:docs/results-al-idd/k-center/seed0/labelled0025.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/k-center/seed0/labelled0025.json|max_softmax|miou@0.6|ci}} | {{m:docs/results-al-idd/k-center/seed0/labelled0025.json|max_softmax|aurc}} |
           | random | 50 | {{m:docs/results-al-idd/random/seed0/labelled0050.json|max_softmax|miou}} {{m:docs/results-al-idd/random/seed0/labelled0050.json|max_softmax|miou|ci}} | {{m:docs/results-al-idd/random/seed0/labelled0050.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/random/seed0/labelled0050.json|max_softmax|miou@0.6|ci}} | {{m:docs/results-al-idd/random/seed0/labelled0050.json|max_softmax|aurc}} |
           | rejected-share | 50 | {{m:docs/results-al-idd/rejected-share/seed0/labelled0050.json|max_softmax|miou}} {{m:docs/results-al-idd/rejected-share/seed0/labelled0050.json|max_softmax|miou|ci}} | {{m:docs/results-al-idd/rejected-share/seed0/labelled0050.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/rejected-share/seed0/labelled0050.json|max_softmax|miou@0.6|ci}} | {{m:docs/results-al-idd/rejected-share/seed0/labelled0050.json|max_softmax|aurc}} |
+          | k-center | 50 | {{m:docs/results-al-idd/k-center/seed0/labelled0050.json|max_softmax|miou}} {{m:docs/results-al-idd/k-center/seed0/labelled0050.json|max_softmax|miou|ci}} | {{m:docs/results-al-idd/k-center/seed0/labelled0050.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/k-center/seed0/labelled0050.json|max_softmax|miou@0.6|ci}} | {{m:docs/results-al-idd/k-center/seed0/labelled0050.json|max_softmax|aurc}} |
           | random | 100 | {{m:docs/results-al-idd/random/seed0/labelled0100.json|max_softmax|miou}} {{m:docs/results-al-idd/random/seed0/labelled0100.json|max_softmax|miou|ci}} | {{m:docs/results-al-idd/random/seed0/labelled0100.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/random/seed0/labelled0100.json|max_softmax|miou@0.6|ci}} | {{m:docs/results-al-idd/random/seed0/labelled0100.json|max_softmax|aurc}} |
           | rejected-share | 100 | {{m:docs/results-al-idd/rejected-share/seed0/labelled0100.json|max_softmax|miou}} {{m:docs/results-al-idd/rejected-share/seed0/labelled0100.json|max_softmax|miou|ci}} | {{m:docs/results-al-idd/rejected-share/seed0/labelled0100.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/rejected-share/seed0/labelled0100.json|max_softmax|miou@0.6|ci}} | {{m:docs/results-al-idd/rejected-share/seed0/labelled0100.json|max_softmax|aurc}} |
+          | k-center | 100 | {{m:docs/results-al-idd/k-center/seed0/labelled0100.json|max_softmax|miou}} {{m:docs/results-al-idd/k-center/seed0/labelled0100.json|max_softmax|miou|ci}} | {{m:docs/results-al-idd/k-center/seed0/labelled0100.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/k-center/seed0/labelled0100.json|max_softmax|miou@0.6|ci}} | {{m:docs/results-al-idd/k-center/seed0/labelled0100.json|max_softmax|aurc}} |
           | random | 200 | {{m:docs/results-al-idd/random/seed0/labelled0200.json|max_softmax|miou}} {{m:docs/results-al-idd/random/seed0/labelled0200.json|max_softmax|miou|ci}} | {{m:docs/results-al-idd/random/seed0/labelled0200.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/random/seed0/labelled0200.json|max_softmax|miou@0.6|ci}} | {{m:docs/results-al-idd/random/seed0/labelled0200.json|max_softmax|aurc}} |
           | rejected-share | 200 | {{m:docs/results-al-idd/rejected-share/seed0/labelled0200.json|max_softmax|miou}} {{m:docs/results-al-idd/rejected-share/seed0/labelled0200.json|max_softmax|miou|ci}} | {{m:docs/results-al-idd/rejected-share/seed0/labelled0200.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/rejected-share/seed0/labelled0200.json|max_softmax|miou@0.6|ci}} | {{m:docs/results-al-idd/rejected-share/seed0/labelled0200.json|max_softmax|aurc}} |
+          | k-center | 200 | {{m:docs/results-al-idd/k-center/seed0/labelled0200.json|max_softmax|miou}} {{m:docs/results-al-idd/k-center/seed0/labelled0200.json|max_softmax|miou|ci}} | {{m:docs/results-al-idd/k-center/seed0/labelled0200.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/k-center/seed0/labelled0200.json|max_softmax|miou@0.6|ci}} | {{m:docs/results-al-idd/k-center/seed0/labelled0200.json|max_softmax|aurc}} |
 not_measured: |
   The paper's own regime (training on Cityscapes + BDD100K, testing on WildDash) and its GPU
   schedule: no GPU and none of those datasets were on this project's machines (the readers and
   the GPU schedule are in place). Ensembles beyond the from-scratch baseline's two seeds and test-time
   augmentation on the rows (issue 34); the field's anomaly benchmarks have no copy here (issue 35); the active-learning
-  loop's k-center rule and a second seed (issue 36).
+  loop's second seed (issue 36).
