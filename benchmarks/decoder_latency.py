@@ -21,10 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
-import statistics
 import tempfile
-import time
 from dataclasses import asdict
 from pathlib import Path
 
@@ -43,21 +40,13 @@ def parse_arch(item: str) -> tuple[str, dict]:
     return name, overrides
 
 
-def untrained_checkpoint(path: Path, model: dict, table) -> Path:
-    from selseg.model.checkpoint import CHECKPOINT_VERSION, MODEL_PREFIX, model_from_config
-
-    network = model_from_config(model, table.num_classes, pretrained=False)
-    torch.save({"state_dict": {MODEL_PREFIX + k: v for k, v in network.state_dict().items()},
-                "selseg": {"class_table": table.to_dict(), "config": {"model": model}, "stage": "untrained",
-                           "selseg_checkpoint_version": CHECKPOINT_VERSION}}, path)
-    return path
-
-
 def main() -> None:
+    from deployed_paths import measure  # this folder's: the same timing of a predictor
     from selseg.api.export import export_onnx
     from selseg.config import ModelConfig
     from selseg.data.class_table import get_class_table
     from selseg.deployment.predictor import Predictor
+    from selseg.model.checkpoint import save_untrained_checkpoint
     from selseg.provenance import describe_machine, machine
 
     p = argparse.ArgumentParser()
@@ -81,7 +70,7 @@ def main() -> None:
         for item in args.arch:
             name, overrides = parse_arch(item)
             model = {**asdict(ModelConfig()), "backbone": args.backbone, **overrides}
-            ckpt = untrained_checkpoint(Path(tmp) / f"{len(predictors)}.ckpt", model, table)
+            ckpt = save_untrained_checkpoint(Path(tmp) / f"{len(predictors)}.ckpt", model, table)
             result = export_onnx(ckpt, out=Path(tmp) / f"{len(predictors)}.onnx", height=h, width=w, int8=True,
                                  calibration_images=args.calibration_images, calibration_count=args.calibration_count)
             params = sum(v.numel() for k, v in torch.load(ckpt, weights_only=True)["state_dict"].items()
@@ -91,19 +80,11 @@ def main() -> None:
                 predictors[f"{name}, fp32"] = Predictor(result.path, threads=args.threads)
             predictors[f"{name}, int8"] = Predictor(result.int8_path, threads=args.threads)
         frame = np.random.default_rng(0).integers(0, 255, (h, w, 3), dtype=np.uint8)
-        times: dict[str, list[float]] = {}
-        for name, predictor in predictors.items():  # one path at a time: interleaved, the sessions'
-            for _ in range(2):                       # spinning thread pools slow each other down
-                predictor(frame)
-            times[name] = []
-            for _ in range(args.repeats):
-                start = time.perf_counter()
-                predictor(frame)
-                times[name].append(time.perf_counter() - start)
+        # one path after the other: interleaved, the sessions' spinning thread pools slow each other down
+        stats = {name: measure(predictor, frame, args.repeats) for name, predictor in predictors.items()}
     print(f"| path | {args.size}, {args.threads} threads: median / p95 ms (frames/s) |\n|---|---|")
     figures["paths"] = []
-    for name, t in times.items():
-        median, p95 = statistics.median(t), sorted(t)[max(0, math.ceil(0.95 * len(t)) - 1)]
+    for name, (median, p95) in stats.items():
         figures["paths"].append({"path": name, "median_s": median, "p95_s": p95, "threads": args.threads})
         print(f"| {name} | {1000 * median:.0f} / {1000 * p95:.0f} ({1 / median:.1f}) |", flush=True)
     if args.out:

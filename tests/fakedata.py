@@ -79,17 +79,12 @@ def _official_fixture(fmt: str, root: Path) -> Path:
 
 def write_untrained_checkpoint(path: Path, model_cfg, table) -> Path:
     """A selseg checkpoint of the network ``model_cfg`` describes, in ``table``, untrained."""
-    import torch
     from omegaconf import OmegaConf
 
-    from selseg.model.checkpoint import CHECKPOINT_VERSION, MODEL_PREFIX, model_from_config
+    from selseg.model.checkpoint import save_untrained_checkpoint
 
     model_dict = OmegaConf.to_container(model_cfg, resolve=True) if OmegaConf.is_config(model_cfg) else dict(model_cfg)
-    model = model_from_config({**model_dict, "pretrained": False}, table.num_classes)
-    torch.save({"state_dict": {MODEL_PREFIX + k: v for k, v in model.state_dict().items()},
-                "selseg": {"class_table": table.to_dict(), "config": {"model": model_dict}, "stage": "untrained",
-                           "selseg_checkpoint_version": CHECKPOINT_VERSION}}, path)
-    return path
+    return save_untrained_checkpoint(path, model_dict, table)
 
 
 # training overrides that keep a network tiny and fast (resnet18 from scratch, frames as written)

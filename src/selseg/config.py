@@ -23,7 +23,7 @@ from omegaconf.errors import OmegaConfBaseException
 from selseg.data.class_map import class_map_names
 from selseg.evaluation.corruptions import CORRUPTIONS, HELD_OUT
 from selseg.losses.criterion import LOSS_TERMS
-from selseg.model.segmenter import PARTS
+from selseg.model.segmenter import PARTS, SEG_DECODERS
 
 
 class ConfigError(ValueError):
@@ -539,7 +539,7 @@ def _validate_model(model: DictConfig, check: _Checks) -> None:
                   f"must be a timm model name (e.g. 'tf_efficientnet_lite0', 'resnet18'; timm.list_models() lists "
                   f"them), got {_show(model.backbone)}")
     check.choice("model.output_stride", model.output_stride, (8, 16))
-    check.choice("model.seg_decoder", model.seg_decoder, ("deeplabv3", "deeplabv3plus"))
+    check.choice("model.seg_decoder", model.seg_decoder, SEG_DECODERS)
     check.number("model.decoder_channels", model.decoder_channels, AT_LEAST_1, integer=True)
     check.numbers("model.ood_hidden", model.ood_hidden, 3, AT_LEAST_1, integer=True, what="3 layer widths")
     check.numbers("model.projection_hidden", model.projection_hidden, 2, AT_LEAST_1, integer=True, what="2 layer widths")

@@ -149,7 +149,7 @@ class Predictor:
             outputs = mapped_outputs(outputs, self.class_map)
         # numpy's argmax over the class axis: torch's (over a strided dim, its threads contending
         # with onnxruntime's spinning pool) cost as much as the int8 graph itself (docs/performance.md)
-        ids = np.asarray(outputs["seg_logits"][0].float().numpy()).argmax(0).astype(np.uint8)
+        ids = outputs["seg_logits"][0].float().numpy().argmax(0).astype(np.uint8)
         ood = torch.sigmoid(outputs["ood_logits"][:, 0].float())[0].numpy().astype(np.float32)
         if self.score_name == "ood_decoder":  # the same sigmoid: computed once (each torch call
             score = ood.copy()                # wakes its threads against onnxruntime's)

@@ -131,6 +131,18 @@ def model_from_config(model_cfg, num_classes: int, *, pretrained: bool | None = 
                        ood_decoder_skip=m.get("ood_decoder_skip", False))
 
 
+def save_untrained_checkpoint(path: str | Path, model_cfg: dict, table: ClassTable) -> Path:
+    """Writes a selseg checkpoint of the untrained network ``model_cfg`` (a ModelConfig's dict)
+    describes, in ``table``'s classes (stage ``untrained``): what a graph of an architecture
+    costs does not depend on its weights, and tests need networks without training them."""
+    model_dict = dict(model_cfg)
+    network = model_from_config({**model_dict, "pretrained": False}, table.num_classes)
+    torch.save({"state_dict": {MODEL_PREFIX + k: v for k, v in network.state_dict().items()},
+                "selseg": {"class_table": table.to_dict(), "config": {"model": model_dict}, "stage": "untrained",
+                           "selseg_checkpoint_version": CHECKPOINT_VERSION}}, path)
+    return Path(path)
+
+
 def load_weights(model: nn.Module, checkpoint: dict, path: str | Path) -> None:
     """Loads the network weights of a checkpoint dict into ``model`` (migrating old versions);
     a mismatch of keys or shapes is a :class:`CheckpointError` naming the file."""
