@@ -163,6 +163,12 @@ rows:
   - {name: baseline-ensemble+mi, scores_of: baseline-ensemble, score: mutual_information}
   - {name: oodcon-domainmix-ensemble, ensemble_of: oodcon-domainmix, score: ood_decoder, seeds: [0, 1]}
   - {name: oodcon-domainmix-ensemble+max-softmax, scores_of: oodcon-domainmix-ensemble, score: max_softmax}
+  # issue 34: test-time augmentation of each seed (no new training), evaluated in OUT/ROW/seedS:
+  # the mean probabilities of the frame and its mirror; scores as an ensemble's (mutual
+  # information: the two views' disagreement)
+  - {name: baseline-tta-flip, tta_of: baseline, tta: {flip: true}, score: max_softmax, seeds: [0, 1]}
+  - {name: baseline-tta-flip+entropy, scores_of: baseline-tta-flip, score: entropy}
+  - {name: baseline-tta-flip+mi, scores_of: baseline-tta-flip, score: mutual_information}
   # issue 39: the fast deployed network, oodcon-cutmix's recipe at output stride 16 with DeepLabV3+'s
   # skip from the encoder's stride-4 features (model.seg_decoder=deeplabv3plus; docs/performance.md)
   - {name: oodcon-cutmix-os16-skip, config: configs/camvid/oodcon_cutmix.yaml, score: ood_decoder,

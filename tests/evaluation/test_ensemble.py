@@ -129,7 +129,7 @@ def test_cli_takes_several_checkpoints(members, tmp_path, capsys):
 
 def test_predict_refuses_an_ensemble(members, tmp_path):
     tmp, images, _ = members
-    with pytest.raises(ArgumentError, match="ensemble of several is scored by evaluate and calibrate only"):
+    with pytest.raises(ArgumentError, match="export an ensemble of several as one graph"):
         selseg.predict([tmp / "a.ckpt", tmp / "b.ckpt"], [images], out=tmp_path / "p")
     with pytest.raises(ArgumentError, match="a score of an ensemble"):
         selseg.predict(tmp / "a.ckpt", [images], out=tmp_path / "p", score="mutual_information", threshold=0.5)

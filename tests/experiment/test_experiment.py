@@ -12,6 +12,7 @@ import yaml
 
 from selseg.cli.main import main
 from selseg.config import ConfigError
+from selseg.errors import ArgumentError
 from selseg.experiment.run import row_runs, run_experiment
 from selseg.experiment.spec import load_experiment
 from selseg.training.run_folder import RunFolderError
@@ -536,6 +537,81 @@ def test_an_ensemble_row_evaluates_its_members_as_one_network_and_is_published_a
     restored = restore(spec, tmp_path / "pub")
     assert ensemble.path / "eval" / "coverage" / "metrics.json" in restored
     assert json.loads((ensemble.path / "eval" / "coverage" / "metrics.json").read_text())["seg"] == metrics["seg"]
+
+
+def test_a_tta_row_evaluates_each_seed_with_its_views_and_redoes_them_when_they_change(experiment, tmp_path):
+    import shutil
+
+    from selseg.api import evaluate_checkpoint
+    from selseg.experiment.run import publish, restore
+
+    raw = yaml.safe_load(experiment.read_text())
+    raw["rows"].append({"name": "two-stage-tta", "tta_of": "two-stage", "tta": {"flip": True}, "seeds": [1],
+                        "score": "max_softmax"})
+    raw["rows"].append({"name": "two-stage-tta+mi", "scores_of": "two-stage-tta", "score": "mutual_information"})
+    experiment.write_text(yaml.safe_dump(raw))
+    spec = load_experiment(experiment)
+    lines = []
+    run_experiment(spec, rows=["two-stage-tta"], train=False, tasks=["coverage"], log=lines.append)
+    assert any("tta row two-stage-tta waits for two-stage seeds [1]" in line for line in lines)
+    run_experiment(spec, rows=["two-stage-tta+mi"], tasks=["coverage"], log=lines.append)  # trains two-stage
+    (run,) = row_runs(spec, spec.rows[-2])
+    assert run.path == tmp_path / "exp" / "two-stage-tta" / "seed1" and run.seed == 1
+    assert [r.path for r in row_runs(spec, spec.rows[-1])] == [run.path]
+    ckpt = str(run.members[0].folder.stage_checkpoint("stage2"))
+    assert run.members[0].path == tmp_path / "exp" / "two-stage" / "seed1"
+    folder = run.path / "eval" / "coverage"
+    metrics = json.loads((folder / "metrics.json").read_text())
+    assert metrics["manifest"]["checkpoint"] == ckpt and metrics["manifest"]["tta"] == {"scales": [1.0], "flip": True}
+    assert json.loads((folder / "calibration.json").read_text())["tta"] == {"scales": [1.0], "flip": True}
+    # the numbers of the flip-averaged network evaluated by hand at the same thresholds
+    kwargs = dict(images=tmp_path / "id" / "test", labels=tmp_path / "id" / "testannot", ignore_id=5,
+                  calibration=folder / "calibration.json")
+    by_hand = evaluate_checkpoint(ckpt, tta_flip=True, **kwargs)
+    assert metrics["seg"]["miou"] == pytest.approx(by_hand.seg["miou"], abs=1e-12)
+    for name in ("max_softmax", "mutual_information"):
+        assert metrics["scorers"][name]["coverage"]["aurc"] == pytest.approx(by_hand.scorers[name]["coverage"]["aurc"],
+                                                                          abs=1e-12)
+        at = by_hand.scorers[name]["calibrated"]["coverage"]["0.6"]
+        assert metrics["scorers"][name]["calibrated"]["coverage"]["0.6"] == pytest.approx(at, abs=1e-12)
+    # the calibration holds for those views only
+    with pytest.raises(ArgumentError, match=r"test-time augmentation \{'scales': \[1.0\], 'flip': True\}"):
+        evaluate_checkpoint(ckpt, **kwargs)
+    summary = json.loads((tmp_path / "exp" / "summary.json").read_text())
+    assert summary["coverage"]["two-stage-tta"]["tta"] == {"scales": [1.0], "flip": True}
+    assert summary["coverage"]["two-stage-tta"]["members"] is None
+    assert summary["coverage"]["two-stage-tta+mi"]["numbers"]["aurc"] == pytest.approx(
+        metrics["scorers"]["mutual_information"]["coverage"]["aurc"])
+    assert "| two-stage-tta | max_softmax | 1 seed, TTA flip |" in (tmp_path / "exp" / "summary.md").read_text()
+    # other views: calibration and evaluation redone
+    raw["rows"][-2]["tta"] = {"flip": True, "scales": [1.0, 0.5]}
+    experiment.write_text(yaml.safe_dump(raw))
+    spec = load_experiment(experiment)
+    run_experiment(spec, rows=["two-stage-tta"], tasks=["coverage"], log=lines.append)
+    assert json.loads((folder / "metrics.json").read_text())["manifest"]["tta"] == {"scales": [1.0, 0.5], "flip": True}
+    assert json.loads((folder / "calibration.json").read_text())["tta"] == {"scales": [1.0, 0.5], "flip": True}
+    assert "| two-stage-tta | max_softmax | 1 seed, TTA flip x 2 scales |" in (tmp_path / "exp" / "summary.md").read_text()
+    written = publish(spec, tmp_path / "exp", tmp_path / "pub")
+    assert tmp_path / "pub" / "two-stage-tta" / "seed1" / "coverage.json" in written
+    shutil.rmtree(tmp_path / "exp")
+    assert folder / "metrics.json" in restore(spec, tmp_path / "pub")
+
+
+def test_bad_tta_rows_are_refused(experiment):
+    def add(row):
+        return lambda r: r["rows"].append({"name": "tta", **row})
+
+    _assert_refused(experiment, (
+        (add({"tta_of": "nope", "tta": {"flip": True}}), "tta_of 'nope' is not a trained row"),
+        (add({"tta_of": "two-stage+combined", "tta": {"flip": True}}), "is not a trained row"),
+        (add({"tta_of": "two-stage"}), "tta_of needs tta"),
+        (add({"tta_of": "two-stage", "tta": {"flip": True}, "seeds": [5]}), "must be distinct seeds of 'two-stage'"),
+        (add({"tta_of": "two-stage", "tta": {"flip": False}}), "alone is one view"),
+        (add({"tta_of": "two-stage", "tta": {"scales": [1.0, 9.0]}}), "must be distinct factors in"),
+        (add({"tta_of": "two-stage", "tta": {"flip": True}, "set": ["seed=3"]}), "takes no set or stages_of"),
+        (add({"config": DEMO, "tta": {"flip": True}}), "tta belongs to a tta_of or ensemble_of row"),
+        (add({"tta_of": "two-stage", "ensemble_of": "two-stage", "seeds": [0, 1], "tta": {"flip": True}}),
+         "exactly one of config / scores_of / ensemble_of / tta_of")))
 
 
 def test_bad_ensemble_rows_are_refused(experiment):

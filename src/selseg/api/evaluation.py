@@ -14,7 +14,8 @@ from selseg.data.class_table import ClassTable, get_class_table, same_classes
 from selseg.data.labelled_ood_folder import LabelledOoDFolder
 from selseg.data.split_test_set import SplitTestSet
 from selseg.data.segnet_layout import find_pairs
-from selseg.evaluation.calibration import Calibration, calibrate_evaluator, calibrated_metrics, calibration_path
+from selseg.evaluation.calibration import (Calibration, calibrate_evaluator, calibrated_metrics, calibration_path,
+                                          tta_record)
 from selseg.evaluation.evaluate import evaluate
 from selseg.evaluation.examples import write_worst_best
 from selseg.evaluation.result import EvaluationResult
@@ -77,12 +78,13 @@ def check_component_sizes(sizes, name: str = "component_sizes") -> tuple[int, in
     return check_non_negative(pred, f"{name}[0]"), check_non_negative(gt, f"{name}[1]")
 
 
-def read_matching_calibration(calibration: str | Path, table: ClassTable, resize, doing: str = "evaluating"
-                              ) -> Calibration:
+def read_matching_calibration(calibration: str | Path, table: ClassTable, resize, doing: str = "evaluating",
+                              tta: tuple[tuple[float, ...], bool] | None = None) -> Calibration:
     """The calibration file, refused when its thresholds do not hold for a network of ``table``
-    run at ``resize`` (another class table, another resolution)."""
+    run at ``resize`` with test-time augmentation ``tta`` (another class table, another
+    resolution, other views)."""
     cal = Calibration.read(calibration)
-    reason = cal.mismatch(table.name, resize, doing)
+    reason = cal.mismatch(table.name, resize, doing, tta_record(tta))
     if reason is not None:
         raise ArgumentError(f"{calibration}: {reason}")
     return cal
@@ -208,7 +210,7 @@ def evaluate_checkpoint(checkpoint: str | Path | list, *, images: str | Path | N
         if unlisted:
             raise ArgumentError(f"group_by={group_by!r}: {len(unlisted)} images of {images} are not in its manifest, "
                                 f"e.g. {unlisted[0]}")
-    cal = read_matching_calibration(calibration, table, resize) if calibration is not None else None
+    cal = read_matching_calibration(calibration, table, resize, tta=tta) if calibration is not None else None
     # the classwise scorers rank within the classes by the calibration's validation counts
     cdfs = cal.class_cdfs() if cal is not None else {}
     base_scorers = scorer_names(class_mapped=label_map is not None, ensemble=ensemble or tta is not None)
@@ -247,7 +249,7 @@ def evaluate_checkpoint(checkpoint: str | Path | list, *, images: str | Path | N
         manifest={"group_by": group_by, "checkpoint": _checkpoint_record(checkpoint), "class_table": table.name,
                   "config": meta.config,
                   "label_map": None if label_map is None else model.class_map.to_dict(),
-                  "tta": None if tta is None else {"scales": list(tta[0]), "flip": tta[1]},
+                  "tta": tta_record(tta),
                   "git_commit": git_commit(), **source,
                   "image_count": len(data), "listing_sha256": _pairs_checksum(data.pairs),
                   "ood_id": ood_id, "ignore_id": ignore_id, "ood_only": ood_only,
@@ -299,7 +301,7 @@ def calibrate(checkpoint: str | Path, *, images: str | Path | None = None, label
     record = _checkpoint_record(checkpoint)
     cal = Calibration(checkpoint=record if isinstance(record, str) else " + ".join(record), class_table=table.name, validation_images=source.get("images", source.get("test_set")),
                       validation_labels=source.get("labels", source.get("test_set")), image_count=ev.images, tpr=tpr,
-                      resize=list(resize) if resize else None,
+                      resize=list(resize) if resize else None, tta=tta_record(tta),
                       scorers=calibrate_evaluator(ev, tpr=tpr, coverages=tuple(coverages)))
     cal.write(Path(out) if out is not None else calibration_path(checkpoint))
     return cal

@@ -104,7 +104,7 @@ def select_for_labelling(checkpoint, *, pool: str | Path, count: int, out: str |
         check_input_file(calibration, "calibration", "calibration file")
     model, meta, table = load_network(checkpoint, label_map, tta)
     if calibration is not None:
-        cal = read_matching_calibration(calibration, table, resize, "selecting")
+        cal = read_matching_calibration(calibration, table, resize, "selecting", tta)
         try:
             threshold = cal.coverage_threshold(score, coverage)
         except KeyError as err:

@@ -322,8 +322,8 @@ def _predictor(checkpoint, *, threshold, coverage, score, resize, threads, label
     """The arguments :func:`predict` and :func:`predict_video` share, checked (the values, then
     the paths: ``checkpoint``, the output folder ``out`` outside the ``inputs``), and their Predictor."""
     if isinstance(checkpoint, (list, tuple)):
-        raise ArgumentError("checkpoint: predict takes one checkpoint or graph; an ensemble of several is scored by "
-                            "evaluate and calibrate only")
+        raise ArgumentError("checkpoint: predict takes one checkpoint or graph; export an ensemble of several as one "
+                            "graph (selseg export --checkpoint A B) and predict with that")
     check_scorer(score, classwise=True)
     if score in ENSEMBLE_SCORERS:
         raise ArgumentError(f"score={score!r} is a score of an ensemble, which predict does not run")

@@ -34,6 +34,12 @@ def calibration_path(checkpoint: str | Path) -> Path:
     return Path(f"{checkpoint}.calibration.json")
 
 
+def tta_record(tta: tuple[tuple[float, ...], bool] | None) -> dict | None:
+    """Test-time augmentation's views (``(scales, flip)`` or None) as calibration and
+    evaluation files record them."""
+    return None if tta is None else {"scales": [float(s) for s in tta[0]], "flip": bool(tta[1])}
+
+
 @dataclass
 class Calibration:
     checkpoint: str
@@ -44,6 +50,8 @@ class Calibration:
     tpr: float
     resize: list[int] | None
     scorers: dict[str, dict] = field(default_factory=dict)
+    # the test-time augmentation the network ran with ({"scales": [...], "flip": bool}), or None
+    tta: dict | None = None
     path: Path | None = field(default=None, compare=False)  # where it was read from or written to
 
     def to_dict(self) -> dict:
@@ -66,7 +74,8 @@ class Calibration:
             raise ResultFileError(str(err)) from None
         try:
             return cls(**{k: d[k] for k in ("checkpoint", "class_table", "validation_images", "validation_labels",
-                                             "image_count", "tpr", "resize", "scorers")}, path=path)
+                                             "image_count", "tpr", "resize", "scorers")},
+                       tta=d.get("tta"), path=path)
         except (json.JSONDecodeError, KeyError, TypeError) as err:
             raise ResultFileError(f"{path}: not a selseg calibration file ({type(err).__name__}: {err})") from None
 
@@ -106,13 +115,17 @@ class Calibration:
         return all("class_counts" in self.scorers.get(classwise_name(b), {}) for b in CLASSWISE_BASES
                    if b in self.scorers)
 
-    def mismatch(self, class_table: str, resize, doing: str) -> str | None:
+    def mismatch(self, class_table: str, resize, doing: str, tta: dict | None = None) -> str | None:
         """Why the thresholds and class CDFs do not hold for a network of ``class_table`` run
-        at ``resize`` ((H, W) or None) for ``doing`` (e.g. "predicting"), or None when they do:
-        they were measured for one class table at one resolution."""
+        at ``resize`` ((H, W) or None) with test-time augmentation ``tta`` (:func:`tta_record`)
+        for ``doing`` (e.g. "predicting"), or None when they do: they were measured for one
+        class table at one resolution with one set of views (averaged views score lower)."""
         size = list(resize) if resize else None
         if self.class_table != class_table:
             return f"calibrated for class table {self.class_table!r}, the checkpoint has {class_table!r}"
+        if self.tta != tta:
+            return (f"calibrated with test-time augmentation {self.tta}, {doing} with {tta}: the views change the "
+                    "scores' scale; calibrate with the same views")
         if self.resize != size:
             fix = (f"give --resize {self.resize[0]} {self.resize[1]} (resize={self.resize})" if self.resize
                    else "leave --resize out (resize=None)")
@@ -122,7 +135,7 @@ class Calibration:
 
     def settings(self) -> dict:
         """What the thresholds depend on besides the checkpoint."""
-        return {"resize": self.resize, "validation_images": self.validation_images}
+        return {"resize": self.resize, "validation_images": self.validation_images, "tta": self.tta}
 
 
 def calibrate_evaluator(ev, *, tpr: float = DEFAULT_TPR,

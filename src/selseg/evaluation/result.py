@@ -149,13 +149,14 @@ class EvaluationResult:
 
     def settings(self) -> dict:
         """What the numbers depend on besides the checkpoint: the headline scorer, the test
-        images, the evaluation size, the calibration file, the bootstrap resamples and, where
-        computed, the component-metric size filters, the grouping of the images and the
+        images, the evaluation size, the calibration file, the test-time augmentation, the
+        bootstrap resamples and, where computed, the component-metric size filters, the grouping
+        of the images and the
         checksum of the image and label listing (``listing_sha256``: a rebuilt test set at the
         same path differs in it)."""
         comp = (self.ood or {}).get("components") or {}
         return {"score": self.score, "images": self.manifest.get("images"), "resize": self.manifest.get("resize"),
                 "group_by": self.manifest.get("group_by"), "listing_sha256": self.manifest.get("listing_sha256"),
-                "calibration": self.manifest.get("calibration"),
+                "calibration": self.manifest.get("calibration"), "tta": self.manifest.get("tta"),
                 "bootstrap": (self.bootstrap or {}).get("resamples"),
                 "component_sizes": [comp["min_pred_size"], comp["min_gt_size"]] if "min_pred_size" in comp else None}

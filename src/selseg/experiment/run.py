@@ -16,7 +16,7 @@ from selseg.api.evaluation import calibrate, evaluate_checkpoint, test_set_check
 from selseg.api.training import train as train_config
 from selseg.config import ConfigError, load_config
 from selseg.data.formats import format_class_table
-from selseg.evaluation.calibration import Calibration
+from selseg.evaluation.calibration import Calibration, tta_record
 from selseg.evaluation.result import EvaluationResult
 from selseg.experiment.restored import RESTORED_MARK, drop_restored, drop_restored_task, is_restored, read_json
 from selseg.experiment.spec import ExperimentSpec, RowSpec, TestSetSpec
@@ -33,14 +33,16 @@ class RowRun:
     path: Path
     overrides: list[str]
     reused: dict[str, Path] = field(default_factory=dict)  # stage -> the other row's checkpoint it loads
-    members: list["RowRun"] = field(default_factory=list)  # an ensemble row's: the runs it averages
+    # an ensemble row's: the runs it averages (two or more); a tta_of row's: the one run it views
+    members: list["RowRun"] = field(default_factory=list)
+    tta: tuple[tuple[float, ...], bool] | None = None  # (scales, flip) of test-time augmentation
 
     @property
     def folder(self) -> RunFolder:
         return RunFolder(self.path)
 
     def is_ready(self) -> bool:
-        """Trained: a run's folder is finished, an ensemble's every member's."""
+        """Trained: a run's folder is finished, an ensemble's (or a tta row's) every member's."""
         return all(m.folder.is_finished() for m in self.members) if self.members else self.folder.is_finished()
 
 
@@ -67,14 +69,21 @@ def output_folder(spec: ExperimentSpec, schedule: str | None) -> Path:
 
 def row_runs(spec: ExperimentSpec, row: RowSpec, schedule: str | None = None) -> list[RowRun]:
     """The runs of a row, one per seed: ``OUT/ROW/seedS`` with ``run_dir`` and ``seed`` set; an
-    ensemble row's one run ``OUT/ROW/ensemble`` (its seed the first member's) over its members'."""
-    if row.scores_of and next(r for r in spec.rows if r.name == row.scores_of).ensemble_of:
-        ensemble = next(r for r in spec.rows if r.name == row.scores_of)  # the ensemble's run, another score
-        return [dataclasses.replace(run, row=row) for run in row_runs(spec, ensemble, schedule)]
+    ensemble row's one run ``OUT/ROW/ensemble`` (its seed the first member's) over its members';
+    a tta_of row's ``OUT/ROW/seedS``, each over the viewed row's run of that seed."""
+    scored = next((r for r in spec.rows if r.name == row.scores_of), None)
+    if scored is not None and (scored.ensemble_of or scored.tta_of):  # the evaluated runs, another score
+        return [dataclasses.replace(run, row=row) for run in row_runs(spec, scored, schedule)]
+    tta = None if row.tta is None else (tuple(float(x) for x in row.tta.scales), bool(row.tta.flip))
     if row.ensemble_of:
         source = next(r for r in spec.rows if r.name == row.ensemble_of)
         members = [run for run in row_runs(spec, source, schedule) if run.seed in row.seeds]
-        return [RowRun(row, row.seeds[0], output_folder(spec, schedule) / row.name / "ensemble", [], members=members)]
+        return [RowRun(row, row.seeds[0], output_folder(spec, schedule) / row.name / "ensemble", [], members=members,
+                       tta=tta)]
+    if row.tta_of:
+        source = {run.seed: run for run in row_runs(spec, next(r for r in spec.rows if r.name == row.tta_of), schedule)}
+        return [RowRun(row, seed, output_folder(spec, schedule) / row.name / f"seed{seed}", [], members=[source[seed]],
+                       tta=tta) for seed in row.seeds]
     trained = row if row.config else next(r for r in spec.rows if r.name == row.scores_of)
     sched = spec.schedules[schedule] if schedule else None
     base = [*(sched.set if sched else []), *trained.set]
@@ -92,11 +101,11 @@ def row_runs(spec: ExperimentSpec, row: RowSpec, schedule: str | None = None) ->
 
 def trained_row(spec: ExperimentSpec, name: str) -> str:
     """The trained row whose runs row ``name`` uses: itself, the row it scores, or the row whose
-    seeds its ensemble (or the ensemble it scores) averages."""
+    seeds its ensemble or its test-time augmentation (or the one it scores) runs."""
     row = next(r for r in spec.rows if r.name == name)
     if row.scores_of:
         return trained_row(spec, row.scores_of)
-    return row.ensemble_of or row.name
+    return row.ensemble_of or row.tta_of or row.name
 
 
 def _spawns_ranks(run: RowRun) -> bool:
@@ -264,20 +273,21 @@ def stale_settings(recorded: dict, expected: dict) -> list[str]:
 
 
 def _calibration_to_use(spec, task, checkpoint, path: Path, images, labels, resize, reevaluate: bool,
-                        progress) -> tuple[bool, Calibration]:
+                        progress, tta=None) -> tuple[bool, Calibration]:
     """The task's calibration (made anew when missing, stale or asked for); returns whether
     the test evaluation must be redone because the thresholds changed."""
     val_ts = spec.test_sets[task.calibrate]
 
     def make() -> Calibration:
         return calibrate(checkpoint, images=images, labels=labels, ood_id=val_ts.ood_id, ignore_id=val_ts.ignore_id,
-                         resize=resize, out=path, label_map=task.label_map, progress=progress)
+                         resize=resize, out=path, label_map=task.label_map, progress=progress,
+                         tta_scales=tta[0] if tta else None, tta_flip=bool(tta and tta[1]))
 
     if reevaluate or not path.is_file():
         return True, make()
     recorded = Calibration.read(path)
     stale = stale_settings(recorded.settings(), {"resize": list(resize) if resize else None,
-                                                 "validation_images": str(images)})
+                                                 "validation_images": str(images), "tta": tta_record(tta)})
     if stale:
         print(f"selseg experiment: {path} is stale ({'; '.join(stale)}): recalibrating")
         return True, make()
@@ -298,9 +308,10 @@ def evaluate_run(spec: ExperimentSpec, run: RowRun, test_sets: TestSets, reevalu
     """Calibrates on each task's validation set (only ``tasks``, when given) and evaluates on
     its test set; returns {task: metrics.json}. A schedule's ``resize`` / ``component_sizes``
     replace the experiment's."""
-    if run.members:  # an ensemble: its members' final checkpoints, one network
+    if run.members:  # an ensemble: its members' final checkpoints, one network (a tta row: its one run's)
         run_cfg = load_config(run.members[0].folder.config_path)
         checkpoint = [str(final_checkpoint(m, load_config(m.folder.config_path))) for m in run.members]
+        checkpoint = checkpoint if len(checkpoint) > 1 else checkpoint[0]
     else:
         run_cfg = load_config(run.folder.config_path)
         checkpoint = final_checkpoint(run, run_cfg)
@@ -320,11 +331,12 @@ def evaluate_run(spec: ExperimentSpec, run: RowRun, test_sets: TestSets, reevalu
         test_ts = spec.test_sets[task.test]
         images, labels = test_sets[task.test]
         redo, _ = _calibration_to_use(spec, task, checkpoint, calibration, *test_sets[task.calibrate], resize,
-                                      reevaluate, progress)
+                                      reevaluate, progress, run.tta)
         if not redo and metrics.is_file():  # an evaluation made under other settings is redone, not reused
             recorded = EvaluationResult.read(metrics).settings()
             expected = {"score": run.row.score, "resize": list(resize) if resize else None, "images": str(images),
-                        "calibration": str(calibration), "bootstrap": spec.bootstrap if spec.bootstrap else None}
+                        "calibration": str(calibration), "bootstrap": spec.bootstrap if spec.bootstrap else None,
+                        "tta": tta_record(run.tta)}
             if recorded["listing_sha256"] is not None:  # a test set rebuilt since (another selection)
                 expected["listing_sha256"] = test_sets.checksum(task.test)
             if task.group_by is not None:
@@ -344,7 +356,8 @@ def evaluate_run(spec: ExperimentSpec, run: RowRun, test_sets: TestSets, reevalu
                                 label_map=task.label_map,
                                 calibration=calibration, bootstrap=spec.bootstrap,
                                 examples=examples if task.kind == "ood" else 0, component_sizes=component_sizes,
-                                group_by=task.group_by, progress=progress)
+                                group_by=task.group_by, tta_scales=run.tta[0] if run.tta else None,
+                                tta_flip=bool(run.tta and run.tta[1]), progress=progress)
         out[task_name] = metrics
     return out
 
@@ -439,21 +452,24 @@ def run_experiment(spec: ExperimentSpec, schedule: str | None = None, rows: list
             if run.folder.is_finished():
                 evaluate_one(row, run)
     if evaluate:
-        for row in spec.rows:  # the ensembles, once their members are trained (no training of their own)
-            named = {row.name, row.ensemble_of} | {r.name for r in spec.rows if r.scores_of == row.name}
-            if not row.ensemble_of or (rows and not named & set(rows)):
+        for row in spec.rows:  # the ensembles and tta rows, once their members are trained (no training of their own)
+            viewed = row.ensemble_of or row.tta_of
+            named = {row.name, viewed} | {r.name for r in spec.rows if r.scores_of == row.name}
+            if not viewed or (rows and not named & set(rows)):
                 continue
             for run in row_runs(spec, row, schedule):
                 if seeds is not None and not set(seeds) & {m.seed for m in run.members}:
                     continue
                 if not run.is_ready():
                     waiting = [m.seed for m in run.members if not m.folder.is_finished()]
-                    log(f"selseg experiment: ensemble {row.name} waits for {row.ensemble_of} seeds {waiting}")
+                    log(f"selseg experiment: {'ensemble' if row.ensemble_of else 'tta row'} {row.name} waits for "
+                        f"{viewed} seeds {waiting}")
                     continue
                 start = time.time()
                 evaluate_run(spec, run, test_sets, reevaluate, 0, schedule, progress, tasks)
-                log(f"selseg experiment: {row.name} (ensemble of {row.ensemble_of} seeds {list(row.seeds)}) evaluated "
-                    f"({time.time() - start:.0f} s)")
+                what = (f"ensemble of {row.ensemble_of} seeds {list(row.seeds)}" if row.ensemble_of
+                        else f"{row.tta_of} seed {run.seed}") + (f", test-time augmentation {run.tta}" if run.tta else "")
+                log(f"selseg experiment: {row.name} ({what}) evaluated ({time.time() - start:.0f} s)")
     drop_restored_of_other_builds(spec, test_sets, [run for r in spec.rows if r.config for run in row_runs(spec, r, schedule)],
                                   log)
     summary = write_summary(spec, out, {r.name: row_runs(spec, r, schedule) for r in spec.rows}, log)
@@ -478,7 +494,7 @@ def restore(spec: ExperimentSpec, published: Path, schedule: str | None = None, 
     summary = read_json(published / "summary.json") if (published / "summary.json").is_file() else {}
     written = []
     for row in spec.rows:
-        if not row.config and not row.ensemble_of:
+        if not row.config and not row.ensemble_of and not row.tta_of:
             continue
         for run in row_runs(spec, row, schedule):
             source = published / row.name / run.path.name
@@ -554,7 +570,7 @@ def publish(spec: ExperimentSpec, out: Path, target: Path, schedule: str | None 
         if (out / name).is_file():
             written.append(Path(shutil.copy2(out / name, target / name)))
     for row in spec.rows:
-        if not row.config and not row.ensemble_of:
+        if not row.config and not row.ensemble_of and not row.tta_of:
             continue
         for run in row_runs(spec, row, schedule):
             for task in spec.tasks:

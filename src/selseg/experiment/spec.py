@@ -10,7 +10,9 @@ from typing import Any, Optional
 from omegaconf import OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
+from selseg.api.network import check_tta
 from selseg.config import ConfigError, load_config, read_yaml_mapping
+from selseg.errors import ArgumentError
 from selseg.conventions import COMPONENT_SIZES, DEFAULT_SCORER, IGNORE_INDEX, OOD_LABEL
 from selseg.data.errors import DatasetError
 from selseg.data.labelled import PARTS
@@ -91,6 +93,13 @@ class TaskSpec:
 
 
 @dataclass
+class TTASpec:
+    """Test-time augmentation's views (selseg.model.ensemble.TestTimeAugmentation)."""
+    flip: bool = False  # the mirrored frame too
+    scales: list[float] = field(default_factory=lambda: [1.0])  # the frame resized by each factor
+
+
+@dataclass
 class RowSpec:
     name: str = "???"
     config: Optional[str] = None  # a training config; or
@@ -98,6 +107,10 @@ class RowSpec:
     # another (trained) row's runs of ``seeds`` (two or more) as one network: their ensemble (mean
     # probabilities; selseg.model.ensemble), evaluated in OUT/ROW/ensemble, never trained
     ensemble_of: Optional[str] = None
+    # another (trained) row's runs of ``seeds``, each run with test-time augmentation (``tta``),
+    # evaluated in OUT/ROW/seedS, never trained
+    tta_of: Optional[str] = None
+    tta: Optional[TTASpec] = None  # the views of a tta_of row (or of an ensemble_of row's ensemble)
     score: str = DEFAULT_SCORER
     set: list[str] = field(default_factory=list)  # config overrides
     seeds: list[int] = field(default_factory=lambda: [0])
@@ -151,8 +164,27 @@ def load_experiment(path: str | Path) -> ExperimentSpec:
         raise ConfigError(f"{path}: rows need unique names, got {names}")
     trained = {r.name for r in spec.rows if r.config}
     for row in spec.rows:
-        if bool(row.config) + bool(row.scores_of) + bool(row.ensemble_of) != 1:
-            raise ConfigError(f"{path}: row {row.name!r} needs exactly one of config / scores_of / ensemble_of")
+        if bool(row.config) + bool(row.scores_of) + bool(row.ensemble_of) + bool(row.tta_of) != 1:
+            raise ConfigError(f"{path}: row {row.name!r} needs exactly one of config / scores_of / ensemble_of / tta_of")
+        if row.tta_of:
+            source = next((r for r in spec.rows if r.name == row.tta_of and r.config), None)
+            if source is None:
+                raise ConfigError(f"{path}: row {row.name!r}: tta_of {row.tta_of!r} is not a trained row")
+            if set(row.seeds) - set(source.seeds) or len(set(row.seeds)) != len(row.seeds):
+                raise ConfigError(f"{path}: row {row.name!r}: seeds {list(row.seeds)} must be distinct seeds of "
+                                  f"{row.tta_of!r} (it trains {list(source.seeds)})")
+            if row.tta is None:
+                raise ConfigError(f"{path}: row {row.name!r}: tta_of needs tta (its views: flip, scales)")
+            if row.set or row.stages_of:
+                raise ConfigError(f"{path}: row {row.name!r} views {row.tta_of!r}'s runs: it takes no set or stages_of")
+        if row.tta is not None:
+            if not (row.tta_of or row.ensemble_of):
+                raise ConfigError(f"{path}: row {row.name!r}: tta belongs to a tta_of or ensemble_of row (a trained "
+                                  "row is trained without it; a scores_of row scores its row's evaluation)")
+            try:
+                check_tta(tuple(row.tta.scales), row.tta.flip)
+            except ArgumentError as err:
+                raise ConfigError(f"{path}: row {row.name!r}: tta: {err}") from None
         if row.ensemble_of:
             members = next((r for r in spec.rows if r.name == row.ensemble_of and r.config), None)
             if members is None:
@@ -163,9 +195,10 @@ def load_experiment(path: str | Path) -> ExperimentSpec:
             if row.set or row.stages_of:
                 raise ConfigError(f"{path}: row {row.name!r} is an ensemble of {row.ensemble_of!r}'s runs: it takes no "
                                   "set or stages_of")
-        ensembles = {r.name for r in spec.rows if r.ensemble_of}
+        ensembles = {r.name for r in spec.rows if r.ensemble_of or r.tta_of}  # several views of a frame
         if row.scores_of and row.scores_of not in trained | ensembles:
-            raise ConfigError(f"{path}: row {row.name!r}: scores_of {row.scores_of!r} is not a trained or ensemble row")
+            raise ConfigError(f"{path}: row {row.name!r}: scores_of {row.scores_of!r} is not a trained, ensemble or "
+                              "tta row")
         if row.scores_of and (row.set or row.seeds != [0]):
             raise ConfigError(f"{path}: row {row.name!r} reuses {row.scores_of!r}'s runs: it takes no set or seeds")
         for stage, other in row.stages_of.items():
@@ -175,7 +208,7 @@ def load_experiment(path: str | Path) -> ExperimentSpec:
             if set(row.seeds) - set(source.seeds):
                 raise ConfigError(f"{path}: row {row.name!r} takes {stage} from {other!r}, which has no seeds "
                                   f"{sorted(set(row.seeds) - set(source.seeds))}")
-        known = {**SCORERS, **(ENSEMBLE_SCORERS if row.ensemble_of or row.scores_of in ensembles else {})}
+        known = {**SCORERS, **(ENSEMBLE_SCORERS if row.name in ensembles or row.scores_of in ensembles else {})}
         if row.score not in known and not is_classwise(row.score):
             raise ConfigError(f"{path}: row {row.name!r}: score {row.score!r} is not one of {sorted(known)} or "
                               f"NAME_classwise for NAME in {list(CLASSWISE_BASES)}")

@@ -7,7 +7,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from selseg.evaluation.calibration import Calibration
+from selseg.evaluation.calibration import Calibration, tta_record
 from selseg.evaluation.result import EvaluationResult
 from selseg.experiment.restored import is_restored, restored_wall_time
 
@@ -45,6 +45,20 @@ def row_numbers(metrics: EvaluationResult, score: str, kind: str,
 def _read_calibration(folder: Path) -> Calibration | None:
     path = folder / "calibration.json"
     return Calibration.read(path) if path.is_file() else None
+
+
+def runs_label(entry: dict, short: bool = False) -> str:
+    """What a summary entry averages: "2 seeds", "ensemble of 2", with the test-time
+    augmentation's views ("1 seed, TTA flip x 3 scales"); ``short``: a bare seed count."""
+    n = len(entry["seeds"])
+    label = (f"ensemble of {len(entry['members'])}" if entry.get("members")
+             else str(n) if short and not entry.get("tta") else f"{n} seed{'s' * (n > 1)}")
+    tta = entry.get("tta")
+    if tta:
+        views = [*(["flip"] if tta["flip"] else []),
+                 *([f"{len(tta['scales'])} scales"] if len(tta["scales"]) > 1 else [])]
+        label += f", TTA {' x '.join(views)}"
+    return label
 
 
 def _mean(values: list) -> float | None:
@@ -150,7 +164,8 @@ def _table(spec, evaluations: _Evaluations, task_name: str, task, group: str | N
         table[row.name] = {
             "score": row.score, "group": row.group, "seeds": [run.seed for run, _ in evaluated],
             # an ensemble row: the seeds of the runs it averages (one evaluation)
-            "members": [m.seed for m in evaluated[0][0].members] or None,
+            "members": [m.seed for m in evaluated[0][0].members] if len(evaluated[0][0].members) > 1 else None,
+            "tta": tta_record(evaluated[0][0].tta),  # the views of a tta (or test-time-augmented ensemble) row
             # a validation number missing for one seed leaves no mean: rows are chosen by them
             "numbers": {k: None if k.startswith("validation.") and any(p[k] is None for p in per_seed)
                         else _mean([p[k] for p in per_seed]) for k in keys},
@@ -203,8 +218,7 @@ def plot_coverage_panels(table: dict, path: Path, title: str) -> Path:
         for i, (name, entry) in enumerate(rows.items()):
             colour, style = cycle[i % len(cycle)], ("-", "--", "-.", ":")[i // len(cycle) % 4]
             curve = entry["curve"]
-            n = len(entry["seeds"])
-            runs = f"ensemble of {len(entry['members'])}" if entry.get("members") else f"{n} seed{'s' * (n > 1)}"
+            runs = runs_label(entry)
             ax.plot([p["coverage"] for p in curve], [p["miou"] for p in curve], style, color=colour, lw=1.3,
                     label=f"{name} ({entry['score']}, {runs})")
             band = _band(entry)
@@ -245,7 +259,7 @@ def write_summary(spec, out: Path, row_runs: dict, log=print) -> Path:
             cells = [_cell(entry["numbers"][k], entry["per_seed"][k], entry["interval_seed0"][k]) for k in keys]
             walls = [w for w in entry["wall_time_s"] if w is not None]
             wall = f"{sum(walls) / len(walls) / 60:.1f} min" if walls else "n/a"
-            seeds = f"ensemble of {len(entry['members'])}" if entry.get("members") else len(entry["seeds"])
+            seeds = runs_label(entry, short=True)
             lines.append(f"| {name} | {entry['score']} | {seeds} | " + " | ".join(cells) + f" | {wall} |")
         lines.append("")
         if task.kind == "coverage" and table:
