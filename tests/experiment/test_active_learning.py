@@ -103,3 +103,15 @@ def test_a_pool_that_holds_test_frames_or_too_few_frames_is_refused(world, tmp_p
         run_active_learning(plan_for(world, tmp_path / "b", rounds=(4, 9)))
     with pytest.raises(ValueError, match="increasing"):
         run_active_learning(plan_for(world, tmp_path / "c", rounds=(4, 4)))
+
+
+def test_curve_points_average_the_seeds_and_their_bars_hold_every_seeds_interval():
+    from selseg.experiment.active_learning import curve_points
+
+    rows = [{"labelled": 25, "seed": 0, "miou": 0.40, "miou_lo": 0.39, "miou_hi": 0.41},
+            {"labelled": 25, "seed": 1, "miou": 0.46, "miou_lo": 0.44, "miou_hi": 0.48},  # mean 0.43: above seed 0's
+            {"labelled": 50, "seed": 1, "miou": 0.50, "miou_lo": None, "miou_hi": None}]  # one seed, no interval
+    xs, mean, below, above = curve_points(rows, "miou")
+    assert xs == [25, 50]
+    assert mean == pytest.approx([0.43, 0.50])
+    assert below == pytest.approx([0.43 - 0.39, 0.0]) and above == pytest.approx([0.48 - 0.43, 0.0])

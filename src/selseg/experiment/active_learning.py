@@ -209,9 +209,28 @@ def write_curves(rows: list[dict], out: Path, plan: LoopPlan) -> None:
     plot_curves(rows, out / "curves.png", plan)
 
 
+def curve_points(rows: list[dict], key: str) -> tuple[list[int], list[float], list[float], list[float]]:
+    """One rule's rows as a curve: the labelled counts, the mean of ``key`` over the seeds at
+    each, and the bars below and above it: from the lowest seed's interval bound to the highest
+    (``KEY_lo`` / ``KEY_hi``, each seed's 95% interval over the test frames), so they hold every
+    seed's interval and the mean."""
+    xs = sorted({r["labelled"] for r in rows})
+    mean, below, above = [], [], []
+    for x in xs:
+        at = [r for r in rows if r["labelled"] == x]
+        m = sum(r[key] for r in at) / len(at)
+        lo = min((r[f"{key}_lo"] for r in at if r.get(f"{key}_lo") is not None), default=m)
+        hi = max((r[f"{key}_hi"] for r in at if r.get(f"{key}_hi") is not None), default=m)
+        mean.append(m)
+        below.append(max(0.0, m - lo))
+        above.append(max(0.0, hi - m))
+    return xs, mean, below, above
+
+
 def plot_curves(rows: list[dict], path: Path, plan: LoopPlan) -> Path:
     """mIoU and mIoU at the plan's coverage against labelled frames, a line per rule (the mean
-    over seeds; bars: the first seed's 95% interval over the test frames)."""
+    over seeds; bars: from the lowest to the highest bound of the seeds' 95% intervals over the
+    test frames, :func:`curve_points`)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -221,13 +240,9 @@ def plot_curves(rows: list[dict], path: Path, plan: LoopPlan) -> Path:
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.8), constrained_layout=True)
     for ax, key, title in ((axes[0], "miou", "mIoU"), (axes[1], "miou_at", f"mIoU at {plan.coverage:.0%} coverage")):
         for rule in plan.rules:
-            mine = [r for r in rows if r["rule"] == rule]
-            xs = sorted({r["labelled"] for r in mine})
-            mean = [sum(r[key] for r in mine if r["labelled"] == x) / sum(r["labelled"] == x for r in mine) for x in xs]
-            first = {r["labelled"]: r for r in mine if r["seed"] == min(plan.seeds)}
-            lo = [m - (first[x][f"{key}_lo"] if first[x][f"{key}_lo"] is not None else m) for x, m in zip(xs, mean)]
-            hi = [(first[x][f"{key}_hi"] if first[x][f"{key}_hi"] is not None else m) - m for x, m in zip(xs, mean)]
-            ax.errorbar([0, *xs], [start[key], *mean], yerr=[[0, *lo], [0, *hi]], marker="o", capsize=3, label=rule)
+            xs, mean, below, above = curve_points([r for r in rows if r["rule"] == rule], key)
+            ax.errorbar([0, *xs], [start[key], *mean], yerr=[[0, *below], [0, *above]], marker="o", capsize=3,
+                        label=rule)
         ax.set_xlabel("labelled frames of the new domain")
         ax.set_title(title)
         ax.grid(alpha=0.3)
