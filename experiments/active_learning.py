@@ -36,12 +36,15 @@ def main() -> None:
     p.add_argument("--bootstrap", type=int, default=1000)
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="fine-tuning config overrides")
     p.add_argument("--publish", metavar="DIR", help="then copy the curves and every round's queue and metrics to DIR")
+    p.add_argument("--summary-only", action="store_true",
+                   help="start nothing: the curves of the rounds evaluated so far (each chain to its first unfinished round)")
     a = p.parse_args()
     plan = LoopPlan(checkpoint=a.checkpoint, config=a.config, pool=a.pool, test_set=a.test_set, out=a.out,
                     rounds=tuple(a.rounds), rules=tuple(a.rules), seeds=tuple(a.seeds), score=a.score,
                     coverage=a.coverage, resize=tuple(a.resize), label_map=a.label_map, overrides=tuple(a.set),
                     bootstrap=a.bootstrap)
-    run_active_learning(plan, log=lambda line: print(f"active-learning: {line}", flush=True))
+    run_active_learning(plan, log=lambda line: print(f"active-learning: {line}", flush=True),
+                        summary_only=a.summary_only)
     if a.publish:
         written = publish_loop(a.out, a.publish)
         print(f"active-learning: published {len(written)} files to {a.publish}")

@@ -92,6 +92,21 @@ def test_a_finished_loop_is_not_run_again_and_its_rows_are_the_same(world, tmp_p
     assert [(r["rule"], r["labelled"], r["miou"]) for r in again] == [(r["rule"], r["labelled"], r["miou"]) for r in rows]
 
 
+def test_summary_only_gives_the_curves_of_the_finished_rounds_and_starts_nothing(world, tmp_path):
+    plan = plan_for(world, tmp_path / "al", rules=("random",), rounds=(4,))
+    with pytest.raises(DatasetError, match="start network is not evaluated"):
+        run_active_learning(plan, log=lambda *_: None, summary_only=True)
+    rows = run_active_learning(plan, log=lambda *_: None)
+    # a plan with a further round and another seed: only the finished round of seed 0 is in the curves
+    wider = dataclasses.replace(plan, rounds=(4, 6), seeds=(0, 1))
+    again = run_active_learning(wider, log=lambda *_: None, summary_only=True)
+    assert [(r["rule"], r["seed"], r["labelled"], r["miou"]) for r in again] == [
+        (r["rule"], r["seed"], r["labelled"], r["miou"]) for r in rows]
+    assert not (tmp_path / "al" / "random" / "seed1").exists()
+    assert not (tmp_path / "al" / "random" / "seed0" / "labelled0006").exists()
+    assert len(list(csv.DictReader(open(tmp_path / "al" / "curves.csv")))) == 2
+
+
 def test_a_pool_that_holds_test_frames_or_too_few_frames_is_refused(world, tmp_path):
     _, idd, _, pool, _, _ = world
     mixed = tmp_path / "mixed"

@@ -112,10 +112,12 @@ def _evaluate(plan: LoopPlan, checkpoint: str | Path, folder: Path) -> tuple[Eva
 
 
 def run_active_learning(plan: LoopPlan, progress: ProgressCallback | None = None,
-                        log=print) -> list[dict]:
+                        log=print, summary_only: bool = False) -> list[dict]:
     """Runs (or continues) every rule x seed x round of ``plan``; writes ``curves.csv``,
     ``curves.json`` and ``curves.png`` under ``plan.out`` (after every round) and returns the
-    rows: the start network's at 0 labelled frames, then one per rule, seed and labelled count."""
+    rows: the start network's at 0 labelled frames, then one per rule, seed and labelled count.
+    ``summary_only``: start nothing; the curves of the rounds already evaluated (each chain up to
+    its first unfinished round), e.g. after a loop was stopped with some chains further on."""
     plan.check()
     out = Path(plan.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -124,6 +126,8 @@ def run_active_learning(plan: LoopPlan, progress: ProgressCallback | None = None
     pool_size = len(pool_names)
     if plan.rounds[-1] > pool_size:
         raise DatasetError(f"{plan.pool}: {pool_size} frames, fewer than the last round's {plan.rounds[-1]}")
+    if summary_only and not (out / "start" / "eval" / "metrics.json").is_file():
+        raise DatasetError(f"{out}: the start network is not evaluated: nothing to summarise")
     start_result, start_eval = _evaluate(plan, plan.checkpoint, out / "start" / "eval")
     rows = [{"rule": "start", "seed": None, "labelled": 0, **_metrics_row(start_result, plan.score, plan.coverage),
              "select_s": 0.0, "train_s": 0.0, "eval_s": start_eval}]
@@ -133,6 +137,9 @@ def run_active_learning(plan: LoopPlan, progress: ProgressCallback | None = None
     for count in plan.rounds:
         for (rule, seed), (labelled, network) in chains.items():
             folder = out / rule / f"seed{seed}" / f"labelled{count:04d}"
+            if summary_only and (network is None or not (folder / "eval" / "metrics.json").is_file()):
+                chains[(rule, seed)] = (labelled, None)  # the chain ends at its first unfinished round
+                continue
             folder.mkdir(parents=True, exist_ok=True)
             queue = folder / "queue.json"
             if not queue.is_file():
