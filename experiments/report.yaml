@@ -320,15 +320,22 @@ questions:
   - title: Active learning in the new domain
     question: Does a CamVid network that chooses which Indian frames to label by what it rejects learn IDD faster than with frames chosen at random?
     short: >-
-      Only when it also chooses diverse frames (one seed): the rejected share alone is behind
-      random at 25 and 50 frames and level at 100 and 200; k-center among the most uncertain
-      frames (core set: the frames labelled before are its first centres) reaches random's
-      200-frame mIoU with 100 frames ({{m:docs/results-al-idd/k-center/seed0/labelled0100.json|max_softmax|miou}} against {{m:docs/results-al-idd/random/seed0/labelled0200.json|max_softmax|miou}}; mIoU@60%
-      {{m:docs/results-al-idd/k-center/seed0/labelled0100.json|max_softmax|miou@0.6}} against {{m:docs/results-al-idd/random/seed0/labelled0200.json|max_softmax|miou@0.6}}), but its
-      100-frame interval {{m:docs/results-al-idd/k-center/seed0/labelled0100.json|max_softmax|miou|ci}} still overlaps random's
-      {{m:docs/results-al-idd/random/seed0/labelled0100.json|max_softmax|miou|ci}}: the goal's twice the label efficiency is reached, its
-      disjoint intervals narrowly not.
-    regime: ResNet-18 from scratch (the baseline, seed 0), fine-tuned on IDD's validation part, one seed
+      No (two seeds): the rejected share alone is behind random at 25, 50 and 100 frames on both
+      seeds and level only at 200. The closest rule, k-center among the most uncertain frames
+      (core set), reached random's 200-frame mIoU with 100 frames on seed 0
+      ({{m:docs/results-al-idd/k-center/seed0/labelled0100.json|max_softmax|miou}} against
+      {{m:docs/results-al-idd/random/seed0/labelled0200.json|max_softmax|miou}}) but not on seed 1
+      ({{m:docs/results-al-idd/k-center/seed1/labelled0100.json|max_softmax|miou}}, level with random's
+      100 frames: {{m:docs/results-al-idd/random/seed1/labelled0100.json|max_softmax|miou}}); at 100 frames
+      its intervals overlap random's on both seeds. Twice the label efficiency with disjoint
+      intervals is not reached; what k-center does give is a steadier 50-frame round than random
+      ({{m:docs/results-al-idd/k-center/seed0/labelled0050.json|max_softmax|miou}} /
+      {{m:docs/results-al-idd/k-center/seed1/labelled0050.json|max_softmax|miou}} against
+      {{m:docs/results-al-idd/random/seed0/labelled0050.json|max_softmax|miou}} /
+      {{m:docs/results-al-idd/random/seed1/labelled0050.json|max_softmax|miou}}).
+    regime: >-
+      ResNet-18 from scratch (the baseline, `--schedule cpu`, its seed 0 network as the start of every chain),
+      fine-tuned on IDD's validation part; selection and fine-tuning seeds 0 and 1 (seed 1 to 100 frames)
     answer: |
       The paper's future work: the from-scratch CamVid baseline (trained on clean CamVid only)
       chooses frames of IDD Lite's validation part (526 frames, 106 sequences) to be labelled;
@@ -338,63 +345,73 @@ questions:
       and evaluated on IDD's test part (877 frames, other sequences) through `camvid:idd_level1`.
       `rejected-share` ranks frames by the share of their pixels at or above the pool's own
       60%-coverage threshold of max-softmax (no labels needed); each round asks the network of the
-      round before. `random` is the control.
+      round before. `k-center` (`selseg select-for-labelling --rule k-center`): among the 4 x K
+      frames of highest mean score, greedy k-center on the network's pooled encoder features, the
+      frames labelled in earlier rounds being its first centres (Sener and Savarese's core set).
+      `random` is the control. The seed of a chain seeds its random choices and its fine-tuning;
+      every chain starts from the same CamVid network.
 
       Labels of the new domain help enormously: 25 random frames lift mIoU from
       {{m:docs/results-al-idd/start.json|max_softmax|miou}} to
-      {{m:docs/results-al-idd/random/seed0/labelled0025.json|max_softmax|miou}} and mIoU@60% from
-      {{m:docs/results-al-idd/start.json|max_softmax|miou@0.6}} to
-      {{m:docs/results-al-idd/random/seed0/labelled0025.json|max_softmax|miou@0.6}}. **Choosing them
-      by rejection is worse than choosing at random** at 25 and at 50 frames, by 0.04 mIoU with
-      disjoint intervals; at 100 frames the gap closes to 0.008 mIoU (intervals overlapping) while
-      random gains nothing from its 50 extra frames
-      ({{m:docs/results-al-idd/random/seed0/labelled0050.json|max_softmax|miou}} to {{m:docs/results-al-idd/random/seed0/labelled0100.json|max_softmax|miou}}). At 200 frames the two meet
-      ({{m:docs/results-al-idd/rejected-share/seed0/labelled0200.json|max_softmax|miou}} and {{m:docs/results-al-idd/random/seed0/labelled0200.json|max_softmax|miou}}; mIoU@60%
-      {{m:docs/results-al-idd/rejected-share/seed0/labelled0200.json|max_softmax|miou@0.6}} and {{m:docs/results-al-idd/random/seed0/labelled0200.json|max_softmax|miou@0.6}}). **By the
-      rejected share alone the goal** (random's 200-frame mIoU with at most 100 frames, disjoint at
-      100) **is not met**: rejection at 100 frames is below random at 200 with disjoint intervals,
-      while random frames saturate after about 50 (the fine-tuning schedule is fixed at 300 steps
-      whatever the number of frames). What rejection loses comes from where it
-      looks: the frames the network rejects most come in runs of one street (its 50 frames come
-      from 27 sequences, 8 from a single one; the random 50 from 35, at most 3 from one; at 200
-      frames 68 sequences against 82), so the labels repeat one scene while the test part spans
-      many: the textbook cold-start failure of uncertainty sampling.
+      {{m:docs/results-al-idd/random/seed0/labelled0025.json|max_softmax|miou}} /
+      {{m:docs/results-al-idd/random/seed1/labelled0025.json|max_softmax|miou}} (seeds 0 / 1) and
+      mIoU@60% from {{m:docs/results-al-idd/start.json|max_softmax|miou@0.6}} to
+      {{m:docs/results-al-idd/random/seed0/labelled0025.json|max_softmax|miou@0.6}} /
+      {{m:docs/results-al-idd/random/seed1/labelled0025.json|max_softmax|miou@0.6}}. **Choosing them
+      by rejection is worse than choosing at random** on both seeds: by 0.026-0.038 mIoU at 25
+      frames and 0.014-0.036 at 50 (disjoint intervals), by 0.008-0.009 at 100 (overlapping); the
+      two meet only at 200 (seed 0: {{m:docs/results-al-idd/rejected-share/seed0/labelled0200.json|max_softmax|miou}}
+      and {{m:docs/results-al-idd/random/seed0/labelled0200.json|max_softmax|miou}}). What rejection
+      loses comes from where it looks: the frames the network rejects most come in runs of one
+      street (seed 0's 50 frames from 27 sequences, 8 from a single one; the random 50 from 35, at
+      most 3 from one), so the labels repeat one scene while the test part spans many: the
+      textbook cold-start failure of uncertainty sampling.
 
-      The remedy, `k-center` (`selseg select-for-labelling --rule k-center`, run by the same loop
-      afterwards from commit 05ce90c): among the 4 x K frames of highest mean score, greedy
-      k-center on the network's pooled encoder features, the frames labelled in earlier rounds
-      being its first centres (Sener and Savarese's core set). It is behind random at 25 frames
-      ({{m:docs/results-al-idd/k-center/seed0/labelled0025.json|max_softmax|miou}} against {{m:docs/results-al-idd/random/seed0/labelled0025.json|max_softmax|miou}}) and level at 50 ({{m:docs/results-al-idd/k-center/seed0/labelled0050.json|max_softmax|miou}}
-      against {{m:docs/results-al-idd/random/seed0/labelled0050.json|max_softmax|miou}}), but at 100 it passes random's 200-frame network
-      ({{m:docs/results-al-idd/k-center/seed0/labelled0100.json|max_softmax|miou}} against {{m:docs/results-al-idd/random/seed0/labelled0200.json|max_softmax|miou}}; mIoU@60% {{m:docs/results-al-idd/k-center/seed0/labelled0100.json|max_softmax|miou@0.6}}
-      against {{m:docs/results-al-idd/random/seed0/labelled0200.json|max_softmax|miou@0.6}}) and ends at {{m:docs/results-al-idd/k-center/seed0/labelled0200.json|max_softmax|miou}} with 200. Against
-      random at 100 its interval {{m:docs/results-al-idd/k-center/seed0/labelled0100.json|max_softmax|miou|ci}} overlaps
-      {{m:docs/results-al-idd/random/seed0/labelled0100.json|max_softmax|miou|ci}} by 0.003 (mIoU@60% {{m:docs/results-al-idd/k-center/seed0/labelled0100.json|max_softmax|miou@0.6|ci}}
-      against {{m:docs/results-al-idd/random/seed0/labelled0100.json|max_softmax|miou@0.6|ci}}). So **the issue's goal holds for k-center in
-      its first half** (random's 200-frame mIoU with 100 frames) **and narrowly not in its second**
-      (disjoint intervals at 100). Diversity in feature space is not diversity of streets: its 100
-      frames come from 51 sequences, random's from 56. One seed: the spread of random choices over
-      seeds is not measured, and a second seed could move either rule by about the width of these
-      intervals.
+      `k-center` is the remedy that comes closest. It is behind random at 25 frames on both seeds,
+      ahead of random's mean at 50 and 100, and on seed 0 its 100-frame network passes random's
+      200-frame one ({{m:docs/results-al-idd/k-center/seed0/labelled0100.json|max_softmax|miou}}
+      against {{m:docs/results-al-idd/random/seed0/labelled0200.json|max_softmax|miou}}; mIoU@60%
+      {{m:docs/results-al-idd/k-center/seed0/labelled0100.json|max_softmax|miou@0.6}} against
+      {{m:docs/results-al-idd/random/seed0/labelled0200.json|max_softmax|miou@0.6}}). Seed 1 does not
+      repeat it: k-center's 100 frames give
+      {{m:docs/results-al-idd/k-center/seed1/labelled0100.json|max_softmax|miou}}
+      {{m:docs/results-al-idd/k-center/seed1/labelled0100.json|max_softmax|miou|ci}}, level with
+      random's 100 ({{m:docs/results-al-idd/random/seed1/labelled0100.json|max_softmax|miou}}) and below
+      random's 200-frame seed-0 network's interval
+      {{m:docs/results-al-idd/random/seed0/labelled0200.json|max_softmax|miou|ci}}. At 100 frames
+      k-center's interval overlaps random's on seed 0 (by 0.003) and on seed 1 (wholly). So **the
+      issue's goal is not met by any rule**: averaged over the two seeds k-center's 100 frames
+      reach 0.471 mIoU against random's 0.468 at 100 and 0.476 at 200 (seed 0; seed 1's 200-frame
+      rounds were not run). The second seed also shows how wide the spread of a chain is: random's
+      two 50-frame chains differ by 0.018 mIoU
+      ({{m:docs/results-al-idd/random/seed0/labelled0050.json|max_softmax|miou}} /
+      {{m:docs/results-al-idd/random/seed1/labelled0050.json|max_softmax|miou}}), more than either
+      interval's half-width (about 0.005): the bootstrap over test frames holds the test set's
+      share of the uncertainty, not the choice of frames, and one seed (as first published) could
+      not tell a rule apart from a lucky draw. k-center's 50-frame rounds differ by 0.001 between
+      the seeds: its value here is steadiness, not a higher curve. Not measured: an ensemble's
+      mutual information as a rule, the loop with the OoD decoder retrained
+      (`configs/camvid/finetune_idd_ood.yaml`), a schedule that grows with the labelled frames
+      (300 steps whatever K: random frames saturate after about 50, which caps every rule).
     tables:
-      - caption: IDD test part after each round (one seed; 95% bootstrap intervals over the 877 test frames)
-        source: "`docs/results-al-idd/` (`curves.csv`, each round's metrics and queue)"
+      - caption: IDD test part after each round (seeds 0 and 1; each seed's 95% bootstrap interval over the 877 test frames; seed 1's 200-frame rounds not run)
+        source: "`docs/results-al-idd/` (`curves.csv`, `curves.png`, each round's metrics and queue)"
         markdown: |
-          | rule | labelled IDD frames | IDD test mIoU [95%] | mIoU@60% [95%] | AURC |
-          |---|---|---|---|---|
-          | start (CamVid only) | 0 | {{m:docs/results-al-idd/start.json|max_softmax|miou}} {{m:docs/results-al-idd/start.json|max_softmax|miou|ci}} | {{m:docs/results-al-idd/start.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/start.json|max_softmax|miou@0.6|ci}} | {{m:docs/results-al-idd/start.json|max_softmax|aurc}} |
-          | random | 25 | {{m:docs/results-al-idd/random/seed0/labelled0025.json|max_softmax|miou}} {{m:docs/results-al-idd/random/seed0/labelled0025.json|max_softmax|miou|ci}} | {{m:docs/results-al-idd/random/seed0/labelled0025.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/random/seed0/labelled0025.json|max_softmax|miou@0.6|ci}} | {{m:docs/results-al-idd/random/seed0/labelled0025.json|max_softmax|aurc}} |
-          | rejected-share | 25 | {{m:docs/results-al-idd/rejected-share/seed0/labelled0025.json|max_softmax|miou}} {{m:docs/results-al-idd/rejected-share/seed0/labelled0025.json|max_softmax|miou|ci}} | {{m:docs/results-al-idd/rejected-share/seed0/labelled0025.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/rejected-share/seed0/labelled0025.json|max_softmax|miou@0.6|ci}} | {{m:docs/results-al-idd/rejected-share/seed0/labelled0025.json|max_softmax|aurc}} |
-          | k-center | 25 | {{m:docs/results-al-idd/k-center/seed0/labelled0025.json|max_softmax|miou}} {{m:docs/results-al-idd/k-center/seed0/labelled0025.json|max_softmax|miou|ci}} | {{m:docs/results-al-idd/k-center/seed0/labelled0025.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/k-center/seed0/labelled0025.json|max_softmax|miou@0.6|ci}} | {{m:docs/results-al-idd/k-center/seed0/labelled0025.json|max_softmax|aurc}} |
-          | random | 50 | {{m:docs/results-al-idd/random/seed0/labelled0050.json|max_softmax|miou}} {{m:docs/results-al-idd/random/seed0/labelled0050.json|max_softmax|miou|ci}} | {{m:docs/results-al-idd/random/seed0/labelled0050.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/random/seed0/labelled0050.json|max_softmax|miou@0.6|ci}} | {{m:docs/results-al-idd/random/seed0/labelled0050.json|max_softmax|aurc}} |
-          | rejected-share | 50 | {{m:docs/results-al-idd/rejected-share/seed0/labelled0050.json|max_softmax|miou}} {{m:docs/results-al-idd/rejected-share/seed0/labelled0050.json|max_softmax|miou|ci}} | {{m:docs/results-al-idd/rejected-share/seed0/labelled0050.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/rejected-share/seed0/labelled0050.json|max_softmax|miou@0.6|ci}} | {{m:docs/results-al-idd/rejected-share/seed0/labelled0050.json|max_softmax|aurc}} |
-          | k-center | 50 | {{m:docs/results-al-idd/k-center/seed0/labelled0050.json|max_softmax|miou}} {{m:docs/results-al-idd/k-center/seed0/labelled0050.json|max_softmax|miou|ci}} | {{m:docs/results-al-idd/k-center/seed0/labelled0050.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/k-center/seed0/labelled0050.json|max_softmax|miou@0.6|ci}} | {{m:docs/results-al-idd/k-center/seed0/labelled0050.json|max_softmax|aurc}} |
-          | random | 100 | {{m:docs/results-al-idd/random/seed0/labelled0100.json|max_softmax|miou}} {{m:docs/results-al-idd/random/seed0/labelled0100.json|max_softmax|miou|ci}} | {{m:docs/results-al-idd/random/seed0/labelled0100.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/random/seed0/labelled0100.json|max_softmax|miou@0.6|ci}} | {{m:docs/results-al-idd/random/seed0/labelled0100.json|max_softmax|aurc}} |
-          | rejected-share | 100 | {{m:docs/results-al-idd/rejected-share/seed0/labelled0100.json|max_softmax|miou}} {{m:docs/results-al-idd/rejected-share/seed0/labelled0100.json|max_softmax|miou|ci}} | {{m:docs/results-al-idd/rejected-share/seed0/labelled0100.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/rejected-share/seed0/labelled0100.json|max_softmax|miou@0.6|ci}} | {{m:docs/results-al-idd/rejected-share/seed0/labelled0100.json|max_softmax|aurc}} |
-          | k-center | 100 | {{m:docs/results-al-idd/k-center/seed0/labelled0100.json|max_softmax|miou}} {{m:docs/results-al-idd/k-center/seed0/labelled0100.json|max_softmax|miou|ci}} | {{m:docs/results-al-idd/k-center/seed0/labelled0100.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/k-center/seed0/labelled0100.json|max_softmax|miou@0.6|ci}} | {{m:docs/results-al-idd/k-center/seed0/labelled0100.json|max_softmax|aurc}} |
-          | random | 200 | {{m:docs/results-al-idd/random/seed0/labelled0200.json|max_softmax|miou}} {{m:docs/results-al-idd/random/seed0/labelled0200.json|max_softmax|miou|ci}} | {{m:docs/results-al-idd/random/seed0/labelled0200.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/random/seed0/labelled0200.json|max_softmax|miou@0.6|ci}} | {{m:docs/results-al-idd/random/seed0/labelled0200.json|max_softmax|aurc}} |
-          | rejected-share | 200 | {{m:docs/results-al-idd/rejected-share/seed0/labelled0200.json|max_softmax|miou}} {{m:docs/results-al-idd/rejected-share/seed0/labelled0200.json|max_softmax|miou|ci}} | {{m:docs/results-al-idd/rejected-share/seed0/labelled0200.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/rejected-share/seed0/labelled0200.json|max_softmax|miou@0.6|ci}} | {{m:docs/results-al-idd/rejected-share/seed0/labelled0200.json|max_softmax|aurc}} |
-          | k-center | 200 | {{m:docs/results-al-idd/k-center/seed0/labelled0200.json|max_softmax|miou}} {{m:docs/results-al-idd/k-center/seed0/labelled0200.json|max_softmax|miou|ci}} | {{m:docs/results-al-idd/k-center/seed0/labelled0200.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/k-center/seed0/labelled0200.json|max_softmax|miou@0.6|ci}} | {{m:docs/results-al-idd/k-center/seed0/labelled0200.json|max_softmax|aurc}} |
+          | rule | labelled IDD frames | mIoU seed 0 [95%] | mIoU seed 1 [95%] | mIoU@60% seed 0 [95%] | mIoU@60% seed 1 [95%] | AURC seed 0 / 1 |
+          |---|---|---|---|---|---|---|
+          | start (CamVid only) | 0 | {{m:docs/results-al-idd/start.json|max_softmax|miou}} {{m:docs/results-al-idd/start.json|max_softmax|miou|ci}} | (the same network) | {{m:docs/results-al-idd/start.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/start.json|max_softmax|miou@0.6|ci}} | (the same network) | {{m:docs/results-al-idd/start.json|max_softmax|aurc}} |
+          | random | 25 | {{m:docs/results-al-idd/random/seed0/labelled0025.json|max_softmax|miou}} {{m:docs/results-al-idd/random/seed0/labelled0025.json|max_softmax|miou|ci}} | {{m:docs/results-al-idd/random/seed1/labelled0025.json|max_softmax|miou}} {{m:docs/results-al-idd/random/seed1/labelled0025.json|max_softmax|miou|ci}} | {{m:docs/results-al-idd/random/seed0/labelled0025.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/random/seed0/labelled0025.json|max_softmax|miou@0.6|ci}} | {{m:docs/results-al-idd/random/seed1/labelled0025.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/random/seed1/labelled0025.json|max_softmax|miou@0.6|ci}} | {{m:docs/results-al-idd/random/seed0/labelled0025.json|max_softmax|aurc}} / {{m:docs/results-al-idd/random/seed1/labelled0025.json|max_softmax|aurc}} |
+          | rejected-share | 25 | {{m:docs/results-al-idd/rejected-share/seed0/labelled0025.json|max_softmax|miou}} {{m:docs/results-al-idd/rejected-share/seed0/labelled0025.json|max_softmax|miou|ci}} | {{m:docs/results-al-idd/rejected-share/seed1/labelled0025.json|max_softmax|miou}} {{m:docs/results-al-idd/rejected-share/seed1/labelled0025.json|max_softmax|miou|ci}} | {{m:docs/results-al-idd/rejected-share/seed0/labelled0025.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/rejected-share/seed0/labelled0025.json|max_softmax|miou@0.6|ci}} | {{m:docs/results-al-idd/rejected-share/seed1/labelled0025.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/rejected-share/seed1/labelled0025.json|max_softmax|miou@0.6|ci}} | {{m:docs/results-al-idd/rejected-share/seed0/labelled0025.json|max_softmax|aurc}} / {{m:docs/results-al-idd/rejected-share/seed1/labelled0025.json|max_softmax|aurc}} |
+          | k-center | 25 | {{m:docs/results-al-idd/k-center/seed0/labelled0025.json|max_softmax|miou}} {{m:docs/results-al-idd/k-center/seed0/labelled0025.json|max_softmax|miou|ci}} | {{m:docs/results-al-idd/k-center/seed1/labelled0025.json|max_softmax|miou}} {{m:docs/results-al-idd/k-center/seed1/labelled0025.json|max_softmax|miou|ci}} | {{m:docs/results-al-idd/k-center/seed0/labelled0025.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/k-center/seed0/labelled0025.json|max_softmax|miou@0.6|ci}} | {{m:docs/results-al-idd/k-center/seed1/labelled0025.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/k-center/seed1/labelled0025.json|max_softmax|miou@0.6|ci}} | {{m:docs/results-al-idd/k-center/seed0/labelled0025.json|max_softmax|aurc}} / {{m:docs/results-al-idd/k-center/seed1/labelled0025.json|max_softmax|aurc}} |
+          | random | 50 | {{m:docs/results-al-idd/random/seed0/labelled0050.json|max_softmax|miou}} {{m:docs/results-al-idd/random/seed0/labelled0050.json|max_softmax|miou|ci}} | {{m:docs/results-al-idd/random/seed1/labelled0050.json|max_softmax|miou}} {{m:docs/results-al-idd/random/seed1/labelled0050.json|max_softmax|miou|ci}} | {{m:docs/results-al-idd/random/seed0/labelled0050.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/random/seed0/labelled0050.json|max_softmax|miou@0.6|ci}} | {{m:docs/results-al-idd/random/seed1/labelled0050.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/random/seed1/labelled0050.json|max_softmax|miou@0.6|ci}} | {{m:docs/results-al-idd/random/seed0/labelled0050.json|max_softmax|aurc}} / {{m:docs/results-al-idd/random/seed1/labelled0050.json|max_softmax|aurc}} |
+          | rejected-share | 50 | {{m:docs/results-al-idd/rejected-share/seed0/labelled0050.json|max_softmax|miou}} {{m:docs/results-al-idd/rejected-share/seed0/labelled0050.json|max_softmax|miou|ci}} | {{m:docs/results-al-idd/rejected-share/seed1/labelled0050.json|max_softmax|miou}} {{m:docs/results-al-idd/rejected-share/seed1/labelled0050.json|max_softmax|miou|ci}} | {{m:docs/results-al-idd/rejected-share/seed0/labelled0050.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/rejected-share/seed0/labelled0050.json|max_softmax|miou@0.6|ci}} | {{m:docs/results-al-idd/rejected-share/seed1/labelled0050.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/rejected-share/seed1/labelled0050.json|max_softmax|miou@0.6|ci}} | {{m:docs/results-al-idd/rejected-share/seed0/labelled0050.json|max_softmax|aurc}} / {{m:docs/results-al-idd/rejected-share/seed1/labelled0050.json|max_softmax|aurc}} |
+          | k-center | 50 | {{m:docs/results-al-idd/k-center/seed0/labelled0050.json|max_softmax|miou}} {{m:docs/results-al-idd/k-center/seed0/labelled0050.json|max_softmax|miou|ci}} | {{m:docs/results-al-idd/k-center/seed1/labelled0050.json|max_softmax|miou}} {{m:docs/results-al-idd/k-center/seed1/labelled0050.json|max_softmax|miou|ci}} | {{m:docs/results-al-idd/k-center/seed0/labelled0050.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/k-center/seed0/labelled0050.json|max_softmax|miou@0.6|ci}} | {{m:docs/results-al-idd/k-center/seed1/labelled0050.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/k-center/seed1/labelled0050.json|max_softmax|miou@0.6|ci}} | {{m:docs/results-al-idd/k-center/seed0/labelled0050.json|max_softmax|aurc}} / {{m:docs/results-al-idd/k-center/seed1/labelled0050.json|max_softmax|aurc}} |
+          | random | 100 | {{m:docs/results-al-idd/random/seed0/labelled0100.json|max_softmax|miou}} {{m:docs/results-al-idd/random/seed0/labelled0100.json|max_softmax|miou|ci}} | {{m:docs/results-al-idd/random/seed1/labelled0100.json|max_softmax|miou}} {{m:docs/results-al-idd/random/seed1/labelled0100.json|max_softmax|miou|ci}} | {{m:docs/results-al-idd/random/seed0/labelled0100.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/random/seed0/labelled0100.json|max_softmax|miou@0.6|ci}} | {{m:docs/results-al-idd/random/seed1/labelled0100.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/random/seed1/labelled0100.json|max_softmax|miou@0.6|ci}} | {{m:docs/results-al-idd/random/seed0/labelled0100.json|max_softmax|aurc}} / {{m:docs/results-al-idd/random/seed1/labelled0100.json|max_softmax|aurc}} |
+          | rejected-share | 100 | {{m:docs/results-al-idd/rejected-share/seed0/labelled0100.json|max_softmax|miou}} {{m:docs/results-al-idd/rejected-share/seed0/labelled0100.json|max_softmax|miou|ci}} | {{m:docs/results-al-idd/rejected-share/seed1/labelled0100.json|max_softmax|miou}} {{m:docs/results-al-idd/rejected-share/seed1/labelled0100.json|max_softmax|miou|ci}} | {{m:docs/results-al-idd/rejected-share/seed0/labelled0100.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/rejected-share/seed0/labelled0100.json|max_softmax|miou@0.6|ci}} | {{m:docs/results-al-idd/rejected-share/seed1/labelled0100.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/rejected-share/seed1/labelled0100.json|max_softmax|miou@0.6|ci}} | {{m:docs/results-al-idd/rejected-share/seed0/labelled0100.json|max_softmax|aurc}} / {{m:docs/results-al-idd/rejected-share/seed1/labelled0100.json|max_softmax|aurc}} |
+          | k-center | 100 | {{m:docs/results-al-idd/k-center/seed0/labelled0100.json|max_softmax|miou}} {{m:docs/results-al-idd/k-center/seed0/labelled0100.json|max_softmax|miou|ci}} | {{m:docs/results-al-idd/k-center/seed1/labelled0100.json|max_softmax|miou}} {{m:docs/results-al-idd/k-center/seed1/labelled0100.json|max_softmax|miou|ci}} | {{m:docs/results-al-idd/k-center/seed0/labelled0100.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/k-center/seed0/labelled0100.json|max_softmax|miou@0.6|ci}} | {{m:docs/results-al-idd/k-center/seed1/labelled0100.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/k-center/seed1/labelled0100.json|max_softmax|miou@0.6|ci}} | {{m:docs/results-al-idd/k-center/seed0/labelled0100.json|max_softmax|aurc}} / {{m:docs/results-al-idd/k-center/seed1/labelled0100.json|max_softmax|aurc}} |
+          | random | 200 | {{m:docs/results-al-idd/random/seed0/labelled0200.json|max_softmax|miou}} {{m:docs/results-al-idd/random/seed0/labelled0200.json|max_softmax|miou|ci}} | not run | {{m:docs/results-al-idd/random/seed0/labelled0200.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/random/seed0/labelled0200.json|max_softmax|miou@0.6|ci}} | not run | {{m:docs/results-al-idd/random/seed0/labelled0200.json|max_softmax|aurc}} / not run |
+          | rejected-share | 200 | {{m:docs/results-al-idd/rejected-share/seed0/labelled0200.json|max_softmax|miou}} {{m:docs/results-al-idd/rejected-share/seed0/labelled0200.json|max_softmax|miou|ci}} | not run | {{m:docs/results-al-idd/rejected-share/seed0/labelled0200.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/rejected-share/seed0/labelled0200.json|max_softmax|miou@0.6|ci}} | not run | {{m:docs/results-al-idd/rejected-share/seed0/labelled0200.json|max_softmax|aurc}} / not run |
+          | k-center | 200 | {{m:docs/results-al-idd/k-center/seed0/labelled0200.json|max_softmax|miou}} {{m:docs/results-al-idd/k-center/seed0/labelled0200.json|max_softmax|miou|ci}} | not run | {{m:docs/results-al-idd/k-center/seed0/labelled0200.json|max_softmax|miou@0.6}} {{m:docs/results-al-idd/k-center/seed0/labelled0200.json|max_softmax|miou@0.6|ci}} | not run | {{m:docs/results-al-idd/k-center/seed0/labelled0200.json|max_softmax|aurc}} / not run |
 not_measured: |
   The paper's own regime (training on Cityscapes + BDD100K, testing on WildDash) and its GPU
   schedule: no GPU and none of those datasets were on this project's machines (the readers and
