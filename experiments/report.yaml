@@ -25,6 +25,7 @@ summaries:
   idd: docs/results-idd-imagenet/summary.json
   idd-scratch: docs/results-idd-scratch/summary.json
   ensemble: docs/results-ensemble/summary.json
+  tta: docs/results-tta/summary.json
   realtime: docs/results-realtime/summary.json
 regimes:
   scratch: >-
@@ -278,8 +279,8 @@ questions:
           | UNO | Cityscapes | 96.3 / 2.0 | |
           | PEBAL | Cityscapes | | 45.1 / 44.6 |
           | selseg baseline (max-softmax), OoDCon + DomainMix (every score) | CamVid | not measured (no copy here) | not measured (no copy here) |
-  - title: Ensembles of two seeds
-    question: Does a 2-seed ensemble's uncertainty beat one network's max-softmax on the coverage task under shift?
+  - title: Ensembles of two seeds and test-time augmentation
+    question: Does a 2-seed ensemble's or a flip-averaged network's uncertainty beat one network's max-softmax on the coverage task under shift?
     short: >-
       Not by the margin asked (one ensemble, from scratch): the ensemble's scores chosen on
       validation (predictive entropy, lowest validation AURC on shifted CamVid and IDD) keep
@@ -288,7 +289,11 @@ questions:
       {{s:ensemble|coverage-shifted|baseline|miou@0.6}} and {{s:ensemble|coverage-idd|baseline|miou@0.6}}: +0.01 at
       most, the goal asked +0.05. Mutual information does best on shifted CamVid's test
       ({{s:ensemble|coverage-shifted|baseline-ensemble+mi|miou@0.6}}) but is the worst on every validation set.
-    regime: ResNet-18 from scratch (the `baseline` row, seeds 0 and 1, `--schedule cpu`), trained on clean CamVid; two members
+      Test-time flip (one network and its mirror image, chosen on validation: entropy everywhere)
+      gains less still: {{s:tta|coverage-shifted|baseline-tta-flip+entropy|miou@0.6}} against
+      {{s:tta|coverage-shifted|baseline|miou@0.6}} on shifted CamVid,
+      {{s:tta|coverage-idd|baseline-tta-flip+entropy|miou@0.6}} against {{s:tta|coverage-idd|baseline|miou@0.6}} on IDD.
+    regime: ResNet-18 from scratch (the `baseline` row, `--schedule cpu`), trained on clean CamVid; the ensemble of its seeds 0 and 1; flip TTA on a retrained seed 0 (`docs/results-tta`)
     answer: |
       Issue 34's first measurement. The `baseline-ensemble` rows of
       `experiments/camvid_table1.yaml` average the two seeds' softmax probabilities (no new
@@ -304,9 +309,28 @@ questions:
       network, intervals just apart) but it is the worst of the three on every validation set
       and on clean CamVid (mIoU@60% 0.427 against 0.460), so a choice made on validation never
       picks it (our reading, not measured: two members' disagreement is too coarse a signal to
-      rank pixels by alone). Not measured:
-      more members (each costs a training: ~12 min here), the ImageNet rows' ensembles,
-      test-time augmentation on these rows.
+      rank pixels by alone).
+
+      Test-time augmentation (the `baseline-tta-flip` rows: the network on the frame and on its
+      mirror image, the mirrored probabilities flipped back and averaged; scores of the mean, the
+      mutual information now between the two views) on the baseline's seed 0, retrained for this
+      measurement after its earlier checkpoint was lost with a machine (the retrained network is
+      not the published one bit for bit: clean mIoU {{s:tta|coverage|baseline|miou}} against
+      {{s:ensemble|coverage|baseline|miou}} for the two seeds' mean; the flip rows are compared with
+      this same network, in `docs/results-tta/`). The lowest validation AURC picks entropy on all
+      three (clean {{s:tta|coverage|baseline-tta-flip+entropy|validation.aurc}}, shifted
+      {{s:tta|coverage-shifted|baseline-tta-flip+entropy|validation.aurc}}, IDD
+      {{s:tta|coverage-idd|baseline-tta-flip+entropy|validation.aurc}}). The flip changes the
+      segmentation by at most 0.002 mIoU and the ranking by little more: mIoU@60% -0.002 on clean,
+      +0.005 on shifted, +0.008 on IDD, every interval overlapping the network's own max-softmax.
+      A mirror image is almost the same evidence: the two views agree where the network is
+      wrong, and their mutual information is the worst score of the flip table on every test set (clean mIoU@60%
+      {{s:tta|coverage|baseline-tta-flip+mi|miou@0.6}}). The flip costs as much as a second member
+      (docs/performance.md: 10.0 frames/s int8 at 360x480, 2 threads, both) and buys about half as
+      much. So **issue 34's goal is not met by any of its scores**: every score chosen on validation
+      is within about 0.01 of the cheapest, the single network's own max-softmax. Not measured: more members
+      (each costs a training: ~12 min here), the ImageNet rows' ensembles, multi-scale TTA's
+      mIoU (its latency is measured: 3.3 frames/s), TTA of the ensemble.
     tables:
       - caption: mIoU at 60% coverage (seed 0's or the ensemble's 95% bootstrap interval over test frames)
         source: "`docs/results-ensemble/` (`selseg experiment experiments/camvid_table1.yaml --rows baseline baseline-ensemble baseline-ensemble+entropy baseline-ensemble+mi --tasks coverage coverage-shifted coverage-idd`)"
@@ -317,6 +341,15 @@ questions:
           | ensemble of the 2 seeds | mean max-softmax | {{s:ensemble|coverage|baseline-ensemble|miou@0.6}} {{s:ensemble|coverage|baseline-ensemble|miou@0.6|ci}} | {{s:ensemble|coverage-shifted|baseline-ensemble|miou@0.6}} {{s:ensemble|coverage-shifted|baseline-ensemble|miou@0.6|ci}} | {{s:ensemble|coverage-idd|baseline-ensemble|miou@0.6}} {{s:ensemble|coverage-idd|baseline-ensemble|miou@0.6|ci}} | {{s:ensemble|coverage|baseline-ensemble|validation.aurc}} / {{s:ensemble|coverage-shifted|baseline-ensemble|validation.aurc}} / {{s:ensemble|coverage-idd|baseline-ensemble|validation.aurc}} |
           | ensemble of the 2 seeds | predictive entropy | {{s:ensemble|coverage|baseline-ensemble+entropy|miou@0.6}} {{s:ensemble|coverage|baseline-ensemble+entropy|miou@0.6|ci}} | {{s:ensemble|coverage-shifted|baseline-ensemble+entropy|miou@0.6}} {{s:ensemble|coverage-shifted|baseline-ensemble+entropy|miou@0.6|ci}} | {{s:ensemble|coverage-idd|baseline-ensemble+entropy|miou@0.6}} {{s:ensemble|coverage-idd|baseline-ensemble+entropy|miou@0.6|ci}} | {{s:ensemble|coverage|baseline-ensemble+entropy|validation.aurc}} / {{s:ensemble|coverage-shifted|baseline-ensemble+entropy|validation.aurc}} / {{s:ensemble|coverage-idd|baseline-ensemble+entropy|validation.aurc}} |
           | ensemble of the 2 seeds | mutual information | {{s:ensemble|coverage|baseline-ensemble+mi|miou@0.6}} {{s:ensemble|coverage|baseline-ensemble+mi|miou@0.6|ci}} | {{s:ensemble|coverage-shifted|baseline-ensemble+mi|miou@0.6}} {{s:ensemble|coverage-shifted|baseline-ensemble+mi|miou@0.6|ci}} | {{s:ensemble|coverage-idd|baseline-ensemble+mi|miou@0.6}} {{s:ensemble|coverage-idd|baseline-ensemble+mi|miou@0.6|ci}} | {{s:ensemble|coverage|baseline-ensemble+mi|validation.aurc}} / {{s:ensemble|coverage-shifted|baseline-ensemble+mi|validation.aurc}} / {{s:ensemble|coverage-idd|baseline-ensemble+mi|validation.aurc}} |
+      - caption: Test-time flip, mIoU at 60% coverage (one network, seed 0 retrained; 95% bootstrap interval over test frames)
+        source: "`docs/results-tta/` (`selseg experiment experiments/camvid_table1.yaml --schedule cpu --rows baseline baseline-tta-flip baseline-tta-flip+entropy baseline-tta-flip+mi --seeds 0 --tasks coverage coverage-shifted coverage-idd`)"
+        markdown: |
+          | network | score | clean CamVid mIoU@60% | shifted CamVid mIoU@60% | IDD mIoU@60% | validation AURC clean / shifted / IDD (lower: chosen) |
+          |---|---|---|---|---|---|
+          | baseline, retrained seed 0 (one network) | max-softmax | {{s:tta|coverage|baseline|miou@0.6}} {{s:tta|coverage|baseline|miou@0.6|ci}} | {{s:tta|coverage-shifted|baseline|miou@0.6}} {{s:tta|coverage-shifted|baseline|miou@0.6|ci}} | {{s:tta|coverage-idd|baseline|miou@0.6}} {{s:tta|coverage-idd|baseline|miou@0.6|ci}} | {{s:tta|coverage|baseline|validation.aurc}} / {{s:tta|coverage-shifted|baseline|validation.aurc}} / {{s:tta|coverage-idd|baseline|validation.aurc}} |
+          | flip TTA of that network | mean max-softmax | {{s:tta|coverage|baseline-tta-flip|miou@0.6}} {{s:tta|coverage|baseline-tta-flip|miou@0.6|ci}} | {{s:tta|coverage-shifted|baseline-tta-flip|miou@0.6}} {{s:tta|coverage-shifted|baseline-tta-flip|miou@0.6|ci}} | {{s:tta|coverage-idd|baseline-tta-flip|miou@0.6}} {{s:tta|coverage-idd|baseline-tta-flip|miou@0.6|ci}} | {{s:tta|coverage|baseline-tta-flip|validation.aurc}} / {{s:tta|coverage-shifted|baseline-tta-flip|validation.aurc}} / {{s:tta|coverage-idd|baseline-tta-flip|validation.aurc}} |
+          | flip TTA of that network | predictive entropy | {{s:tta|coverage|baseline-tta-flip+entropy|miou@0.6}} {{s:tta|coverage|baseline-tta-flip+entropy|miou@0.6|ci}} | {{s:tta|coverage-shifted|baseline-tta-flip+entropy|miou@0.6}} {{s:tta|coverage-shifted|baseline-tta-flip+entropy|miou@0.6|ci}} | {{s:tta|coverage-idd|baseline-tta-flip+entropy|miou@0.6}} {{s:tta|coverage-idd|baseline-tta-flip+entropy|miou@0.6|ci}} | {{s:tta|coverage|baseline-tta-flip+entropy|validation.aurc}} / {{s:tta|coverage-shifted|baseline-tta-flip+entropy|validation.aurc}} / {{s:tta|coverage-idd|baseline-tta-flip+entropy|validation.aurc}} |
+          | flip TTA of that network | mutual information (between the views) | {{s:tta|coverage|baseline-tta-flip+mi|miou@0.6}} {{s:tta|coverage|baseline-tta-flip+mi|miou@0.6|ci}} | {{s:tta|coverage-shifted|baseline-tta-flip+mi|miou@0.6}} {{s:tta|coverage-shifted|baseline-tta-flip+mi|miou@0.6|ci}} | {{s:tta|coverage-idd|baseline-tta-flip+mi|miou@0.6}} {{s:tta|coverage-idd|baseline-tta-flip+mi|miou@0.6|ci}} | {{s:tta|coverage|baseline-tta-flip+mi|validation.aurc}} / {{s:tta|coverage-shifted|baseline-tta-flip+mi|validation.aurc}} / {{s:tta|coverage-idd|baseline-tta-flip+mi|validation.aurc}} |
   - title: Active learning in the new domain
     question: Does a CamVid network that chooses which Indian frames to label by what it rejects learn IDD faster than with frames chosen at random?
     short: >-

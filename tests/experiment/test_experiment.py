@@ -583,6 +583,7 @@ def test_a_tta_row_evaluates_each_seed_with_its_views_and_redoes_them_when_they_
     assert summary["coverage"]["two-stage-tta+mi"]["numbers"]["aurc"] == pytest.approx(
         metrics["scorers"]["mutual_information"]["coverage"]["aurc"])
     assert "| two-stage-tta | max_softmax | 1 seed, TTA flip |" in (tmp_path / "exp" / "summary.md").read_text()
+    assert any(line.startswith("selseg experiment: two-stage-tta (two-stage seed 1, TTA flip) evaluated") for line in lines)
     # other views: calibration and evaluation redone
     raw["rows"][-2]["tta"] = {"flip": True, "scales": [1.0, 0.5]}
     experiment.write_text(yaml.safe_dump(raw))
@@ -591,6 +592,7 @@ def test_a_tta_row_evaluates_each_seed_with_its_views_and_redoes_them_when_they_
     assert json.loads((folder / "metrics.json").read_text())["manifest"]["tta"] == {"scales": [1.0, 0.5], "flip": True}
     assert json.loads((folder / "calibration.json").read_text())["tta"] == {"scales": [1.0, 0.5], "flip": True}
     assert "| two-stage-tta | max_softmax | 1 seed, TTA flip x 2 scales |" in (tmp_path / "exp" / "summary.md").read_text()
+    assert "selseg experiment: two-stage-tta (two-stage seed 1, TTA flip x 2 scales) evaluated" in lines[-1]
     written = publish(spec, tmp_path / "exp", tmp_path / "pub")
     assert tmp_path / "pub" / "two-stage-tta" / "seed1" / "coverage.json" in written
     shutil.rmtree(tmp_path / "exp")

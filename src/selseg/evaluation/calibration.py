@@ -40,6 +40,13 @@ def tta_record(tta: tuple[tuple[float, ...], bool] | None) -> dict | None:
     return None if tta is None else {"scales": [float(s) for s in tta[0]], "flip": bool(tta[1])}
 
 
+def tta_label(record: dict) -> str:
+    """A :func:`tta_record`'s views in words: "flip", "3 scales", "flip x 3 scales"."""
+    views = [*(["flip"] if record["flip"] else []),
+             *([f"{len(record['scales'])} scales"] if len(record["scales"]) > 1 else [])]
+    return " x ".join(views)
+
+
 @dataclass
 class Calibration:
     checkpoint: str

@@ -16,7 +16,7 @@ from selseg.api.evaluation import calibrate, evaluate_checkpoint, test_set_check
 from selseg.api.training import train as train_config
 from selseg.config import ConfigError, load_config
 from selseg.data.formats import format_class_table
-from selseg.evaluation.calibration import Calibration, tta_record
+from selseg.evaluation.calibration import Calibration, tta_label, tta_record
 from selseg.evaluation.result import EvaluationResult
 from selseg.experiment.restored import RESTORED_MARK, drop_restored, drop_restored_task, is_restored, read_json
 from selseg.experiment.spec import ExperimentSpec, RowSpec, TestSetSpec
@@ -468,7 +468,7 @@ def run_experiment(spec: ExperimentSpec, schedule: str | None = None, rows: list
                 start = time.time()
                 evaluate_run(spec, run, test_sets, reevaluate, 0, schedule, progress, tasks)
                 what = (f"ensemble of {row.ensemble_of} seeds {list(row.seeds)}" if row.ensemble_of
-                        else f"{row.tta_of} seed {run.seed}") + (f", test-time augmentation {run.tta}" if run.tta else "")
+                        else f"{row.tta_of} seed {run.seed}") + (f", TTA {tta_label(tta_record(run.tta))}" if run.tta else "")
                 log(f"selseg experiment: {row.name} ({what}) evaluated ({time.time() - start:.0f} s)")
     drop_restored_of_other_builds(spec, test_sets, [run for r in spec.rows if r.config for run in row_runs(spec, r, schedule)],
                                   log)

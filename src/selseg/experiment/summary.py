@@ -7,7 +7,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from selseg.evaluation.calibration import Calibration, tta_record
+from selseg.evaluation.calibration import Calibration, tta_label, tta_record
 from selseg.evaluation.result import EvaluationResult
 from selseg.experiment.restored import is_restored, restored_wall_time
 
@@ -55,9 +55,7 @@ def runs_label(entry: dict, short: bool = False) -> str:
              else str(n) if short and not entry.get("tta") else f"{n} seed{'s' * (n > 1)}")
     tta = entry.get("tta")
     if tta:
-        views = [*(["flip"] if tta["flip"] else []),
-                 *([f"{len(tta['scales'])} scales"] if len(tta["scales"]) > 1 else [])]
-        label += f", TTA {' x '.join(views)}"
+        label += f", TTA {tta_label(tta)}"
     return label
 
 
