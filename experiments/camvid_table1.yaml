@@ -169,6 +169,10 @@ rows:
   - {name: baseline-tta-flip, tta_of: baseline, tta: {flip: true}, score: max_softmax, seeds: [0, 1]}
   - {name: baseline-tta-flip+entropy, scores_of: baseline-tta-flip, score: entropy}
   - {name: baseline-tta-flip+mi, scores_of: baseline-tta-flip, score: mutual_information}
+  # and at three scales (0.75, 1, 1.25 of the evaluation size, each with its mirror: 6 views,
+  # resized back to the frame before averaging)
+  - {name: baseline-tta-flip-scales, tta_of: baseline, tta: {flip: true, scales: [0.75, 1.0, 1.25]}, score: max_softmax, seeds: [0, 1]}
+  - {name: baseline-tta-flip-scales+entropy, scores_of: baseline-tta-flip-scales, score: entropy}
   # issue 39: the fast deployed network, oodcon-cutmix's recipe at output stride 16 with DeepLabV3+'s
   # skip from the encoder's stride-4 features (model.seg_decoder=deeplabv3plus; docs/performance.md)
   - {name: oodcon-cutmix-os16-skip, config: configs/camvid/oodcon_cutmix.yaml, score: ood_decoder,
