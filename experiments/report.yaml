@@ -328,9 +328,21 @@ questions:
       {{s:tta|coverage|baseline-tta-flip+mi|miou@0.6}}). The flip costs as much as a second member
       (docs/performance.md: 10.0 frames/s int8 at 360x480, 2 threads, both) and buys about half as
       much. So **issue 34's goal is not met by any of its scores**: every score chosen on validation
-      is within about 0.01 of the cheapest, the single network's own max-softmax. Not measured: more members
-      (each costs a training: ~12 min here), the ImageNet rows' ensembles, multi-scale TTA's
-      mIoU (its latency is measured: 3.3 frames/s), TTA of the ensemble.
+      is within about 0.01 of the cheapest, the single network's own max-softmax.
+
+      Three scales (the `baseline-tta-flip-scales` rows: 0.75, 1 and 1.25 of the evaluation size,
+      each with its mirror: 6 views; measured on clean CamVid and IDD, not on shifted CamVid for
+      lack of time) do change the segmentation on clean CamVid (mIoU
+      {{s:tta|coverage|baseline-tta-flip-scales|miou}} against {{s:tta|coverage|baseline|miou}}) and
+      lower its validation AURC most; validation picks their entropy (by 0.0004 over their mean
+      max-softmax), which keeps {{s:tta|coverage|baseline-tta-flip-scales+entropy|miou@0.6}} at 60%:
+      +0.005, while the unchosen mean max-softmax would have kept
+      {{s:tta|coverage|baseline-tta-flip-scales|miou@0.6}}. On IDD the scales do not help (validation
+      AURC {{s:tta|coverage-idd|baseline-tta-flip-scales+entropy|validation.aurc}} against the flip's
+      {{s:tta|coverage-idd|baseline-tta-flip+entropy|validation.aurc}}; test mIoU@60%
+      {{s:tta|coverage-idd|baseline-tta-flip-scales+entropy|miou@0.6}}), and they cost 3.3 frames/s.
+      Not measured: more members (each costs a training: ~12 min here), the ImageNet rows'
+      ensembles, multi-scale TTA on shifted CamVid, TTA of the ensemble.
     tables:
       - caption: mIoU at 60% coverage (seed 0's or the ensemble's 95% bootstrap interval over test frames)
         source: "`docs/results-ensemble/` (`selseg experiment experiments/camvid_table1.yaml --rows baseline baseline-ensemble baseline-ensemble+entropy baseline-ensemble+mi --tasks coverage coverage-shifted coverage-idd`)"
@@ -341,8 +353,8 @@ questions:
           | ensemble of the 2 seeds | mean max-softmax | {{s:ensemble|coverage|baseline-ensemble|miou@0.6}} {{s:ensemble|coverage|baseline-ensemble|miou@0.6|ci}} | {{s:ensemble|coverage-shifted|baseline-ensemble|miou@0.6}} {{s:ensemble|coverage-shifted|baseline-ensemble|miou@0.6|ci}} | {{s:ensemble|coverage-idd|baseline-ensemble|miou@0.6}} {{s:ensemble|coverage-idd|baseline-ensemble|miou@0.6|ci}} | {{s:ensemble|coverage|baseline-ensemble|validation.aurc}} / {{s:ensemble|coverage-shifted|baseline-ensemble|validation.aurc}} / {{s:ensemble|coverage-idd|baseline-ensemble|validation.aurc}} |
           | ensemble of the 2 seeds | predictive entropy | {{s:ensemble|coverage|baseline-ensemble+entropy|miou@0.6}} {{s:ensemble|coverage|baseline-ensemble+entropy|miou@0.6|ci}} | {{s:ensemble|coverage-shifted|baseline-ensemble+entropy|miou@0.6}} {{s:ensemble|coverage-shifted|baseline-ensemble+entropy|miou@0.6|ci}} | {{s:ensemble|coverage-idd|baseline-ensemble+entropy|miou@0.6}} {{s:ensemble|coverage-idd|baseline-ensemble+entropy|miou@0.6|ci}} | {{s:ensemble|coverage|baseline-ensemble+entropy|validation.aurc}} / {{s:ensemble|coverage-shifted|baseline-ensemble+entropy|validation.aurc}} / {{s:ensemble|coverage-idd|baseline-ensemble+entropy|validation.aurc}} |
           | ensemble of the 2 seeds | mutual information | {{s:ensemble|coverage|baseline-ensemble+mi|miou@0.6}} {{s:ensemble|coverage|baseline-ensemble+mi|miou@0.6|ci}} | {{s:ensemble|coverage-shifted|baseline-ensemble+mi|miou@0.6}} {{s:ensemble|coverage-shifted|baseline-ensemble+mi|miou@0.6|ci}} | {{s:ensemble|coverage-idd|baseline-ensemble+mi|miou@0.6}} {{s:ensemble|coverage-idd|baseline-ensemble+mi|miou@0.6|ci}} | {{s:ensemble|coverage|baseline-ensemble+mi|validation.aurc}} / {{s:ensemble|coverage-shifted|baseline-ensemble+mi|validation.aurc}} / {{s:ensemble|coverage-idd|baseline-ensemble+mi|validation.aurc}} |
-      - caption: Test-time flip, mIoU at 60% coverage (one network, seed 0 retrained; 95% bootstrap interval over test frames)
-        source: "`docs/results-tta/` (`selseg experiment experiments/camvid_table1.yaml --schedule cpu --rows baseline baseline-tta-flip baseline-tta-flip+entropy baseline-tta-flip+mi --seeds 0 --tasks coverage coverage-shifted coverage-idd`)"
+      - caption: Test-time augmentation, mIoU at 60% coverage (one network, seed 0 retrained; 95% bootstrap interval over test frames)
+        source: "`docs/results-tta/` (`selseg experiment experiments/camvid_table1.yaml --schedule cpu --rows baseline baseline-tta-flip baseline-tta-flip+entropy baseline-tta-flip+mi --seeds 0 --tasks coverage coverage-shifted coverage-idd`; the scales rows `--rows baseline-tta-flip-scales baseline-tta-flip-scales+entropy --seeds 0`, clean CamVid and IDD)"
         markdown: |
           | network | score | clean CamVid mIoU@60% | shifted CamVid mIoU@60% | IDD mIoU@60% | validation AURC clean / shifted / IDD (lower: chosen) |
           |---|---|---|---|---|---|
@@ -350,6 +362,8 @@ questions:
           | flip TTA of that network | mean max-softmax | {{s:tta|coverage|baseline-tta-flip|miou@0.6}} {{s:tta|coverage|baseline-tta-flip|miou@0.6|ci}} | {{s:tta|coverage-shifted|baseline-tta-flip|miou@0.6}} {{s:tta|coverage-shifted|baseline-tta-flip|miou@0.6|ci}} | {{s:tta|coverage-idd|baseline-tta-flip|miou@0.6}} {{s:tta|coverage-idd|baseline-tta-flip|miou@0.6|ci}} | {{s:tta|coverage|baseline-tta-flip|validation.aurc}} / {{s:tta|coverage-shifted|baseline-tta-flip|validation.aurc}} / {{s:tta|coverage-idd|baseline-tta-flip|validation.aurc}} |
           | flip TTA of that network | predictive entropy | {{s:tta|coverage|baseline-tta-flip+entropy|miou@0.6}} {{s:tta|coverage|baseline-tta-flip+entropy|miou@0.6|ci}} | {{s:tta|coverage-shifted|baseline-tta-flip+entropy|miou@0.6}} {{s:tta|coverage-shifted|baseline-tta-flip+entropy|miou@0.6|ci}} | {{s:tta|coverage-idd|baseline-tta-flip+entropy|miou@0.6}} {{s:tta|coverage-idd|baseline-tta-flip+entropy|miou@0.6|ci}} | {{s:tta|coverage|baseline-tta-flip+entropy|validation.aurc}} / {{s:tta|coverage-shifted|baseline-tta-flip+entropy|validation.aurc}} / {{s:tta|coverage-idd|baseline-tta-flip+entropy|validation.aurc}} |
           | flip TTA of that network | mutual information (between the views) | {{s:tta|coverage|baseline-tta-flip+mi|miou@0.6}} {{s:tta|coverage|baseline-tta-flip+mi|miou@0.6|ci}} | {{s:tta|coverage-shifted|baseline-tta-flip+mi|miou@0.6}} {{s:tta|coverage-shifted|baseline-tta-flip+mi|miou@0.6|ci}} | {{s:tta|coverage-idd|baseline-tta-flip+mi|miou@0.6}} {{s:tta|coverage-idd|baseline-tta-flip+mi|miou@0.6|ci}} | {{s:tta|coverage|baseline-tta-flip+mi|validation.aurc}} / {{s:tta|coverage-shifted|baseline-tta-flip+mi|validation.aurc}} / {{s:tta|coverage-idd|baseline-tta-flip+mi|validation.aurc}} |
+          | flip x 3 scales (0.75, 1, 1.25) of that network | mean max-softmax | {{s:tta|coverage|baseline-tta-flip-scales|miou@0.6}} {{s:tta|coverage|baseline-tta-flip-scales|miou@0.6|ci}} | not measured | {{s:tta|coverage-idd|baseline-tta-flip-scales|miou@0.6}} {{s:tta|coverage-idd|baseline-tta-flip-scales|miou@0.6|ci}} | {{s:tta|coverage|baseline-tta-flip-scales|validation.aurc}} / n/a / {{s:tta|coverage-idd|baseline-tta-flip-scales|validation.aurc}} |
+          | flip x 3 scales (0.75, 1, 1.25) of that network | predictive entropy | {{s:tta|coverage|baseline-tta-flip-scales+entropy|miou@0.6}} {{s:tta|coverage|baseline-tta-flip-scales+entropy|miou@0.6|ci}} | not measured | {{s:tta|coverage-idd|baseline-tta-flip-scales+entropy|miou@0.6}} {{s:tta|coverage-idd|baseline-tta-flip-scales+entropy|miou@0.6|ci}} | {{s:tta|coverage|baseline-tta-flip-scales+entropy|validation.aurc}} / n/a / {{s:tta|coverage-idd|baseline-tta-flip-scales+entropy|validation.aurc}} |
   - title: Active learning in the new domain
     question: Does a CamVid network that chooses which Indian frames to label by what it rejects learn IDD faster than with frames chosen at random?
     short: >-
