@@ -18,8 +18,6 @@ import argparse
 
 
 def main() -> None:
-    from selseg.experiment.active_learning import LoopPlan, publish_loop, run_active_learning
-
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--checkpoint", required=True, help="the network trained in the first domain")
     p.add_argument("--pool", required=True, help="unlabelled frames of the new domain (named as frames of the split)")
@@ -39,15 +37,25 @@ def main() -> None:
     p.add_argument("--summary-only", action="store_true",
                    help="start nothing: the curves of the rounds evaluated so far (each chain to its first unfinished round)")
     a = p.parse_args()
+    from selseg.cli.main import user_errors  # after parsing: --help and usage errors answer at once
+    from selseg.experiment.active_learning import LoopPlan, publish_loop, run_active_learning
+
     plan = LoopPlan(checkpoint=a.checkpoint, config=a.config, pool=a.pool, test_set=a.test_set, out=a.out,
                     rounds=tuple(a.rounds), rules=tuple(a.rules), seeds=tuple(a.seeds), score=a.score,
                     coverage=a.coverage, resize=tuple(a.resize), label_map=a.label_map, overrides=tuple(a.set),
                     bootstrap=a.bootstrap)
-    run_active_learning(plan, log=lambda line: print(f"active-learning: {line}", flush=True),
-                        summary_only=a.summary_only)
-    if a.publish:
-        written = publish_loop(a.out, a.publish)
-        print(f"active-learning: published {len(written)} files to {a.publish}")
+    try:
+        plan.check()
+    except ValueError as err:  # bad --rules / --rounds
+        p.error(str(err))
+    try:
+        run_active_learning(plan, log=lambda line: print(f"active-learning: {line}", flush=True),
+                            summary_only=a.summary_only)
+        if a.publish:
+            written = publish_loop(a.out, a.publish)
+            print(f"active-learning: published {len(written)} files to {a.publish}")
+    except user_errors() as err:  # a missing file or folder, a bad dataset: one line, exit status 2
+        p.exit(2, f"active-learning: error: {err}\n")
 
 
 if __name__ == "__main__":

@@ -96,6 +96,7 @@ def test_summary_only_gives_the_curves_of_the_finished_rounds_and_starts_nothing
     plan = plan_for(world, tmp_path / "al", rules=("random",), rounds=(4,))
     with pytest.raises(DatasetError, match="start network is not evaluated"):
         run_active_learning(plan, log=lambda *_: None, summary_only=True)
+    assert not (tmp_path / "al").exists()
     rows = run_active_learning(plan, log=lambda *_: None)
     # a plan with a further round and another seed: only the finished round of seed 0 is in the curves
     wider = dataclasses.replace(plan, rounds=(4, 6), seeds=(0, 1))

@@ -120,7 +120,6 @@ def run_active_learning(plan: LoopPlan, progress: ProgressCallback | None = None
     its first unfinished round), e.g. after a loop was stopped with some chains further on."""
     plan.check()
     out = Path(plan.out)
-    out.mkdir(parents=True, exist_ok=True)
     _, pool_names = pool_frames(plan.pool)  # listed once: the overlap check and the size check read it
     check_pool_apart_from_test(plan.pool, pool_names, plan.test_set)
     pool_size = len(pool_names)
@@ -128,6 +127,7 @@ def run_active_learning(plan: LoopPlan, progress: ProgressCallback | None = None
         raise DatasetError(f"{plan.pool}: {pool_size} frames, fewer than the last round's {plan.rounds[-1]}")
     if summary_only and not (out / "start" / "eval" / "metrics.json").is_file():
         raise DatasetError(f"{out}: the start network is not evaluated: nothing to summarise")
+    out.mkdir(parents=True, exist_ok=True)  # after the checks: a refused plan leaves no folder behind
     start_result, start_eval = _evaluate(plan, plan.checkpoint, out / "start" / "eval")
     rows = [{"rule": "start", "seed": None, "labelled": 0, **_metrics_row(start_result, plan.score, plan.coverage),
              "select_s": 0.0, "train_s": 0.0, "eval_s": start_eval}]
