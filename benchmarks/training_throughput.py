@@ -158,7 +158,9 @@ def measure_parts(module, datamodule, steps: int, warmup: int = 3) -> tuple[dict
     """Median seconds of each part of a training step, over ``steps`` steps after ``warmup``."""
     timer = PartTimer()
     model = module.model
-    for part in ("encoder", "seg_decoder", "ood_decoder", "projection_head"):
+    # the encoder's timm body: a skip decoder's encoder is called through forward_with_low_level
+    timer.hook(getattr(model.encoder, "body", model.encoder), "forward: encoder")
+    for part in ("seg_decoder", "ood_decoder", "projection_head"):
         timer.hook(getattr(model, part), f"forward: {part}")
     criterion = module.criterion
     for term in criterion.weights:

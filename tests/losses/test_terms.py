@@ -133,3 +133,13 @@ def test_criterion_streamed_oodcon_equals_dense():
     assert streamed.item() == pytest.approx(dense.item(), rel=1e-6)
     with pytest.raises(ValueError, match="oodcon_implementation"):
         Criterion({"oodcon": 1.0}, oodcon_implementation="flash")
+
+
+def test_criterion_heads_are_the_logits_its_terms_read():
+    from selseg.losses.criterion import Criterion
+
+    assert Criterion({"ce": 1.0, "oodcon": 1.0}).heads == ("seg_logits",)
+    assert Criterion({"bce": 1.0}).heads == ("ood_logits",)
+    assert Criterion({"oodcon": 1.0}).heads == ()
+    assert Criterion({"failure": 1.0}).heads == ("seg_logits", "ood_logits")
+    assert Criterion({"kl_uniform": 1.0, "bce": 1.0, "ce": 0.0}).heads == ("seg_logits", "ood_logits")

@@ -84,3 +84,23 @@ def test_pretrained_from_local_file(tmp_path):
     save_file(reference.state_dict(), str(tmp_path / "w.safetensors"))
     model = build_model(3, pretrained=True, weights_path=str(tmp_path / "w.safetensors"))
     torch.testing.assert_close(model.encoder.body.conv1.weight, reference.conv1.weight)
+
+
+def test_heads_not_asked_for_are_not_run():
+    torch.manual_seed(0)
+    model = build_model(num_classes=3, backbone="test_resnet").eval()
+    calls = []
+    model.seg_decoder.register_forward_hook(lambda *_: calls.append("seg"))
+    model.ood_decoder.register_forward_hook(lambda *_: calls.append("ood"))
+    x = torch.rand(1, 3, 32, 40)
+    both = model(x)
+    calls.clear()
+    ood_only = model(x, heads=("ood_logits",))
+    assert calls == ["ood"] and set(ood_only) == {"ood_logits"}
+    torch.testing.assert_close(ood_only["ood_logits"], both["ood_logits"])
+    calls.clear()
+    seg_only = model(x, heads=("seg_logits",))
+    assert calls == ["seg"] and set(seg_only) == {"seg_logits"}
+    torch.testing.assert_close(seg_only["seg_logits"], both["seg_logits"])
+    with pytest.raises(ValueError, match="heads"):
+        model(x, heads=("seg",))

@@ -17,6 +17,9 @@ from selseg.losses.supcon_two_class import supcon_two_class_loss
 from selseg.losses.weighted_ce import weighted_cross_entropy
 
 LOSS_TERMS = ("ce", "oodcon", "supcon", "bce", "failure", "kl_uniform")
+# the network's logits each term reads (the contrastive terms read the projections)
+TERM_HEADS = {"ce": ("seg_logits",), "oodcon": (), "supcon": (), "bce": ("ood_logits",),
+              "failure": ("seg_logits", "ood_logits"), "kl_uniform": ("seg_logits",)}
 
 
 class Criterion(nn.Module):
@@ -59,6 +62,12 @@ class Criterion(nn.Module):
     def gathers(self) -> bool:
         """Whether OoDCon runs over every rank's vectors in this process now."""
         return distributed_world() > 1 and self.gather_across_ranks is not False
+
+    @property
+    def heads(self) -> tuple[str, ...]:
+        """The logits the terms read, in the network's order (``seg_logits``, ``ood_logits``)."""
+        wanted = {head for name in self.weights for head in TERM_HEADS[name]}
+        return tuple(head for head in ("seg_logits", "ood_logits") if head in wanted)
 
     @property
     def needs_embeddings(self) -> bool:

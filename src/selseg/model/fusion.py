@@ -8,13 +8,18 @@ import copy
 from torch import nn
 from torch.nn.utils.fusion import fuse_conv_bn_eval
 
+from selseg.model.atrous import AtrousConv2d
+
+# convolutions whose weight and bias are the whole layer (timm's Conv2dSame pads its own way)
+_CONVS = (nn.Conv2d, AtrousConv2d)
+
 
 def _fuse_sequential(seq: nn.Sequential) -> int:
     fused = 0
     names = list(seq._modules)
     for a, b in zip(names, names[1:]):
         conv, bn = seq._modules[a], seq._modules[b]
-        if type(conv) is nn.Conv2d and type(bn) is nn.BatchNorm2d:
+        if type(conv) in _CONVS and type(bn) is nn.BatchNorm2d:
             seq._modules[a] = fuse_conv_bn_eval(conv, bn)
             seq._modules[b] = nn.Identity()
             fused += 1
@@ -25,7 +30,7 @@ def _fuse_named_pairs(module: nn.Module) -> int:
     """ResNet-style blocks: ``convN`` followed in ``forward`` by ``bnN``."""
     fused = 0
     for name, child in list(module._modules.items()):
-        if type(child) is nn.Conv2d and name.startswith("conv"):
+        if type(child) in _CONVS and name.startswith("conv"):
             bn_name = "bn" + name[len("conv"):]
             bn = module._modules.get(bn_name)
             if type(bn) is nn.BatchNorm2d:

@@ -6,12 +6,14 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from selseg.model.atrous import use_atrous_convolutions
 from selseg.model.encoder import DilatedEncoder
 from selseg.model.heads import (OoDDecoder, ProjectionHead, SegmentationDecoder, SkipOoDDecoder,
                                 SkipSegmentationDecoder)
 from selseg.model.preprocessing import InputNormalization
 
 PARTS = ("encoder", "seg_decoder", "ood_decoder", "projection_head")
+HEADS = ("seg_logits", "ood_logits")
 SEG_DECODERS = ("deeplabv3", "deeplabv3plus")
 
 
@@ -26,7 +28,10 @@ class SelectiveSegmenter(nn.Module):
     * with ``return_embeddings`` (default: ``self.training``) also ``features``
       [B, C, H/8, W/8] (encoder output) and ``projections`` [B, D, H/8, W/8] (not normalised).
 
-    The projection head is never run unless embeddings are asked for. ``normalize`` maps the
+    ``heads``: the logits to compute, a subset of :data:`HEADS` (default: both); a decoder
+    whose logits are not asked for is not run (a training stage whose loss reads only the
+    OoD logits skips the ASPP). The projection head is never run unless embeddings are asked
+    for. ``normalize`` maps the
     RGB input to what the encoder expects (default: ImageNet mean and std); its mean and std
     are buffers of the state dict.
     """
@@ -40,20 +45,24 @@ class SelectiveSegmenter(nn.Module):
         self.ood_decoder = ood_decoder
         self.projection_head = projection_head
 
-    def forward(self, images: torch.Tensor, return_embeddings: bool | None = None) -> dict[str, torch.Tensor]:
+    def forward(self, images: torch.Tensor, return_embeddings: bool | None = None,
+                heads: tuple[str, ...] = HEADS) -> dict[str, torch.Tensor]:
         if images.ndim != 4 or images.shape[1] != 3:
             raise ValueError(f"expected images [B, 3, H, W], got {tuple(images.shape)}")
+        if not set(heads) <= set(HEADS):
+            raise ValueError(f"heads must be a subset of {HEADS}, got {tuple(heads)}")
         size = (images.shape[-2], images.shape[-1])
         if getattr(self.encoder, "low_level_channels", None) is not None:
             features, low_level = self.encoder.forward_with_low_level(self.normalize(images))
         else:
             features, low_level = self.encoder(self.normalize(images)), None
-        out = {
-            "seg_logits": (self.seg_decoder(features, low_level, size) if isinstance(self.seg_decoder, SkipSegmentationDecoder)
-                           else self.seg_decoder(features, size)),
-            "ood_logits": (self.ood_decoder(features, low_level, size) if isinstance(self.ood_decoder, SkipOoDDecoder)
-                           else self.ood_decoder(features, size)),
-        }
+        out = {}
+        if "seg_logits" in heads:
+            out["seg_logits"] = (self.seg_decoder(features, low_level, size)
+                                 if isinstance(self.seg_decoder, SkipSegmentationDecoder) else self.seg_decoder(features, size))
+        if "ood_logits" in heads:
+            out["ood_logits"] = (self.ood_decoder(features, low_level, size) if isinstance(self.ood_decoder, SkipOoDDecoder)
+                                 else self.ood_decoder(features, size))
         if self.training if return_embeddings is None else return_embeddings:
             out["features"] = features
             out["projections"] = self.projection_head(features)
@@ -103,7 +112,7 @@ def build_model(num_classes: int, backbone: str = "resnet18", pretrained: bool =
         decoder = SkipSegmentationDecoder(channels, encoder.low_level_channels, num_classes, rates, decoder_channels)
     else:
         decoder = SegmentationDecoder(channels, num_classes, rates, decoder_channels)
-    return SelectiveSegmenter(
+    model = SelectiveSegmenter(
         encoder=encoder,
         seg_decoder=decoder,
         ood_decoder=(SkipOoDDecoder(channels, encoder.low_level_channels, tuple(ood_hidden)) if ood_decoder_skip
@@ -111,3 +120,6 @@ def build_model(num_classes: int, backbone: str = "resnet18", pretrained: bool =
         projection_head=ProjectionHead(channels, tuple(projection_hidden), projection_dim),
         normalize=InputNormalization(tuple(input_mean or encoder.input_mean), tuple(input_std or encoder.input_std)),
     )
+    # the dilated convolutions computed faster on CPUs, exactly (same parameters and state dict)
+    use_atrous_convolutions(model)
+    return model

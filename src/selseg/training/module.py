@@ -96,8 +96,12 @@ class SelSegModule(L.LightningModule):
 
     def _common_step(self, batch: dict, stage: str) -> tuple[dict[str, torch.Tensor], dict[str, torch.Tensor]]:
         batch = self._prepare(batch, stage)
-        outputs = self._network(self._inputs(batch["image"]), return_embeddings=self.criterion.needs_embeddings)
-        if self.class_map is not None:
+        # training computes only the logits the loss reads (stage 1 never runs the frozen OoD
+        # decoder, stage 2 never the ASPP); validation also the segmentation, for the mIoU
+        heads = self.criterion.heads if stage == "train" else tuple(dict.fromkeys(("seg_logits", *self.criterion.heads)))
+        outputs = self._network(self._inputs(batch["image"]), return_embeddings=self.criterion.needs_embeddings,
+                                heads=heads)
+        if self.class_map is not None and "seg_logits" in outputs:
             outputs = mapped_outputs(outputs, self.class_map)
         terms = self.criterion(outputs, batch["seg"], batch["ood_target"])
         bs = batch["image"].shape[0]
