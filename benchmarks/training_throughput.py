@@ -13,7 +13,8 @@ Four measurements, in one process, on the threads torch uses (``torch.get_num_th
    counting, so the figure is the same before and after them).
 3. **parts of a step**, in a loop of ``--steps`` steps (after 3 warm-up steps) over the
    config's training items read in this process: the loader's work for one batch (decode,
-   resize, crop, OoD image), the paste augmentation, each part's forward (encoder, decoders,
+   resize, crop, OoD image; from a frame cache in a temporary folder when the config caches
+   frames, as a run does), the paste augmentation, each part's forward (encoder, decoders,
    projection head), each loss term, the backward pass, the optimizer; medians.
 4. **the real loop**: ``selseg.train`` itself for ``--loop-steps`` steps of the stage (the
    config's loaders and workers, Lightning's loop, no validation, no checkpoint inside the timed
@@ -110,7 +111,11 @@ def build_stage(cfg, stage_name: str):
     from selseg.model.checkpoint import model_from_config
     from selseg.training.module import SelSegModule
 
-    datamodule = SelSegDataModule(cfg.data)
+    cache = tempfile.mkdtemp(prefix="selseg-throughput-cache-")  # as a run folder's frame_cache
+    try:
+        datamodule = SelSegDataModule(cfg.data, cache_dir=cache)
+    except TypeError:  # a selseg before the frame cache
+        datamodule = SelSegDataModule(cfg.data)
     L.seed_everything(cfg.seed, verbose=False)
     model = model_from_config(cfg.model, datamodule.network_table.num_classes)
     stage = cfg.stages[stage_name]

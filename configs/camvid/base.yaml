@@ -11,7 +11,10 @@ data:
   crop_size: [128, 128]
   batch_size: 8
   val_batch_size: 8
-  num_workers: 2
+  # no loader workers: the frames are decoded once (data.cache_frames) and a sample costs ~1 ms;
+  # worker processes on 2 cores take the cores the network's threads need (stage 2 trains 1.4x
+  # faster without them: docs/performance.md, "Training throughput")
+  num_workers: 0
   void_is_ood: true
 # the encoder: EfficientNet-Lite0 from its offline ImageNet weights, output stride 8 (chosen by
 # measurement: docs/performance.md, "Encoders"); the paper's ResNet-18 from scratch is the

@@ -19,6 +19,9 @@ data:
   batch_size: 8
   val_batch_size: 4
   num_workers: 8
+  # decoded frames would take 2975 x 1.5 MB (Cityscapes) + 70000 x 1.4 MB (BDD100K) and 1.2 M
+  # ImageNet images in the run folder: decoded per sample instead, by the 8 workers
+  cache_frames: false
   void_is_ood: true
 augmentation: {name: cutmix, probability: 1.0, max_crops: 2, crop_area: [0.05, 0.3]}
 loss: {temperature: 0.1, rejection_ratio: 0.2, max_vectors: null}

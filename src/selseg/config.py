@@ -88,6 +88,10 @@ class DataConfig:
     batch_size: int = 8
     val_batch_size: int = 4
     num_workers: int = 2
+    # the training frames (resized) and OoD images decoded once into RUN/frame_cache when training
+    # starts, memory-mapped (selseg.data.frame_cache); false: decoded for every sample (datasets
+    # too large for the run folder's disk)
+    cache_frames: bool = True
     void_is_ood: bool = True  # void pixels of the in-distribution data are OoD pixels
     # SOURCE:TARGET (selseg.data.class_map): the labels are in TARGET's classes (data.in_dist's
     # table) and the network keeps SOURCE's; the segmentation loss is on its probabilities summed

@@ -3,6 +3,7 @@ with sampling weights) paired with OoD images, and the in-distribution validatio
 
 from __future__ import annotations
 
+import copy
 from pathlib import Path
 
 import lightning as L
@@ -14,6 +15,7 @@ from selseg.data.class_table import ClassTable, same_classes
 from selseg.data.errors import DatasetError
 from selseg.data.frame_list import only_frames, read_frame_list
 from selseg.data.formats import format_class_table, labelled_dataset
+from selseg.data.frame_cache import CachedFrames, CachedImages
 from selseg.data.image_folder import UnlabelledImageFolder
 from selseg.data.paired_with_ood import WithOoDImage
 from selseg.data.resumable_loader import ResumableLoader
@@ -72,11 +74,16 @@ class SelSegDataModule(L.LightningDataModule):
         scans_from: a run folder's ``dataset_scans.json``: splits whose files are unchanged
             since it was written are not read again (DDP ranks > 0, resumed runs); what was
             used is in :attr:`scans`, for :meth:`~selseg.data.scan_cache.ScanRecords.write`.
+        cache_dir: with ``data.cache_frames``, the training frames and OoD images are decoded
+            (and resized) once into this folder when training starts
+            (:mod:`selseg.data.frame_cache`); None: decoded for every sample.
     """
 
-    def __init__(self, data_cfg, scans_from: str | Path | None = None) -> None:
+    def __init__(self, data_cfg, scans_from: str | Path | None = None, cache_dir: str | Path | None = None) -> None:
         super().__init__()
         self.cfg = data_cfg
+        self.cache_dir = None if cache_dir is None or not data_cfg.cache_frames else Path(cache_dir)
+        self._items = None
         self.scans = ScanRecords(scans_from)
         self.class_table: ClassTable = format_class_table(data_cfg.in_dist.format, data_cfg.in_dist.class_table)
         self.class_map: ClassMap | None = None
@@ -91,6 +98,7 @@ class SelSegDataModule(L.LightningDataModule):
         self.train_sets = [labelled_dataset(d.format, d.root, d.train_split, d.class_table, PairedTransform(
             resize=d.resize or data_cfg.resize, crop=data_cfg.crop_size, hflip=data_cfg.hflip,
             scale=data_cfg.random_scale)) for d in sources]
+        self._train_resizes = [d.resize or data_cfg.resize for d in sources]
         self.train_sets = [only_frames(ds, read_frame_list(d.train_frames), d.train_frames) if d.train_frames else ds
                            for d, ds in zip(sources, self.train_sets)]
         for d, ds in zip(sources[1:], self.train_sets[1:]):
@@ -131,9 +139,28 @@ class SelSegDataModule(L.LightningDataModule):
 
     def training_items(self):
         """The training dataset: in-distribution items (concatenated when mixed), each with a
-        random OoD image unless the OoD part is ``none``."""
-        in_dist = self.train_set if len(self.train_sets) == 1 else ConcatDataset(self.train_sets)
-        return in_dist if self.ood_set is None else WithOoDImage(in_dist, self.ood_set)
+        random OoD image unless the OoD part is ``none``; from the frame cache when there is
+        one (built at the first call)."""
+        if self._items is None:
+            sets, ood = self.train_sets, self.ood_set
+            if self.cache_dir is not None:
+                sets, ood = self._cached_sets()
+            in_dist = sets[0] if len(sets) == 1 else ConcatDataset(sets)
+            self._items = in_dist if ood is None else WithOoDImage(in_dist, ood)
+        return self._items
+
+    def _cached_sets(self):
+        """The training sets and OoD images decoded once into :attr:`cache_dir`: each set's
+        resize done there, its random scale, crop and flip per sample (the same draws)."""
+        c = self.cfg
+        random_part = PairedTransform(crop=c.crop_size, hflip=c.hflip, scale=c.random_scale)
+        sets = []
+        for ds, resize in zip(self.train_sets, self._train_resizes):
+            deterministic = copy.copy(ds)
+            deterministic.transform = PairedTransform(resize=resize)
+            sets.append(CachedFrames(deterministic, random_part, self.cache_dir, resize, c.num_workers))
+        ood = None if self.ood_set is None else CachedImages(self.ood_set, self.cache_dir, c.num_workers)
+        return sets, ood
 
     def train_dataloader(self) -> DataLoader:
         # mixed: an epoch draws as many samples as the datasets hold, in the configured shares

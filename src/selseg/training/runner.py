@@ -33,6 +33,8 @@ from selseg.training.stage_reuse import check_reusable
 from selseg.training.progress_log import ProgressLog, peak_rss_mib
 from selseg.training.run_folder import RunFolder
 
+FRAME_CACHE = "frame_cache"  # the run folder's decoded training frames (selseg.data.frame_cache)
+
 
 @dataclass
 class TrainResult:
@@ -141,7 +143,7 @@ def train(cfg, resume: bool = False, callbacks: list | None = None) -> TrainResu
     run = RunFolder(cfg.run_dir)
     # Everything that can fail on user input fails here, before the run folder is claimed.
     # Rank 0 scans the datasets; DDP's later ranks (and a resumed run) read its record of them.
-    datamodule = SelSegDataModule(cfg.data, scans_from=run.path / SCANS_FILE)
+    datamodule = SelSegDataModule(cfg.data, scans_from=run.path / SCANS_FILE, cache_dir=run.path / FRAME_CACHE)
     table = datamodule.class_table  # the labels'; the network's is datamodule.network_table
     class_weights = enet_class_weights(datamodule.class_pixel_counts)
     L.seed_everything(cfg.seed, workers=True, verbose=False)  # the initial weights follow the seed
