@@ -125,7 +125,8 @@ def build_stage(cfg, stage_name: str):
                           list(stage.trainable), lr=stage.lr, weight_decay=stage.weight_decay,
                           max_steps=stage.max_steps, lr_schedule=stage.lr_schedule, void_is_ood=cfg.data.void_is_ood,
                           num_classes=datamodule.class_table.num_classes, channels_last=cfg.model.channels_last,
-                          encoder_lr_factor=stage.encoder_lr_factor, class_map=datamodule.class_map)
+                          compile=cfg.trainer.compile, encoder_lr_factor=stage.encoder_lr_factor,
+                          class_map=datamodule.class_map)
     return datamodule, module
 
 
@@ -242,6 +243,7 @@ def measure_loop(config: str, overrides: list[str], stage_name: str, steps: int,
     wall = sum(timed_steps) + sum(gaps)
     batch = cfg.data.batch_size
     return {"steps": len(timed_steps), "median_step_s": statistics.median(timed_steps),
+            "first_step_s": clock.steps[0],  # with trainer.compile: the compilation's cost
             "median_gap_s": statistics.median(gaps), "images_per_s": batch * len(timed_steps) / wall,
             "network_share": sum(timed_steps) / wall, "wall_s_with_setup": total,
             "data_workers": cfg.data.num_workers}
@@ -293,7 +295,8 @@ def report(r: dict) -> str:
         loop = r["loop"]
         lines += ["", f"selseg.train, {loop['steps']} steps, {loop['data_workers']} loader workers: "
                   f"{loop['images_per_s']:.2f} images/s, step {loop['median_step_s']:.3f} s, gap "
-                  f"{loop['median_gap_s']:.4f} s (median), network's share of the wall time {loop['network_share']:.1%}"]
+                  f"{loop['median_gap_s']:.4f} s (median), network's share of the wall time {loop['network_share']:.1%}; "
+                  f"first step {loop['first_step_s']:.1f} s"]
     return "\n".join(lines)
 
 

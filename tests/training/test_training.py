@@ -150,6 +150,19 @@ def test_resume_refuses_a_different_config(tmp_path, trees):
         train(tiny_cfg(tmp_path, trees, steps=(2, 2), extra=["seed=5"]), resume=True)
 
 
+def test_resume_takes_other_loader_workers_and_frame_caching(tmp_path, trees):
+    from selseg.training.run_folder import RunFolder
+
+    cfg = tiny_cfg(tmp_path, trees, steps=(2, 2))
+    train(cfg)
+    # how frames are read is not what the run computes: a run folder of an earlier version
+    # (2 workers, no cache) resumes under today's configs
+    RunFolder(cfg.run_dir).check_config(tiny_cfg(tmp_path, trees, steps=(2, 2),
+                                                 extra=["data.num_workers=2", "data.cache_frames=false"]))
+    with pytest.raises(Exception, match=r"at \['data.batch_size'\]"):
+        RunFolder(cfg.run_dir).check_config(tiny_cfg(tmp_path, trees, steps=(2, 2), extra=["data.batch_size=3"]))
+
+
 def test_dataset_errors_come_before_the_run_folder(tmp_path, trees):
     (trees[0] / "trainannot" / "f0000.png").unlink()
     with pytest.raises(Exception, match="images without labels"):

@@ -238,6 +238,9 @@ def _tables_by_name(cfg: dict) -> dict:
 # how a run is shown, not what it computes: a resume may change them
 PRESENTATION_KEYS = {"trainer.enable_progress_bar", "trainer.progress_every_n_steps", "trainer.progress_every_s",
                      "trainer.verbose"}
+# how the training frames are read, not which frames or draws: a run started with loader workers
+# (the CamVid configs before the frame cache) resumes without them
+READING_KEYS = {"data.num_workers", "data.cache_frames"}
 
 
 def _differing_keys(a, b, prefix: str = "") -> list[str]:
@@ -249,7 +252,7 @@ def _differing_keys(a, b, prefix: str = "") -> list[str]:
     if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
         a, b = list(a), list(b)
     key = prefix.rstrip(".")
-    return [] if a == b or key in PRESENTATION_KEYS else [key]
+    return [] if a == b or key in PRESENTATION_KEYS or key in READING_KEYS else [key]
 
 
 def _alive(pid, host) -> bool:
