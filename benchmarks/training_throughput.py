@@ -104,38 +104,26 @@ class PartTimer:
 
 def build_stage(cfg, stage_name: str):
     """(datamodule, module) of a stage as ``selseg.train`` builds them."""
-    from selseg.augmentation import build_augmentation
     from selseg.data.datamodule import SelSegDataModule
-    from selseg.losses.criterion import Criterion
     from selseg.losses.weighted_ce import enet_class_weights
     from selseg.model.checkpoint import model_from_config
-    from selseg.training.module import SelSegModule
+    from selseg.training.runner import stage_module
 
     cache = tempfile.mkdtemp(prefix="selseg-throughput-cache-")  # as a run folder's frame_cache
-    try:
-        datamodule = SelSegDataModule(cfg.data, cache_dir=cache)
-    except TypeError:  # a selseg before the frame cache
-        datamodule = SelSegDataModule(cfg.data)
+    datamodule = SelSegDataModule(cfg.data, cache_dir=cache)
     L.seed_everything(cfg.seed, verbose=False)
     model = model_from_config(cfg.model, datamodule.network_table.num_classes)
-    stage = cfg.stages[stage_name]
-    criterion = Criterion(dict(stage.losses), enet_class_weights(datamodule.class_pixel_counts), cfg.loss.temperature,
-                          cfg.loss.rejection_ratio, cfg.loss.max_vectors, cfg.loss.implementation)
-    module = SelSegModule(model, criterion, build_augmentation(cfg.augmentation, stage.corruption),
-                          list(stage.trainable), lr=stage.lr, weight_decay=stage.weight_decay,
-                          max_steps=stage.max_steps, lr_schedule=stage.lr_schedule, void_is_ood=cfg.data.void_is_ood,
-                          num_classes=datamodule.class_table.num_classes, channels_last=cfg.model.channels_last,
-                          compile=cfg.trainer.compile, encoder_lr_factor=stage.encoder_lr_factor,
-                          class_map=datamodule.class_map)
-    return datamodule, module
+    if cfg.model.channels_last:
+        model = model.to(memory_format=torch.channels_last)
+    return datamodule, stage_module(cfg, stage_name, model, datamodule, enet_class_weights(datamodule.class_pixel_counts))
 
 
 def conv_backward_flops(grad_out_shape, x_shape, w_shape, _bias, _stride, _padding, _dilation, transposed,
                         _output_padding, _groups, output_mask, out_shape=None, **kwargs) -> int:
     """FLOPs of ``aten.convolution_backward``: each gradient asked for (input, weight) costs as
     many multiply-adds as the forward, ``grad_out`` elements x ``Cin / groups x kh x kw``.
-    (torch 2.14's own formula treats a grouped convolution as dense: a depthwise layer's
-    backward is counted hundreds of times over.)"""
+    (torch 2.14's own formula ignores ``groups``: a depthwise layer's backward is counted as a
+    dense layer's.)"""
     if transposed:
         raise NotImplementedError("transposed convolutions are not counted")
     forward = 2 * _prod(grad_out_shape) * _prod(w_shape[1:])
@@ -254,14 +242,19 @@ def main() -> None:
     parser.add_argument("--config", required=True)
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     parser.add_argument("--stage", default="stage1")
-    parser.add_argument("--steps", type=int, default=20, help="timed steps of the parts loop")
+    parser.add_argument("--steps", type=int, default=20, help="timed steps of the parts loop (>= 1)")
     parser.add_argument("--loop-steps", type=int, default=30, help="timed steps of selseg.train (0: skip)")
     parser.add_argument("--out", help="write the figures as JSON here")
     args = parser.parse_args()
+    if args.steps < 1 or args.loop_steps < 0:
+        parser.error(f"--steps must be >= 1 and --loop-steps >= 0, got {args.steps} and {args.loop_steps}")
 
-    from selseg.config import load_config
+    from selseg.config import ConfigError, load_config
 
-    cfg = load_config(args.config, args.overrides)
+    try:
+        cfg = load_config(args.config, args.overrides)
+    except ConfigError as err:
+        parser.error(str(err))
     if args.stage not in cfg.stages:
         parser.error(f"--stage {args.stage!r}: the config's stages are {list(cfg.stages)}")
     threads = torch.get_num_threads()

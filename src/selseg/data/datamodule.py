@@ -95,10 +95,10 @@ class SelSegDataModule(L.LightningDataModule):
                                    f"the labels of {data_cfg.in_dist.root} are in {self.class_table.name!r}")
             self.network_table = self.class_map.source
         sources = [data_cfg.in_dist, *data_cfg.extra_in_dist]
+        self._train_resizes = [d.resize or data_cfg.resize for d in sources]  # None: frames at their own size
         self.train_sets = [labelled_dataset(d.format, d.root, d.train_split, d.class_table, PairedTransform(
-            resize=d.resize or data_cfg.resize, crop=data_cfg.crop_size, hflip=data_cfg.hflip,
-            scale=data_cfg.random_scale)) for d in sources]
-        self._train_resizes = [d.resize or data_cfg.resize for d in sources]
+            resize=resize, crop=data_cfg.crop_size, hflip=data_cfg.hflip, scale=data_cfg.random_scale))
+            for d, resize in zip(sources, self._train_resizes)]
         self.train_sets = [only_frames(ds, read_frame_list(d.train_frames), d.train_frames) if d.train_frames else ds
                            for d, ds in zip(sources, self.train_sets)]
         for d, ds in zip(sources[1:], self.train_sets[1:]):
@@ -119,8 +119,8 @@ class SelSegDataModule(L.LightningDataModule):
                                f"fewer than one batch of {data_cfg.batch_size}")
         workers = data_cfg.num_workers
         self.dataset_pixel_counts = [ds.scan(data_cfg.verify_images, workers, self.scans) for ds in self.train_sets]
-        for d, ds in zip(sources, self.train_sets):  # frames used at their own size: the crop must fit each
-            if (d.resize or data_cfg.resize) is None:
+        for resize, ds in zip(self._train_resizes, self.train_sets):  # frames at their own size: the crop must fit each
+            if resize is None:
                 check_crop_fits(ds, tuple(data_cfg.crop_size))
         weights = [float(d.weight) for d in sources]
         # [K] class pixels as training draws them (the class weights' frequencies)

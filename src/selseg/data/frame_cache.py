@@ -135,7 +135,7 @@ class CachedFrames(Dataset):
     ``num_workers`` processes decode the frames when the cache is built."""
 
     def __init__(self, dataset, transform, folder: str | Path, resize, num_workers: int = 0) -> None:
-        self.transform, self.root, self.split = transform, dataset.root, dataset.split
+        self.transform = transform
         self.names = [dataset.name_of(p) for p in dataset.pairs]
         files = [f for p in dataset.pairs for f in (p.image, p.label)]
         extra = [type(dataset).__name__, dataset.class_table.name, hashlib.sha256(dataset._lookup.tobytes()).hexdigest(),

@@ -189,9 +189,22 @@ def load_initial_weights(model: torch.nn.Module, path: str | Path, network_table
                               f"{theirs.get('output_stride', 8)}: model.* must describe the same network)") from None
 
 
+def stage_module(cfg, stage_name: str, model, datamodule, class_weights, metadata: dict | None = None) -> SelSegModule:
+    """The LightningModule that trains stage ``stage_name`` of ``cfg`` (its losses, augmentation,
+    trainable parts and optimiser settings); ``metadata`` goes into its checkpoints."""
+    stage = cfg.stages[stage_name]
+    return SelSegModule(
+        model, Criterion(dict(stage.losses), class_weights, cfg.loss.temperature, cfg.loss.rejection_ratio,
+                         cfg.loss.max_vectors, cfg.loss.implementation, cfg.loss.gather_across_ranks),
+        build_augmentation(cfg.augmentation, stage.corruption), list(stage.trainable), lr=stage.lr,
+        weight_decay=stage.weight_decay, max_steps=stage.max_steps, lr_schedule=stage.lr_schedule,
+        void_is_ood=cfg.data.void_is_ood, num_classes=datamodule.class_table.num_classes,
+        metadata={**(metadata or {}), "stage": stage_name}, channels_last=cfg.model.channels_last,
+        compile=cfg.trainer.compile, encoder_lr_factor=stage.encoder_lr_factor, class_map=datamodule.class_map)
+
+
 def _train_stages(cfg, run: RunFolder, model, datamodule, class_weights, resume: bool, callbacks: list,
                   start: float, leader: bool) -> TrainResult:
-    table = datamodule.class_table
     L.seed_everything(cfg.seed, workers=True, verbose=False)
     metadata = {"class_table": datamodule.network_table.to_dict(), "config": to_dict(cfg), "selseg_checkpoint_version": CHECKPOINT_VERSION}
     previous = (run.status() or {}) if resume else {}
@@ -215,15 +228,7 @@ def _train_stages(cfg, run: RunFolder, model, datamodule, class_weights, resume:
         stop = GracefulStop(run.stage_dir(stage_name))
         trainer = None
         try:
-            module = SelSegModule(
-                model, Criterion(dict(stage.losses), class_weights, cfg.loss.temperature, cfg.loss.rejection_ratio,
-                                 cfg.loss.max_vectors, cfg.loss.implementation, cfg.loss.gather_across_ranks),
-                build_augmentation(cfg.augmentation, stage.corruption), list(stage.trainable), lr=stage.lr,
-                weight_decay=stage.weight_decay, max_steps=stage.max_steps, lr_schedule=stage.lr_schedule,
-                void_is_ood=cfg.data.void_is_ood, num_classes=table.num_classes,
-                metadata={**metadata, "stage": stage_name}, channels_last=cfg.model.channels_last,
-                compile=cfg.trainer.compile, encoder_lr_factor=stage.encoder_lr_factor,
-                class_map=datamodule.class_map)
+            module = stage_module(cfg, stage_name, model, datamodule, class_weights, metadata)
             progress = ProgressLog(run, stage_name, stage.max_steps, cfg.trainer.progress_every_n_steps,
                                    cfg.trainer.progress_every_s)
             with _dependency_notes(cfg.trainer.verbose):
