@@ -58,6 +58,16 @@ class InDistDataConfig:
     # a file of the frames of train_split to train on (a labelling queue's CSV / JSON, or one per
     # line: the end of an image path or a frame name; selseg.data.frame_list); null: all of them
     train_frames: Optional[str] = None
+    # a fixed part of train_split to train on (selseg.data.labelled.DIVISIONS: zoo-train keeps IDD
+    # Lite's zoo-val / zoo-test sequences out of training); null: the whole split
+    train_part: Optional[str] = None
+    # an extra dataset labelled in a coarser table (data.extra_in_dist only): SOURCE:TARGET with
+    # SOURCE data.in_dist's table and TARGET this dataset's; its pixels train the network's
+    # classes through their groups (the probabilities of a group's classes summed:
+    # selseg.data.coarse_labels); null: labelled in data.in_dist's classes
+    label_map: Optional[str] = None
+    # this dataset's void pixels are OoD pixels; null: data.void_is_ood
+    void_is_ood: Optional[bool] = None
 
 
 @dataclass
@@ -460,8 +470,17 @@ def _validate_data(data: DictConfig, check: _Checks) -> None:
     check.numbers("data.crop_size", data.crop_size, 2, AT_LEAST_1, integer=True, what="(H, W)")
     check.numbers("data.random_scale", data.random_scale, 2, POSITIVE, ordered="<=", nullable=True,
                   what="[min, max] resize factors")
+    from selseg.data.labelled import PARTS as SPLIT_PARTS
+
     for key, d in datasets:
         check.number(f"{key}.weight", d.weight, POSITIVE)
+        if d.train_part is not None:
+            check.choice(f"{key}.train_part", d.train_part, SPLIT_PARTS)
+        if d.label_map is not None:
+            check.require(key != "data.in_dist", f"{key}.label_map",
+                          "applies to data.extra_in_dist only (data.label_map maps the whole training)")
+            check.require(d.label_map in class_map_names(), f"{key}.label_map",
+                          f"must be one of {list(class_map_names())} (SOURCE:TARGET) or null, got {_show(d.label_map)}")
         check.numbers(f"{key}.resize", d.resize, 2, AT_LEAST_1, integer=True, nullable=True, what="(H, W)")
     # the crop must fit every frame size it is cut from: data.resize and each dataset's own
     # (with every resize null the frame sizes are only known once the datasets are read)

@@ -23,6 +23,9 @@ IN_DIST = 0
 OOD = 1
 
 OOD_LABEL = 254  # label value of out-of-distribution pixels in labelled test folders
+# training labels only: void of a dataset whose void is not OoD, in a training that mixes it with
+# one whose void is (selseg.data.coarse_labels); the training step makes it IGNORE_INDEX
+UNLABELLED_NOT_OOD = 253
 DEFAULT_SCORER = "ood_decoder"  # the headline scorer of evaluations (every scorer is reported)
 REPORTED_COVERAGES = (0.9, 0.8, 0.6, 0.4)  # mIoU at these coverages; the calibrated operating points
 DEFAULT_TPR = 0.95  # the calibrated OoD operating point (and FPR95)

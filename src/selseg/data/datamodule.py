@@ -12,6 +12,7 @@ from torch.utils.data import ConcatDataset, DataLoader, RandomSampler, WeightedR
 
 from selseg.data.class_map import ClassMap, get_class_map
 from selseg.data.class_table import ClassTable, same_classes
+from selseg.data.coarse_labels import CoarselyLabelled, LabelGroups
 from selseg.data.errors import DatasetError
 from selseg.data.frame_list import only_frames, read_frame_list
 from selseg.data.formats import format_class_table, labelled_dataset
@@ -99,12 +100,24 @@ class SelSegDataModule(L.LightningDataModule):
         self.train_sets = [labelled_dataset(d.format, d.root, d.train_split, d.class_table, PairedTransform(
             resize=resize, crop=data_cfg.crop_size, hflip=data_cfg.hflip, scale=data_cfg.random_scale))
             for d, resize in zip(sources, self._train_resizes)]
+        self.train_sets = [ds.part(d.train_part) if d.train_part else ds for d, ds in zip(sources, self.train_sets)]
         self.train_sets = [only_frames(ds, read_frame_list(d.train_frames), d.train_frames) if d.train_frames else ds
                            for d, ds in zip(sources, self.train_sets)]
-        for d, ds in zip(sources[1:], self.train_sets[1:]):
-            if not same_classes(ds.class_table, self.class_table):
+        # datasets labelled in a coarser table train through groups of the network's classes
+        maps = [None if d.label_map is None else get_class_map(d.label_map) for d in sources]
+        for d, ds, m in zip(sources[1:], self.train_sets[1:], maps[1:]):
+            if m is None and not same_classes(ds.class_table, self.class_table):
                 raise DatasetError(f"{d.root}: its class table {ds.class_table.name!r} has other classes than "
-                                   f"{self.class_table.name!r} of data.in_dist; mixed datasets need one label space")
+                                   f"{self.class_table.name!r} of data.in_dist; mixed datasets need one label space "
+                                   "or a label_map from data.in_dist's table into theirs")
+            if m is not None and not (same_classes(m.source, self.class_table) and same_classes(m.target, ds.class_table)):
+                raise DatasetError(f"{d.root}: label_map {m.name} must map data.in_dist's table "
+                                   f"{self.class_table.name!r} into this dataset's {ds.class_table.name!r}")
+        if any(maps) and self.class_map is not None:
+            raise DatasetError("data.label_map (the whole training in a coarser table) and a label_map of "
+                               "data.extra_in_dist cannot be combined")
+        self.label_groups = LabelGroups.of(self.class_table.num_classes, [m for m in maps if m is not None])
+        self._label_lookups = [self._label_lookup(d, m) for d, m in zip(sources, maps)]
         # no val_split: nothing is validated during training (the runner turns the loop off)
         self.val_set = None if data_cfg.in_dist.val_split is None else build_labelled(
             data_cfg, data_cfg.in_dist.val_split, eval_transform(data_cfg))
@@ -123,14 +136,42 @@ class SelSegDataModule(L.LightningDataModule):
             if resize is None:
                 check_crop_fits(ds, tuple(data_cfg.crop_size))
         weights = [float(d.weight) for d in sources]
-        # [K] class pixels as training draws them (the class weights' frequencies)
-        self.class_pixel_counts: torch.Tensor = mixed_pixel_counts(self.dataset_pixel_counts, weights)
+        # [K] class pixels as training draws them (the class weights' frequencies); with label
+        # groups [K + G], a coarse dataset's pixels counted at their groups
+        self.class_pixel_counts: torch.Tensor = mixed_pixel_counts(
+            [self._at_training_ids(c, m) for c, m in zip(self.dataset_pixel_counts, maps)], weights)
         if self.val_set is not None:
             self.val_set.scan(data_cfg.verify_images, workers, self.scans)
         if self.ood_set is not None:
             self.ood_set.verify(data_cfg.verify_images)
         self.sample_weights = None if len(self.train_sets) == 1 else mixing_weights(
             [len(ds) for ds in self.train_sets], weights)
+
+    def _label_lookup(self, d, class_map):
+        """A 256-entry table applied to a training set's labels (None: used as they come): a
+        coarse dataset's ids to training ids, and void to UNLABELLED_NOT_OOD where this dataset's
+        void is not OoD though data.void_is_ood says it is."""
+        void_is_ood = self.cfg.void_is_ood if d.void_is_ood is None else d.void_is_ood
+        if void_is_ood and not self.cfg.void_is_ood:
+            raise DatasetError(f"{d.root}: void_is_ood true needs data.void_is_ood true (a dataset's void can be "
+                               "made not-OoD, not the other way)")
+        if class_map is not None:
+            return self.label_groups.lookup(class_map, void_is_ood)
+        if void_is_ood == self.cfg.void_is_ood:
+            return None
+        return self.label_groups.lookup_void_not_ood()
+
+    def _at_training_ids(self, counts: torch.Tensor, class_map) -> torch.Tensor:
+        if not self.label_groups.groups:
+            return counts
+        if class_map is not None:
+            return self.label_groups.pixel_counts(class_map, counts)
+        return torch.cat([counts.double(), torch.zeros(len(self.label_groups.groups), dtype=torch.float64)])
+
+    @property
+    def training_id_names(self) -> list[str]:
+        """The names of the training ids: the classes, then the label groups."""
+        return [*self.class_table.class_names, *self.label_groups.names]
 
     @property
     def train_set(self):
@@ -145,6 +186,7 @@ class SelSegDataModule(L.LightningDataModule):
             sets, ood = self.train_sets, self.ood_set
             if self.cache_dir is not None:
                 sets, ood = self._cached_sets()
+            sets = [ds if lookup is None else CoarselyLabelled(ds, lookup) for ds, lookup in zip(sets, self._label_lookups)]
             in_dist = sets[0] if len(sets) == 1 else ConcatDataset(sets)
             self._items = in_dist if ood is None else WithOoDImage(in_dist, ood)
         return self._items

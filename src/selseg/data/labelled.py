@@ -83,17 +83,38 @@ def pair_by_key(images: dict[str, Path], labels: dict[str, Path], image_dir: Pat
     return [LabelledPair(images[k], labels[k]) for k in sorted(images)]
 
 
-# the fixed division of one labelled split into a validation and a test part (for a domain whose
-# other splits are not at hand: IDD Lite's train split): the share of frame groups in "val"
-PARTS = ("val", "test")
+# fixed divisions of one labelled split into parts (for a domain whose other splits are not at
+# hand: IDD Lite's train split), each by the CRC32 of its salt and the frame group:
+# - "val" / "test": a validation third and a test two thirds (the shifted-domain test sets)
+# - "zoo-train" / "zoo-val" / "zoo-test": 65% to train on, 10% to choose settings on, 25% held
+#   out as the shipped networks' test part (configs/zoo/); never trained on
 VALIDATION_SHARE = 1 / 3
+DIVISIONS = {"part": (("val", VALIDATION_SHARE), ("test", 1 - VALIDATION_SHARE)),
+             "zoo": (("zoo-test", 0.25), ("zoo-val", 0.1), ("zoo-train", 0.65))}
+PARTS = tuple(name for parts in DIVISIONS.values() for name, _ in parts)
 
 
-def part_of(group: str, validation_share: float = VALIDATION_SHARE) -> str:
-    """``"val"`` or ``"test"``: the part a group of frames (a sequence, or one frame) falls in,
-    by the CRC32 of ``"part:" + group`` modulo 10000 (independent of file order and of the
-    machine, and stable when frames are added)."""
-    return "val" if zlib.crc32(("part:" + group).encode()) % 10000 < round(validation_share * 10000) else "test"
+def part_of(group: str, validation_share: float = VALIDATION_SHARE, division: str = "part") -> str:
+    """The part a group of frames (a sequence, or one frame) falls in: by the CRC32 of
+    ``division + ":" + group`` modulo 10000, in the division's parts' shares (independent of
+    file order and of the machine, and stable when frames are added). ``validation_share``
+    sets the "val" share of the default division."""
+    bucket = zlib.crc32((division + ":" + group).encode()) % 10000
+    parts = DIVISIONS[division] if division != "part" else (("val", validation_share), ("test", 1 - validation_share))
+    edge = 0
+    for name, share in parts[:-1]:
+        edge += round(share * 10000)
+        if bucket < edge:
+            return name
+    return parts[-1][0]
+
+
+def division_of(part: str) -> str:
+    """The division a part name belongs to."""
+    for division, parts in DIVISIONS.items():
+        if part in (name for name, _ in parts):
+            return division
+    raise DatasetError(f"part {part!r} must be one of {list(PARTS)}")
 
 
 class LabelledDataset(Dataset):
@@ -132,10 +153,9 @@ class LabelledDataset(Dataset):
     def part(self, part: str, validation_share: float = VALIDATION_SHARE) -> "LabelledDataset":
         """The frames of this split in the fixed ``part`` (``val`` or ``test``, see
         :func:`part_of`), whole groups (:meth:`group_of`) on one side."""
-        if part not in PARTS:
-            raise DatasetError(f"part {part!r} must be one of {list(PARTS)}")
+        division = division_of(part)
         out = copy.copy(self)
-        out.pairs = [p for p in self.pairs if part_of(self.group_of(p), validation_share) == part]
+        out.pairs = [p for p in self.pairs if part_of(self.group_of(p), validation_share, division) == part]
         if not out.pairs:
             raise DatasetError(f"{self.root} {self.split}: the {part} part (validation share {validation_share:.3f}) "
                                f"of its {len(self.pairs)} frames is empty")

@@ -36,6 +36,9 @@ class Criterion(nn.Module):
         gather_across_ranks: OoDCon over every DDP rank's vectors (``oodcon_gathered.py``),
             ``max_vectors`` then being the global batch's budget; None: whenever a process
             group of more than one rank is running.
+        label_groups: the groups of classes that targets ``K + g`` stand for (coarsely
+            labelled datasets, :mod:`selseg.data.coarse_labels`); ``class_weights`` then has
+            an entry for each group after the K classes.
 
     ``forward(outputs, seg_target, ood_target)`` returns ``{term: value, ..., "loss": total}``.
     """
@@ -43,7 +46,7 @@ class Criterion(nn.Module):
     def __init__(self, weights: dict[str, float], class_weights: torch.Tensor | None = None,
                  temperature: float = 0.1, rejection_ratio: float = 0.2,
                  max_vectors: int | None = 4096, oodcon_implementation: str = "streamed",
-                 gather_across_ranks: bool | None = None) -> None:
+                 gather_across_ranks: bool | None = None, label_groups: tuple[tuple[int, ...], ...] = ()) -> None:
         super().__init__()
         unknown = sorted(set(weights) - set(LOSS_TERMS))
         if unknown or not any(weights.values()):
@@ -58,6 +61,10 @@ class Criterion(nn.Module):
             raise ValueError(f"oodcon_implementation must be 'dense' or 'streamed', got {oodcon_implementation!r}")
         self._oodcon_fn = oodcon_loss if oodcon_implementation == "dense" else streamed_oodcon_loss
         self.gather_across_ranks = gather_across_ranks
+        self.label_groups = tuple(tuple(int(k) for k in g) for g in label_groups)
+        if self.label_groups and "failure" in self.weights:
+            raise ValueError("the failure term needs every pixel's class; coarsely labelled datasets (label groups) "
+                             "give some only their group")
 
     def gathers(self) -> bool:
         """Whether OoDCon runs over every rank's vectors in this process now."""
@@ -80,7 +87,7 @@ class Criterion(nn.Module):
         return terms
 
     def _ce(self, outputs, seg_target, ood_target) -> torch.Tensor:
-        return weighted_cross_entropy(outputs["seg_logits"], seg_target, self.class_weights)
+        return weighted_cross_entropy(outputs["seg_logits"], seg_target, self.class_weights, self.label_groups)
 
     def _bce(self, outputs, seg_target, ood_target) -> torch.Tensor:
         return ood_bce(outputs["ood_logits"], ood_target)

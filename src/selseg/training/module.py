@@ -10,7 +10,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from selseg.conventions import IGNORE_INDEX, IN_DIST, OOD
+from selseg.conventions import IGNORE_INDEX, IN_DIST, OOD, UNLABELLED_NOT_OOD
 from selseg.evaluation.confusion import ConfusionMatrix
 from selseg.losses.criterion import Criterion
 from selseg.model.class_mapped import mapped_outputs
@@ -20,10 +20,12 @@ from selseg.training.freezing import apply_trainable, set_stage_modes
 
 def initial_ood_target(seg: torch.Tensor, void_is_ood: bool) -> torch.Tensor:
     """OoD label of an unaugmented in-distribution batch: void (IGNORE_INDEX) pixels are OoD
-    when ``void_is_ood``, else unlabelled; every other pixel is in-distribution."""
+    when ``void_is_ood``, else unlabelled; UNLABELLED_NOT_OOD pixels (void of a mixed dataset
+    whose void is not OoD) unlabelled; every other pixel is in-distribution."""
     void = seg == IGNORE_INDEX
     target = torch.full_like(seg, IN_DIST, dtype=torch.uint8)
-    return target.masked_fill(void, OOD if void_is_ood else IGNORE_INDEX)
+    target = target.masked_fill(void, OOD if void_is_ood else IGNORE_INDEX)
+    return target.masked_fill(seg == UNLABELLED_NOT_OOD, IGNORE_INDEX)
 
 
 class SelSegModule(L.LightningModule):
@@ -90,6 +92,7 @@ class SelSegModule(L.LightningModule):
     def _prepare(self, batch: dict, stage: str) -> dict:
         batch = dict(batch)
         batch["ood_target"] = initial_ood_target(batch["seg"], self.void_is_ood)
+        batch["seg"] = batch["seg"].masked_fill(batch["seg"] == UNLABELLED_NOT_OOD, IGNORE_INDEX)
         if stage == "train":
             batch = self.augmentation(batch)
         return batch

@@ -144,7 +144,6 @@ def train(cfg, resume: bool = False, callbacks: list | None = None) -> TrainResu
     # Everything that can fail on user input fails here, before the run folder is claimed.
     # Rank 0 scans the datasets; DDP's later ranks (and a resumed run) read its record of them.
     datamodule = SelSegDataModule(cfg.data, scans_from=run.path / SCANS_FILE, cache_dir=run.path / FRAME_CACHE)
-    table = datamodule.class_table  # the labels'; the network's is datamodule.network_table
     class_weights = enet_class_weights(datamodule.class_pixel_counts)
     L.seed_everything(cfg.seed, workers=True, verbose=False)  # the initial weights follow the seed
     for name, stage in cfg.stages.items():
@@ -163,7 +162,7 @@ def train(cfg, resume: bool = False, callbacks: list | None = None) -> TrainResu
             run.start(cfg, resume)
             datamodule.scans.write(run.path)
             (run.path / "class_stats.json").write_text(json.dumps(
-                {"class_names": list(table.class_names), "pixel_counts": datamodule.class_pixel_counts.tolist(),
+                {"class_names": datamodule.training_id_names, "pixel_counts": datamodule.class_pixel_counts.tolist(),
                  "enet_weights": class_weights.tolist()}, indent=2))
         return _train_stages(cfg, run, model, datamodule, class_weights, resume, callbacks or [], start, leader)
     finally:
@@ -195,7 +194,8 @@ def stage_module(cfg, stage_name: str, model, datamodule, class_weights, metadat
     stage = cfg.stages[stage_name]
     return SelSegModule(
         model, Criterion(dict(stage.losses), class_weights, cfg.loss.temperature, cfg.loss.rejection_ratio,
-                         cfg.loss.max_vectors, cfg.loss.implementation, cfg.loss.gather_across_ranks),
+                         cfg.loss.max_vectors, cfg.loss.implementation, cfg.loss.gather_across_ranks,
+                         label_groups=datamodule.label_groups.groups),
         build_augmentation(cfg.augmentation, stage.corruption), list(stage.trainable), lr=stage.lr,
         weight_decay=stage.weight_decay, max_steps=stage.max_steps, lr_schedule=stage.lr_schedule,
         void_is_ood=cfg.data.void_is_ood, num_classes=datamodule.class_table.num_classes,
