@@ -102,14 +102,14 @@ class PartTimer:
         return {name: statistics.median(t[skip:]) for name, t in self.times.items() if len(t) > skip}
 
 
-def build_stage(cfg, stage_name: str):
-    """(datamodule, module) of a stage as ``selseg.train`` builds them."""
+def build_stage(cfg, stage_name: str, cache: str):
+    """(datamodule, module) of a stage as ``selseg.train`` builds them, its frames cached in
+    the folder ``cache`` (as a run folder's frame_cache)."""
     from selseg.data.datamodule import SelSegDataModule
     from selseg.losses.weighted_ce import enet_class_weights
     from selseg.model.checkpoint import model_from_config
     from selseg.training.runner import stage_module
 
-    cache = tempfile.mkdtemp(prefix="selseg-throughput-cache-")  # as a run folder's frame_cache
     datamodule = SelSegDataModule(cfg.data, cache_dir=cache)
     L.seed_everything(cfg.seed, verbose=False)
     model = model_from_config(cfg.model, datamodule.network_table.num_classes)
@@ -259,8 +259,10 @@ def main() -> None:
         parser.error(f"--stage {args.stage!r}: the config's stages are {list(cfg.stages)}")
     threads = torch.get_num_threads()
     peak = matmul_peak_gflops()
-    datamodule, module = build_stage(cfg, args.stage)
-    parts, info = measure_parts(module, datamodule, args.steps)
+    with tempfile.TemporaryDirectory(prefix="selseg-throughput-cache-") as cache:  # removed when measured
+        datamodule, module = build_stage(cfg, args.stage, cache)
+        parts, info = measure_parts(module, datamodule, args.steps)
+        del datamodule, module  # the memory maps of the cache closed before it is removed
     step = parts["step (network's work)"]
     result = {"config": args.config, "overrides": args.overrides, "stage": args.stage, "cpu": cpu_name(),
               "threads": threads, "torch": torch.__version__, "peak_gflops": peak, **info, "parts_s": parts,

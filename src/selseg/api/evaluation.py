@@ -25,6 +25,7 @@ from selseg.api.network import check_tta, checkpoint_list, is_ensemble, load_net
 from selseg.api.paths import check_input_file, check_input_folder, check_output_file, check_output_folder
 from selseg.data.class_map import ClassMap
 from selseg.model.checkpoint import CheckpointMeta
+from selseg.model.zoo import is_shipped_file
 from selseg.progress import ProgressCallback
 from selseg.provenance import command_line, git_commit
 
@@ -290,7 +291,11 @@ def calibrate(checkpoint: str | Path, *, images: str | Path | None = None, label
         raise ArgumentError("a test-time-augmented calibration needs out (the checkpoint's own calibration is for the "
                             "network alone)")
     check_test_paths(images, labels, test_set)
-    check_output_file(out if out is not None else calibration_path(checkpoint_list(checkpoint)[0]))
+    first = checkpoint_list(checkpoint)[0]  # a path, or a shipped network's weights file
+    if out is None and is_shipped_file(first):
+        raise ArgumentError(f"checkpoint={checkpoint}: a shipped network's calibration ships with it, read-only; "
+                            "give out")
+    check_output_file(out if out is not None else calibration_path(first))
     model, meta, table = load_network(checkpoint, label_map, tta)
     data, source = open_test_data(images, labels, test_set, table=table, meta=meta, class_table=class_table, ood_id=ood_id,
                                   ignore_id=ignore_id, ood_only=ood_only, resize=resize)
@@ -303,5 +308,5 @@ def calibrate(checkpoint: str | Path, *, images: str | Path | None = None, label
                       validation_labels=source.get("labels", source.get("test_set")), image_count=ev.images, tpr=tpr,
                       resize=list(resize) if resize else None, tta=tta_record(tta),
                       scorers=calibrate_evaluator(ev, tpr=tpr, coverages=tuple(coverages)))
-    cal.write(Path(out) if out is not None else calibration_path(checkpoint))
+    cal.write(Path(out) if out is not None else calibration_path(first))
     return cal

@@ -14,6 +14,7 @@ from selseg.data.class_map import ClassMap, get_class_map
 from selseg.data.class_table import ClassTable, same_classes
 from selseg.data.errors import DatasetError
 from selseg.model.checkpoint import CheckpointMeta, load_checkpoint
+from selseg.model.zoo import ZooError, not_found_hint, resolve_checkpoint
 
 
 def class_map_argument(label_map: str | ClassMap, name: str = "label_map") -> ClassMap:
@@ -26,18 +27,30 @@ def class_map_argument(label_map: str | ClassMap, name: str = "label_map") -> Cl
         raise ArgumentError(f"{name}: {err}") from None
 
 
+def checkpoint_file(checkpoint, name: str = "checkpoint", what: str = "checkpoint file") -> Path:
+    """One checkpoint argument as a readable file: a path, or a shipped network's name (its
+    verified weights file, :mod:`selseg.model.zoo`)."""
+    try:
+        path = resolve_checkpoint(checkpoint)
+    except ZooError as err:
+        raise ArgumentError(f"{name}: {err}") from None
+    if not path.exists():
+        raise ArgumentError(f"{name}={checkpoint} does not exist {not_found_hint()}")
+    return check_input_file(path, name, what)
+
+
 def checkpoint_list(checkpoint) -> list[Path]:
-    """``checkpoint`` as a list of paths: one path, or several (an ensemble); two of one file
-    are refused (an ensemble of a network with itself counts it twice)."""
-    paths = [Path(c) for c in checkpoint] if isinstance(checkpoint, (list, tuple)) else [Path(checkpoint)]
+    """``checkpoint`` as a list of files: one path or shipped network's name, or several (an
+    ensemble); two of one file are refused (an ensemble of a network with itself counts it
+    twice)."""
+    given = list(checkpoint) if isinstance(checkpoint, (list, tuple)) else [checkpoint]
+    paths = [checkpoint_file(c) for c in given]
     if not paths:
         raise ArgumentError("checkpoint: give one checkpoint, or several for an ensemble")
     resolved = [p.resolve() for p in paths]
     twice = sorted({str(p) for p, r in zip(paths, resolved) if resolved.count(r) > 1})
     if twice:
         raise ArgumentError(f"checkpoint: {twice} given twice; an ensemble's members are different checkpoints")
-    for p in paths:
-        check_input_file(p, "checkpoint", "checkpoint file")
     return paths
 
 

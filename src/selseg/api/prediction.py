@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from selseg.api.paths import check_input_file, check_output_folder, check_outside_inputs
+from selseg.api.paths import check_output_folder, check_outside_inputs
 from selseg.api.arguments import (ArgumentError, check_fraction, check_positive, check_positive_real, check_resize,
                                   check_scorer)
 from selseg.conventions import DEFAULT_SCORER
@@ -24,7 +24,7 @@ from selseg.deployment.overlay import heat, overlay, panel
 from selseg.deployment.predictor import Predictor
 from selseg.deployment.video import VIDEO_EXTENSIONS, FrameSource, VideoWriter, is_video
 from selseg.evaluation.calibration import Calibration, calibration_path
-from selseg.api.network import class_map_argument
+from selseg.api.network import checkpoint_file, class_map_argument
 from selseg.evaluation.scores import ALL_SCORERS, ENSEMBLE_SCORERS, NATIVE_SCORERS
 from selseg.files import atomic_output, atomic_write_text
 from selseg.progress import ProgressCallback, tracked
@@ -338,6 +338,7 @@ def _predictor(checkpoint, *, threshold, coverage, score, resize, threads, label
         check_fraction(coverage, "coverage", zero=False)
     if threads is not None:
         check_positive(threads, "threads")
+    checkpoint = checkpoint_file(checkpoint, "checkpoint", "checkpoint or ONNX graph")  # a path or a shipped name
     calibration = read_calibration(checkpoint, threshold, coverage, score)  # once, for the threshold and the CDFs
     t = resolve_threshold(calibration, threshold, coverage, score)
     cdf = None
@@ -347,7 +348,6 @@ def _predictor(checkpoint, *, threshold, coverage, score, resize, threads, label
             raise ArgumentError(f"score={score!r} ranks within the predicted classes by a validation set: "
                                 f"{calibration.path} does not hold its class counts (run selseg calibrate again)")
         cdf = cdfs[score]
-    check_input_file(checkpoint, "checkpoint", "checkpoint or ONNX graph")
     if out is not None:
         check_output_folder(out)
         check_outside_inputs(out, inputs)

@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from selseg.conventions import COMPONENT_SIZES, DEFAULT_SCORER, DEFAULT_TPR, IGNORE_INDEX, OOD_LABEL, REPORTED_COVERAGES
+from selseg.cli.models import add_export_weights, add_models
 from selseg.errors import ArgumentError, InputFileError
 
 # what the parser and --help need is imported above; torch, Lightning and the library below a
@@ -274,7 +275,8 @@ def _add_calibrate(sub) -> None:
 def _add_predict(sub) -> None:
     p = sub.add_parser("predict", help="segment images (palette + raw ids, OoD score, rejected mask, overlay) or "
                                        "videos (an overlay video), from a checkpoint or an exported ONNX graph")
-    p.add_argument("--checkpoint", required=True, help="a .ckpt, or a graph of selseg export (.onnx, fp32 or int8)")
+    p.add_argument("--checkpoint", required=True, help="a .ckpt, a shipped network's name (selseg models), or a graph "
+                                                       "of selseg export (.onnx, fp32 or int8)")
     p.add_argument("inputs", nargs="+", metavar="INPUT",
                    help="image files or folders; video files (.mp4, .avi, .mov, .mkv, ...) are streamed into "
                         "OUT/NAME_overlay.mp4")
@@ -810,6 +812,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_experiment(sub)
     _add_data(sub)
     _add_weights(sub)
+    add_models(sub)
+    add_export_weights(sub)
     return parser
 
 

@@ -32,7 +32,8 @@ class Predictor:
     """Holds the inference session; ``predictor(frame)`` -> :class:`FramePrediction`.
 
     Args:
-        model: an ``.onnx`` graph written by ``selseg export`` (fp32 or int8) or a ``.ckpt``.
+        model: an ``.onnx`` graph written by ``selseg export`` (fp32 or int8), a ``.ckpt``, a
+            weights file or a shipped network's name (``selseg models``).
         score: the rejection scorer (any of selseg.evaluation.scores.SCORERS, or a classwise one,
             ``NAME_classwise``, with its ``class_cdf``).
         threshold: reject pixels whose score is >= this (None: no rejected mask).
@@ -73,7 +74,10 @@ class Predictor:
         if upsample not in ("logits", "outputs"):
             raise ValueError(f"upsample {upsample!r} is not 'logits' or 'outputs'")
         self.upsample = upsample
-        self.path, self.score_name, self.threshold, self.size = Path(model), score, threshold, size
+        from selseg.model.zoo import resolve_checkpoint
+
+        # a path, or a shipped network's name (selseg.model.zoo: its verified weights file)
+        self.path, self.score_name, self.threshold, self.size = resolve_checkpoint(model), score, threshold, size
         if self.path.suffix.lower() == ".onnx":
             import onnxruntime
 

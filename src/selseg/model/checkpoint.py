@@ -72,13 +72,18 @@ def _load_failure(path: Path, err: Exception) -> str:
 
 def read_checkpoint(path: str | Path) -> dict:
     """The checkpoint's dict (``weights_only=True``), with every way of failing turned into a
-    :class:`CheckpointError` (or ``FileNotFoundError``) that names the file."""
-    path = Path(path)
+    :class:`CheckpointError` (or ``FileNotFoundError``) that names the file. ``path`` may be a
+    shipped network's name (:mod:`selseg.model.zoo`) or a safetensors weights file."""
+    from selseg.model.zoo import WEIGHTS_SUFFIX, not_found_hint, read_weights_file, resolve_checkpoint
+
+    path = resolve_checkpoint(path)
     if path.is_dir():
         raise CheckpointError(f"{path}: a folder, not a checkpoint file (a run folder keeps its checkpoints as "
                               "checkpoints/STAGE.ckpt)")
     if not path.is_file():
-        raise FileNotFoundError(f"{path}: checkpoint not found")
+        raise FileNotFoundError(f"{path}: checkpoint not found {not_found_hint()}")
+    if path.suffix.lower() == WEIGHTS_SUFFIX:
+        return read_weights_file(path)
     try:
         checkpoint = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as err:  # truncated zip, pickle of foreign objects, empty file, ...
@@ -166,6 +171,9 @@ def load_checkpoint(path: str | Path, *, device: str | torch.device = "cpu") -> 
     The network is rebuilt from the checkpoint's own config without pretrained weights (the
     checkpoint's weights replace them: nothing is looked up to rebuild it).
     """
+    from selseg.model.zoo import resolve_checkpoint
+
+    path = resolve_checkpoint(path)  # a shipped network's name: its weights file
     checkpoint = read_checkpoint(path)
     meta = checkpoint_meta(checkpoint, path)
     try:

@@ -1,0 +1,34 @@
+"""The shipped networks as a user calls them: list them, and write a checkpoint's network as
+a weights file (what the zoo ships, :mod:`selseg.model.zoo`)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from selseg.api.network import checkpoint_file
+from selseg.api.paths import check_output_file
+from selseg.model.zoo import ShippedNetwork, file_sha256, shipped_networks, write_weights_file
+
+
+def list_models() -> list[ShippedNetwork]:
+    """The shipped networks, in the registry's order."""
+    return list(shipped_networks().values())
+
+
+def export_weights(checkpoint, out: str | Path, *, half: bool = True, overwrite: bool = False) -> tuple[Path, str]:
+    """Writes the network of ``checkpoint`` (a path or a shipped name) as a safetensors weights
+    file ``out`` (weights and metadata only; floating tensors fp16 with ``half``); returns
+    (``out``, its sha256). An existing ``out`` is refused without ``overwrite``."""
+    source = checkpoint_file(checkpoint)
+    out = Path(out)
+    if out.suffix != ".safetensors":
+        from selseg.api.arguments import ArgumentError
+
+        raise ArgumentError(f"out={out}: a weights file is named NAME.safetensors")
+    check_output_file(out)
+    if out.exists() and not overwrite:
+        from selseg.api.arguments import ArgumentError
+
+        raise ArgumentError(f"out={out} exists; give overwrite (--overwrite) to replace it")
+    write_weights_file(source, out, half=half)
+    return out, file_sha256(out)
