@@ -123,8 +123,8 @@ def _cmd_preview(args) -> int:
 def _add_export(sub) -> None:
     p = sub.add_parser("export", help="export a checkpoint to ONNX (checked with onnxruntime)")
     p.add_argument("--checkpoint", required=True, nargs="+", metavar="CKPT",
-                   help="a selseg checkpoint, e.g. RUN/checkpoints/stage2.ckpt; several of one class table: their "
-                        "ensemble as one graph")
+                   help="a selseg checkpoint, e.g. RUN/checkpoints/stage2.ckpt, or a shipped network's name "
+                        "(selseg models); several of one class table: their ensemble as one graph")
     _tta_args(p)
     p.add_argument("--out", required=True, help="the .onnx file to write")
     p.add_argument("--height", type=int, default=360, help="example input height (the axes stay dynamic)")
@@ -187,7 +187,8 @@ def _cmd_export(args) -> int:
 
 def _checkpoints_arg(p) -> None:
     p.add_argument("--checkpoint", required=True, nargs="+", metavar="CKPT",
-                   help="a checkpoint; several of one class table are scored as their ensemble (mean probabilities)")
+                   help="a checkpoint or a shipped network's name (selseg models); several of one class table are "
+                        "scored as their ensemble (mean probabilities)")
 
 
 def _one_or_list(paths: list[str]):

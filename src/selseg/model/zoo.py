@@ -164,3 +164,31 @@ def write_weights_file(checkpoint: str | Path, out: str | Path, half: bool = Tru
     out = Path(out)
     save_file(tensors, str(out), metadata={"selseg": json.dumps(meta)})
     return out
+
+
+REFERENCE_FRAMES = ("0001TP_008550.jpg", "0001TP_010020.jpg", "Seq05VD_f02610.jpg")  # in CamVid test
+
+
+def reference_outputs(checkpoint: str | Path, frames: list[Path]) -> list[dict]:
+    """What a network makes of ``frames`` through :class:`~selseg.deployment.predictor.Predictor`
+    at their own size (pre- and post-processing included): per frame the pixels of each
+    predicted class and the mean OoD probability. Recorded when a network is shipped
+    (``REFERENCE_FILE``), compared in CI: a change of weights or of pre-processing shows."""
+    import numpy as np
+
+    from selseg.data.image_io import read_rgb
+    from selseg.deployment.predictor import Predictor
+
+    predictor = Predictor(checkpoint)
+    out = []
+    for frame in frames:
+        p = predictor(read_rgb(frame))
+        counts = np.bincount(p.seg_ids.ravel(), minlength=predictor.class_table.num_classes)
+        out.append({"frame": frame.name, "pixels": int(p.seg_ids.size), "class_pixels": counts.tolist(),
+                    "mean_ood_probability": float(p.ood_probability.mean())})
+    return out
+
+
+def reference_file(network: ShippedNetwork) -> Path:
+    """Where a shipped network's reference outputs are recorded: ``NAME.reference.json``."""
+    return ZOO_DIR / f"{network.name}.reference.json"
