@@ -56,10 +56,18 @@ def tiny_shipped_config(path, tmp: Path, id_root: Path, ood_root: Path, steps: i
         unset = [f"model.init_checkpoint={start}"]
     ood_part = "none" if shipped.data.ood.part == "none" else "all"
     segnet = shipped.data.in_dist.format == "segnet"
+    # a mixed dataset labelled through a class map needs data.in_dist in the map's source table:
+    # the fake tree's raw ids 0-5 are valid CamVid ids
+    mapped = [e.label_map for e in shipped.data.extra_in_dist if e.label_map]
+    tree_table = "synthetic_streets"
+    if mapped:
+        from selseg.data.class_map import get_class_map
+
+        tree_table = get_class_map(mapped[0]).source.name
     root = id_root if segnet else _official_fixture(shipped.data.in_dist.format, tmp / "in_dist")
     cfg = load_config(path, tiny_overrides(tmp, root, ood_root, (steps,) * len(shipped.stages),
                                            tuple(shipped.stages), ood_part)
-                      + (["data.in_dist.class_table=synthetic_streets"] if segnet else [])
+                      + ([f"data.in_dist.class_table={tree_table}"] if segnet else [])
                       + ["data.resize=null", "data.num_workers=0", "trainer.accelerator=cpu", "trainer.precision=32-true",
                          *unset])
     for i, extra in enumerate(cfg.data.extra_in_dist):

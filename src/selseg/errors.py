@@ -1,5 +1,5 @@
-"""The error a selseg API function raises for an invalid argument, in a module of its own so
-that the command line can name it without importing torch (``selseg --help``)."""
+"""The errors a selseg function raises for what the user gives it, in a module of their own so
+that the command line can name them without importing torch (``selseg --help``)."""
 
 
 class ArgumentError(ValueError):
@@ -9,3 +9,8 @@ class ArgumentError(ValueError):
 class InputFileError(ValueError):
     """A file a command reads is not what it must be (binary where JSON is expected, invalid
     JSON or YAML); the message names the file."""
+
+
+class CheckpointError(ValueError):
+    """A file that is not a readable selseg checkpoint (or weights file); the message names the
+    file and why."""

@@ -58,7 +58,7 @@ CASES = [
     (PREDICT + ["--threshold", "nan"], "threshold=nan must be in [0, 1]"),
     (PREDICT + ["--coverage", "0"], "coverage=0.0 must be in (0, 1]"),
     (PREDICT + ["--coverage", "1.2"], "coverage=1.2 must be in (0, 1]"),
-    (PREDICT + ["--threshold", "0.5", "--coverage", "0.8"], "give threshold or coverage, not both"),
+    (PREDICT + ["--threshold", "0.5", "--coverage", "0.8"], "give one of threshold, coverage and risk, not threshold and coverage"),
     (HARDEST + ["--count", "0"], "count=0 must be >= 1"),
     (HARDEST + ["--count", "3", "--resize", "10", "0"], "resize=[10, 0] must be two positive sizes"),
     (HARDEST + ["--count", "3", "--ood-id", "255"], "must differ"),

@@ -51,13 +51,15 @@ KINDS = {
     "shapes_holdout_fraction": "number", "copies": "number", "severities": "number", "tta_scales": "number",
     "workers": "number", "in_dist_values": "number", "anomaly_values": "number", "figure_frames": "number", "candidates": "number",
     "parity_ignore_id": "number", "parity_resize": "number", "parity_ood_id": "number",
+    "risk": "number", "delta": "number",
 }
-OUT_FILE_COMMANDS = {"calibrate", "select-hardest", "export", "preview-augment"}  # their --out is a file
+OUT_FILE_COMMANDS = {"calibrate", "select-hardest", "export", "preview-augment", "export-weights"}  # their --out is a file
 NOT_PATHS = {"help", "overrides", "resume", "no_eval", "verbose", "quiet", "format", "class_table", "split", "part",
              "exclude", "shapes_part", "shapes_half", "score", "label_map", "tta_flip", "group_by", "by", "int8",
              "calibration_method", "parity_score", "video", "ood_only", "corruptions", "list", "overwrite",
              "schedule", "rows", "seeds", "tasks", "no_train", "summary_only", "reevaluate", "splits", "verify",
-             "test_set", "scores", "data_command", "command", "suite", "export", "method", "rule"}
+             "test_set", "scores", "data_command", "command", "suite", "export", "method", "rule", "fp32", "names",
+             "risk_method", "per_class_risk"}
 
 
 def commands() -> dict[str, object]:
@@ -127,6 +129,8 @@ def world(tmp_path_factory):
         "experiment": ["experiment", str(experiment), "--summary-only", "--publish", new("published")],
         "data check": ["data", "check", str(seg), "--format", "segnet", "--json", new("check.json")],
         "weights": ["weights"],
+        "models": ["models"],
+        "export-weights": ["export-weights", "--checkpoint", CHECKPOINT, "--out", new("w.safetensors")],
     }
     bad = {
         "in_file": [str(tmp / "missing.ckpt"), str(tmp / "a_folder"), str(tmp / "empty.bin"), str(tmp / "binary.bin")],

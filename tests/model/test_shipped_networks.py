@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from selseg.config import load_config
-from selseg.model.zoo import REFERENCE_FRAMES, file_sha256, reference_file, reference_outputs, shipped_networks
+from selseg.api.zoo import REFERENCE_FRAMES, reference_outputs
+from selseg.model.zoo import file_sha256, reference_file, shipped_networks
 
 ROOT = Path(__file__).parents[2]
 CAMVID_TEST = ROOT.parent / "shared" / "data" / "camvid" / "test"

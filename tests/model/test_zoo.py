@@ -13,8 +13,8 @@ import selseg.model.zoo as zoo
 from selseg.api.arguments import ArgumentError
 from selseg.api.network import checkpoint_list
 from selseg.cli.main import main
-from selseg.model.checkpoint import load_checkpoint, read_checkpoint
-from selseg.model.zoo import ZooError, file_sha256, read_weights_file, write_weights_file
+from selseg.model.checkpoint import CheckpointError, load_checkpoint, read_checkpoint, read_weights_file, write_weights_file
+from selseg.model.zoo import ZooError, file_sha256
 from tests.fakedata import SMALL_CPU, tiny_camvid_checkpoint, write_untrained_checkpoint
 
 
@@ -126,10 +126,10 @@ def test_export_weights_writes_refuses_to_replace_and_reports_the_hash(tmp_path,
     from safetensors.torch import save_file
 
     save_file({"x": torch.zeros(2)}, str(not_selseg))
-    with pytest.raises(ZooError, match=r"without selseg's metadata"):
+    with pytest.raises(CheckpointError, match=r"without selseg's metadata"):
         read_checkpoint(not_selseg)
     (tmp_path / "junk.safetensors").write_bytes(b"\x10\x00\x00\x00\x00\x00\x00\x00{not json")
-    with pytest.raises(ZooError, match=r"junk.safetensors: not a readable safetensors file"):
+    with pytest.raises(CheckpointError, match=r"junk.safetensors: not a readable safetensors file"):
         read_checkpoint(tmp_path / "junk.safetensors")
 
 

@@ -7,7 +7,8 @@ from pathlib import Path
 
 from selseg.api.network import checkpoint_file
 from selseg.api.paths import check_output_file
-from selseg.model.zoo import ShippedNetwork, file_sha256, shipped_networks, write_weights_file
+from selseg.model.checkpoint import write_weights_file
+from selseg.model.zoo import ShippedNetwork, file_sha256, shipped_networks
 
 
 def list_models() -> list[ShippedNetwork]:
@@ -32,3 +33,26 @@ def export_weights(checkpoint, out: str | Path, *, half: bool = True, overwrite:
         raise ArgumentError(f"out={out} exists; give overwrite (--overwrite) to replace it")
     write_weights_file(source, out, half=half)
     return out, file_sha256(out)
+
+
+REFERENCE_FRAMES = ("0001TP_008550.jpg", "0001TP_010020.jpg", "Seq05VD_f02610.jpg")  # in CamVid test
+
+
+def reference_outputs(checkpoint: str | Path, frames: list[Path]) -> list[dict]:
+    """What a network makes of ``frames`` through :class:`~selseg.deployment.predictor.Predictor`
+    at their own size (pre- and post-processing included): per frame the pixels of each
+    predicted class and the mean OoD probability. Recorded when a network is shipped
+    (:func:`~selseg.model.zoo.reference_file`), compared in CI: a change of weights or of pre-processing shows."""
+    import numpy as np
+
+    from selseg.data.image_io import read_rgb
+    from selseg.deployment.predictor import Predictor
+
+    predictor = Predictor(checkpoint)
+    out = []
+    for frame in frames:
+        p = predictor(read_rgb(frame))
+        counts = np.bincount(p.seg_ids.ravel(), minlength=predictor.class_table.num_classes)
+        out.append({"frame": frame.name, "pixels": int(p.seg_ids.size), "class_pixels": counts.tolist(),
+                    "mean_ood_probability": float(p.ood_probability.mean())})
+    return out

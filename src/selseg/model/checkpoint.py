@@ -16,6 +16,7 @@ and give the outputs they gave when they were written.
 
 from __future__ import annotations
 
+import json
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,15 +25,12 @@ import torch
 from torch import nn
 
 from selseg.data.class_table import ClassTable
+from selseg.errors import CheckpointError  # defined beside ArgumentError; imported from here by callers
 from selseg.model.preprocessing import IMAGENET_MEAN, IMAGENET_STD
 from selseg.model.segmenter import SelectiveSegmenter, build_model
 
 CHECKPOINT_VERSION = 2
 MODEL_PREFIX = "model."
-
-
-class CheckpointError(ValueError):
-    """A file that is not a readable selseg checkpoint; the message names the file and why."""
 
 
 @dataclass(frozen=True)
@@ -74,7 +72,7 @@ def read_checkpoint(path: str | Path) -> dict:
     """The checkpoint's dict (``weights_only=True``), with every way of failing turned into a
     :class:`CheckpointError` (or ``FileNotFoundError``) that names the file. ``path`` may be a
     shipped network's name (:mod:`selseg.model.zoo`) or a safetensors weights file."""
-    from selseg.model.zoo import WEIGHTS_SUFFIX, not_found_hint, read_weights_file, resolve_checkpoint
+    from selseg.model.zoo import WEIGHTS_SUFFIX, not_found_hint, resolve_checkpoint
 
     path = resolve_checkpoint(path)
     if path.is_dir():
@@ -182,3 +180,46 @@ def load_checkpoint(path: str | Path, *, device: str | torch.device = "cpu") -> 
         raise CheckpointError(f"{path}: its model config cannot be built ({type(err).__name__}: {err})") from None
     load_weights(model, checkpoint, path)
     return model.to(device).eval(), meta
+
+
+def read_weights_file(path: str | Path) -> dict:
+    """A safetensors weights file as a checkpoint dict ``{"state_dict": {"model.KEY": tensor},
+    "selseg": metadata}``, floating-point tensors as fp32; every failure a :class:`CheckpointError`
+    naming the file."""
+    from safetensors import SafetensorError
+    from safetensors.torch import load_file, safe_open
+
+    path = Path(path)
+    try:
+        with safe_open(str(path), framework="pt") as f:
+            metadata = f.metadata() or {}
+        tensors = load_file(str(path))
+    except (SafetensorError, OSError, ValueError) as err:
+        raise CheckpointError(f"{path}: not a readable safetensors file ({str(err).splitlines()[0][:200]})") from None
+    if "selseg" not in metadata:
+        raise CheckpointError(f"{path}: a safetensors file without selseg's metadata (not written by selseg "
+                              "export-weights)")
+    try:
+        meta = json.loads(metadata["selseg"])
+    except json.JSONDecodeError as err:
+        raise CheckpointError(f"{path}: its selseg metadata is not JSON ({err})") from None
+    state = {MODEL_PREFIX + k: (v.float() if v.is_floating_point() else v) for k, v in tensors.items()}
+    return {"state_dict": state, "selseg": meta}
+
+
+def write_weights_file(checkpoint: str | Path, out: str | Path, half: bool = True) -> Path:
+    """Writes the network of a selseg checkpoint as a weights file (weights only: no optimizer
+    state, no loops, no random states): its tensors (floating ones in fp16 with ``half``) and its
+    ``selseg`` metadata. Returns ``out``."""
+    from safetensors.torch import save_file
+
+    source = read_checkpoint(checkpoint)
+    checkpoint_meta(source, checkpoint)  # a selseg checkpoint, or a CheckpointError
+    state = migrate_state_dict(source["state_dict"], checkpoint_version(source))
+    tensors = {k[len(MODEL_PREFIX):]: (v.half() if half and v.is_floating_point() else v).contiguous()
+               for k, v in state.items() if k.startswith(MODEL_PREFIX)}
+    meta = dict(source["selseg"])
+    meta["weights"] = {"dtype": "float16" if half else "float32", "from": Path(checkpoint).name}
+    out = Path(out)
+    save_file(tensors, str(out), metadata={"selseg": json.dumps(meta)})
+    return out

@@ -8,21 +8,21 @@ headline figures; its model card is ``docs/zoo/NAME.md``.
 
 A weights file holds what a selseg checkpoint's network needs: the network's tensors (fp16
 where that keeps its mIoU, read back as fp32) and the checkpoint's ``selseg`` metadata (class
-table, config, stage). :func:`read_weights_file` gives it back as a checkpoint dict, so every
-loader reads it as it reads a training checkpoint.
+table, config, stage); :mod:`selseg.model.checkpoint` reads and writes it
+(``read_weights_file``, ``write_weights_file``), so every loader reads it as it reads a
+training checkpoint.
 """
 
 from __future__ import annotations
 
 import hashlib
-import json
 from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
 
 import yaml
 
-from selseg.model.checkpoint import CheckpointError
+from selseg.errors import CheckpointError
 
 ZOO_DIR = Path(__file__).parents[1] / "zoo"
 REGISTRY = ZOO_DIR / "registry.yaml"
@@ -117,76 +117,6 @@ def is_shipped_file(path: str | Path) -> bool:
         return Path(path).resolve().parent == ZOO_DIR.resolve()
     except OSError:
         return False
-
-
-def read_weights_file(path: str | Path) -> dict:
-    """A safetensors weights file as a checkpoint dict ``{"state_dict": {"model.KEY": tensor},
-    "selseg": metadata}``, floating-point tensors as fp32; every failure a :class:`ZooError`
-    naming the file."""
-    from safetensors import SafetensorError
-    from safetensors.torch import load_file, safe_open
-
-    from selseg.model.checkpoint import MODEL_PREFIX
-
-    path = Path(path)
-    try:
-        with safe_open(str(path), framework="pt") as f:
-            metadata = f.metadata() or {}
-        tensors = load_file(str(path))
-    except (SafetensorError, OSError, ValueError) as err:
-        raise ZooError(f"{path}: not a readable safetensors file ({str(err).splitlines()[0][:200]})") from None
-    if "selseg" not in metadata:
-        raise ZooError(f"{path}: a safetensors file without selseg's metadata (not written by selseg export-weights)")
-    try:
-        meta = json.loads(metadata["selseg"])
-    except json.JSONDecodeError as err:
-        raise ZooError(f"{path}: its selseg metadata is not JSON ({err})") from None
-    state = {MODEL_PREFIX + k: (v.float() if v.is_floating_point() else v) for k, v in tensors.items()}
-    return {"state_dict": state, "selseg": meta}
-
-
-def write_weights_file(checkpoint: str | Path, out: str | Path, half: bool = True) -> Path:
-    """Writes the network of a selseg checkpoint as a weights file (weights only: no optimizer
-    state, no loops, no random states): its tensors (floating ones in fp16 with ``half``) and its
-    ``selseg`` metadata. Returns ``out``."""
-    from safetensors.torch import save_file
-
-    from selseg.model.checkpoint import (MODEL_PREFIX, checkpoint_meta, checkpoint_version, migrate_state_dict,
-                                         read_checkpoint)
-
-    source = read_checkpoint(checkpoint)
-    checkpoint_meta(source, checkpoint)  # a selseg checkpoint, or a CheckpointError
-    state = migrate_state_dict(source["state_dict"], checkpoint_version(source))
-    tensors = {k[len(MODEL_PREFIX):]: (v.half() if half and v.is_floating_point() else v).contiguous()
-               for k, v in state.items() if k.startswith(MODEL_PREFIX)}
-    meta = dict(source["selseg"])
-    meta["weights"] = {"dtype": "float16" if half else "float32", "from": Path(checkpoint).name}
-    out = Path(out)
-    save_file(tensors, str(out), metadata={"selseg": json.dumps(meta)})
-    return out
-
-
-REFERENCE_FRAMES = ("0001TP_008550.jpg", "0001TP_010020.jpg", "Seq05VD_f02610.jpg")  # in CamVid test
-
-
-def reference_outputs(checkpoint: str | Path, frames: list[Path]) -> list[dict]:
-    """What a network makes of ``frames`` through :class:`~selseg.deployment.predictor.Predictor`
-    at their own size (pre- and post-processing included): per frame the pixels of each
-    predicted class and the mean OoD probability. Recorded when a network is shipped
-    (``REFERENCE_FILE``), compared in CI: a change of weights or of pre-processing shows."""
-    import numpy as np
-
-    from selseg.data.image_io import read_rgb
-    from selseg.deployment.predictor import Predictor
-
-    predictor = Predictor(checkpoint)
-    out = []
-    for frame in frames:
-        p = predictor(read_rgb(frame))
-        counts = np.bincount(p.seg_ids.ravel(), minlength=predictor.class_table.num_classes)
-        out.append({"frame": frame.name, "pixels": int(p.seg_ids.size), "class_pixels": counts.tolist(),
-                    "mean_ood_probability": float(p.ood_probability.mean())})
-    return out
 
 
 def reference_file(network: ShippedNetwork) -> Path:
