@@ -26,6 +26,7 @@ from selseg.api.paths import check_input_file, check_input_folder, check_output_
 from selseg.data.class_map import ClassMap
 from selseg.model.checkpoint import CheckpointMeta
 from selseg.model.zoo import is_shipped_file
+from selseg.evaluation.risk_control import METHODS as RISK_METHODS, certify_evaluator
 from selseg.progress import ProgressCallback
 from selseg.provenance import command_line, git_commit
 
@@ -270,12 +271,20 @@ def calibrate(checkpoint: str | Path, *, images: str | Path | None = None, label
               tpr: float = DEFAULT_TPR, coverages: tuple[float, ...] = REPORTED_COVERAGES, batch_size: int = 4,
               out: str | Path | None = None, label_map: str | ClassMap | None = None,
               tta_scales: tuple[float, ...] | None = None, tta_flip: bool = False,
+              risks: tuple[float, ...] = (), delta: float = 0.1, risk_method: str = "ltt", per_class: bool = False,
               progress: ProgressCallback | None = None) -> Calibration:
     """Chooses every scorer's operating points on a validation folder (same format as
     :func:`evaluate_checkpoint`'s, or its ``test_set`` split) and writes them to ``out`` (default
     ``CHECKPOINT.calibration.json``); with ``label_map`` in the map's target table (the
     calibration records that table: it serves evaluations through the same map only).
-    ``class_table``: refuse a network in other classes (with ``test_set``: the labels' table too)."""
+    ``class_table``: refuse a network in other classes (with ``test_set``: the labels' table too).
+
+    ``risks``: error rates of accepted pixels to certify for every scorer
+    (:mod:`selseg.evaluation.risk_control`, the validation frames as exchangeable units):
+    ``risk_method`` ``"ltt"`` (Learn then Test: with probability >= 1 - ``delta`` the risk of
+    the threshold is <= alpha) or ``"crc"`` (conformal risk control: the expected error <=
+    alpha); ``per_class``: the worst class's error instead (LTT). Each certificate, or why none
+    could be given with the smallest certifiable risk, goes into the calibration's ``certified``."""
     check_test_data(images, labels, test_set)
     check_fraction(tpr, "tpr", zero=False)
     if not coverages or not all(0 < c <= 1 for c in coverages):
@@ -290,6 +299,14 @@ def calibrate(checkpoint: str | Path, *, images: str | Path | None = None, label
     if tta is not None and out is None:
         raise ArgumentError("a test-time-augmented calibration needs out (the checkpoint's own calibration is for the "
                             "network alone)")
+    risks = tuple(float(a) for a in risks)
+    for a in risks:
+        check_fraction(a, "risk", zero=False, one=False)
+    check_fraction(delta, "delta", zero=False, one=False)
+    if risk_method not in RISK_METHODS:
+        raise ArgumentError(f"risk_method={risk_method!r} must be one of {list(RISK_METHODS)}")
+    if per_class and risk_method != "ltt":
+        raise ArgumentError("per_class certifies the worst class's error by Learn then Test: risk_method='ltt'")
     check_test_paths(images, labels, test_set)
     first = checkpoint_list(checkpoint)[0]  # a path, or a shipped network's weights file
     if out is None and is_shipped_file(first):
@@ -302,11 +319,12 @@ def calibrate(checkpoint: str | Path, *, images: str | Path | None = None, label
     names = table.class_names
     ev = evaluate(model, data, names, batch_size, scorers=scorer_names(class_mapped=label_map is not None,
                                                           ensemble=ensemble or tta is not None),
-                  progress=progress, what="calibrating")
+                  per_image=bool(risks), progress=progress, what="calibrating")
     record = _checkpoint_record(checkpoint)
     cal = Calibration(checkpoint=record if isinstance(record, str) else " + ".join(record), class_table=table.name, validation_images=source.get("images", source.get("test_set")),
                       validation_labels=source.get("labels", source.get("test_set")), image_count=ev.images, tpr=tpr,
                       resize=list(resize) if resize else None, tta=tta_record(tta),
-                      scorers=calibrate_evaluator(ev, tpr=tpr, coverages=tuple(coverages)))
+                      scorers=calibrate_evaluator(ev, tpr=tpr, coverages=tuple(coverages)),
+                      certified=certify_evaluator(ev, risks, delta, risk_method, per_class) if risks else {})
     cal.write(Path(out) if out is not None else calibration_path(first))
     return cal

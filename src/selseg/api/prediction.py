@@ -107,29 +107,34 @@ def _told_apart(paths: list[Path]) -> list[str]:
 
 
 def read_calibration(checkpoint: str | Path, threshold: float | None, coverage: float | None,
-                     score: str) -> Calibration | None:
+                     score: str, risk: float | None = None) -> Calibration | None:
     """The checkpoint's calibration file (``CHECKPOINT.calibration.json``) when a calibrated
-    ``coverage`` or a classwise ``score`` needs it; None when neither does. Refuses a
-    ``threshold`` beside a ``coverage`` first: the two name the operating point twice."""
-    if threshold is not None and coverage is not None:
-        raise ArgumentError("give threshold or coverage, not both")
-    if coverage is None and score in ALL_SCORERS:
+    ``coverage``, a certified ``risk`` or a classwise ``score`` needs it; None when none does.
+    Refuses two of ``threshold``, ``coverage`` and ``risk`` first: they name the operating point
+    twice."""
+    given = [name for name, v in (("threshold", threshold), ("coverage", coverage), ("risk", risk)) if v is not None]
+    if len(given) > 1:
+        raise ArgumentError(f"give one of threshold, coverage and risk, not {' and '.join(given)}")
+    if coverage is None and risk is None and score in ALL_SCORERS:
         return None
     path = calibration_path(checkpoint)
     if not path.is_file():
-        need = (f"coverage={coverage}" if coverage is not None else
+        need = (f"coverage={coverage}" if coverage is not None else f"risk={risk}" if risk is not None else
                 f"score={score!r} (ranked within the predicted classes by a validation set)")
         raise ArgumentError(f"{need} needs {path}: run selseg calibrate on a validation set first")
     return Calibration.read(path)
 
 
 def resolve_threshold(calibration: Calibration | None, threshold: float | None, coverage: float | None,
-                      score: str) -> float | None:
+                      score: str, risk: float | None = None) -> float | None:
     """The rejection threshold: ``threshold`` itself, or the one ``calibration`` (from
-    :func:`read_calibration`, which refused both) gives ``score`` for ``coverage``."""
-    if coverage is None:
+    :func:`read_calibration`, which refused two) gives ``score`` for ``coverage``, or the
+    threshold it certified for error rate ``risk`` of accepted pixels (selseg calibrate --risk)."""
+    if coverage is None and risk is None:
         return threshold
     try:
+        if risk is not None:
+            return float(calibration.risk_threshold(score, risk)["threshold"])
         return calibration.coverage_threshold(score, coverage)
     except KeyError as err:
         raise ArgumentError(err.args[0]) from None
@@ -137,7 +142,7 @@ def resolve_threshold(calibration: Calibration | None, threshold: float | None, 
 
 def predict(checkpoint: str | Path, inputs: list[str | Path], *, out: str | Path, threshold: float | None = None,
             coverage: float | None = None, score: str = DEFAULT_SCORER, resize: tuple[int, int] | None = None,
-            threads: int | None = None, label_map: str | None = None,
+            threads: int | None = None, label_map: str | None = None, risk: float | None = None,
             progress: ProgressCallback | None = None) -> PredictionRun:
     """Segments image files and folders; per image ``NAME_seg_ids.png`` (train ids),
     ``NAME_seg.png`` (palette), ``NAME_ood.npy`` / ``NAME_ood.png`` (the score), with a
@@ -147,9 +152,10 @@ def predict(checkpoint: str | Path, inputs: list[str | Path], *, out: str | Path
     lists what was done: every image and the files written for it. ``checkpoint`` is a
     ``.ckpt`` or a graph of ``selseg export`` (``.onnx``, fp32 or int8); with ``resize`` the
     outputs are at that size; with ``label_map`` (a class map ``SOURCE:TARGET``) the ids and
-    colours are the target table's (each group's probabilities summed)."""
+    colours are the target table's (each group's probabilities summed). ``risk``: the threshold
+    the calibration certified for that error rate of accepted pixels (``selseg calibrate --risk``)."""
     t, predictor = _predictor(checkpoint, threshold=threshold, coverage=coverage, score=score, resize=resize,
-                              threads=threads, label_map=label_map, out=out, inputs=inputs)
+                              threads=threads, label_map=label_map, out=out, inputs=inputs, risk=risk)
     files = gather_inputs(inputs)
     for f in files:  # every header read before anything is written: an unreadable file stops nothing half-done
         image_size(f, "header")
@@ -161,7 +167,7 @@ def predict(checkpoint: str | Path, inputs: list[str | Path], *, out: str | Path
 
     def record(failed: dict | None = None) -> None:
         (out_dir / "predict.json").write_text(json.dumps(
-            {"checkpoint": str(checkpoint), "score": score, "threshold": t, "coverage": coverage,
+            {"checkpoint": str(checkpoint), "score": score, "threshold": t, "coverage": coverage, "risk": risk,
              "images": [str(p) for p in files], "outputs": written, "failed": failed}, indent=2))
 
     for path, stem in tracked(list(zip(files, names)), "predicting", len(files), progress):
@@ -248,7 +254,7 @@ def predict_videos(checkpoint: str | Path, sources: list[str | Path], *, out: st
 def predict_video(checkpoint: str | Path, source: str | Path, *, out: str | Path, threshold: float | None = None,
                   coverage: float | None = None, score: str = DEFAULT_SCORER, resize: tuple[int, int] | None = None,
                   fps: float | None = None, max_frames: int | None = None, threads: int | None = None,
-                  name: str | None = None, label_map: str | None = None,
+                  name: str | None = None, label_map: str | None = None, risk: float | None = None,
                   progress: ProgressCallback | None = None) -> VideoRun:
     """Segments a video file, or a folder of frames taken as a sequence (file names in natural
     order: ``frame_2`` before ``frame_10``), one frame at a time through a Predictor, and writes
@@ -270,7 +276,7 @@ def predict_video(checkpoint: str | Path, source: str | Path, *, out: str | Path
         raise ArgumentError(f"source={str(source)!r} is not a video file ({', '.join(VIDEO_EXTENSIONS)}) or a "
                             f"folder of frames")
     t, predictor = _predictor(checkpoint, threshold=threshold, coverage=coverage, score=score, resize=resize,
-                              threads=threads, label_map=label_map, out=out, inputs=[source])
+                              threads=threads, label_map=label_map, out=out, inputs=[source], risk=risk)
     frames = FrameSource.open(source, fps=fps)
     table = predictor.class_table
     out_dir = Path(out)
@@ -306,7 +312,8 @@ def predict_video(checkpoint: str | Path, source: str | Path, *, out: str | Path
             raise DatasetError(f"{source}: no frames could be read")
         atomic_write_text(record, json.dumps({
             "checkpoint": str(checkpoint), "source": str(source), "video": str(video), "score": score,
-            "threshold": t, "coverage": coverage, "resize": list(resize) if resize else None, "fps": frames.fps,
+            "threshold": t, "coverage": coverage, "risk": risk, "resize": list(resize) if resize else None,
+            "fps": frames.fps,
             "frames": run.frames, "frames_announced": frames.count, "max_frames": max_frames,
             "seconds": run.seconds, "frames_per_second": run.frames_per_second,
             "network_frames_per_second": run.network_frames_per_second,
@@ -318,7 +325,7 @@ def predict_video(checkpoint: str | Path, source: str | Path, *, out: str | Path
 
 
 def _predictor(checkpoint, *, threshold, coverage, score, resize, threads, label_map=None, out=None,
-               inputs=()) -> tuple[float | None, Predictor]:
+               inputs=(), risk=None) -> tuple[float | None, Predictor]:
     """The arguments :func:`predict` and :func:`predict_video` share, checked (the values, then
     the paths: ``checkpoint``, the output folder ``out`` outside the ``inputs``), and their Predictor."""
     if isinstance(checkpoint, (list, tuple)):
@@ -336,11 +343,16 @@ def _predictor(checkpoint, *, threshold, coverage, score, resize, threads, label
         check_fraction(threshold, "threshold")  # every scorer's values lie in [0, 1]
     if coverage is not None:
         check_fraction(coverage, "coverage", zero=False)
+    if risk is not None:
+        check_fraction(risk, "risk", zero=False, one=False)
+    given = [name for name, v in (("threshold", threshold), ("coverage", coverage), ("risk", risk)) if v is not None]
+    if len(given) > 1:  # before the paths: the operating point is named twice whatever the files
+        raise ArgumentError(f"give one of threshold, coverage and risk, not {' and '.join(given)}")
     if threads is not None:
         check_positive(threads, "threads")
     checkpoint = checkpoint_file(checkpoint, "checkpoint", "checkpoint or ONNX graph")  # a path or a shipped name
-    calibration = read_calibration(checkpoint, threshold, coverage, score)  # once, for the threshold and the CDFs
-    t = resolve_threshold(calibration, threshold, coverage, score)
+    calibration = read_calibration(checkpoint, threshold, coverage, score, risk)  # once: the threshold and the CDFs
+    t = resolve_threshold(calibration, threshold, coverage, score, risk)
     cdf = None
     if score not in ALL_SCORERS:  # a classwise scorer: its CDFs come from the calibration
         cdfs = calibration.class_cdfs()

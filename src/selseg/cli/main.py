@@ -267,6 +267,15 @@ def _add_calibrate(sub) -> None:
     p.add_argument("--tpr", type=float, default=DEFAULT_TPR)
     p.add_argument("--coverages", type=float, nargs="+", default=list(REPORTED_COVERAGES))
     p.add_argument("--out", help="calibration file (default: CHECKPOINT.calibration.json)")
+    p.add_argument("--risk", type=float, nargs="+", default=[], metavar="ALPHA",
+                   help="certify thresholds for these error rates of accepted pixels, the frames as exchangeable "
+                        "units (docs/evaluation.md, \"Certified risk\"); predict --risk ALPHA uses them")
+    p.add_argument("--delta", type=float, default=0.1,
+                   help="with --risk (Learn then Test): the guarantee holds with probability >= 1 - DELTA")
+    p.add_argument("--risk-method", default="ltt", choices=("ltt", "crc"),
+                   help="ltt: Learn then Test, risk <= ALPHA with probability >= 1 - DELTA; crc: conformal risk "
+                        "control, the expected error <= ALPHA")
+    p.add_argument("--per-class-risk", action="store_true", help="certify the worst class's error rate (ltt)")
     _label_map_arg(p)
     _tta_args(p)
     _quiet(p)
@@ -285,6 +294,9 @@ def _add_predict(sub) -> None:
     p.add_argument("--threshold", type=float, help="reject pixels with score >= this")
     p.add_argument("--coverage", type=float, help="reject to reach this coverage, with the threshold calibrated "
                                                   "by selseg calibrate (CHECKPOINT.calibration.json)")
+    p.add_argument("--risk", type=float, metavar="ALPHA",
+                   help="reject at the threshold selseg calibrate --risk ALPHA certified (error rate of accepted "
+                        "pixels <= ALPHA)")
     p.add_argument("--score", default=DEFAULT_SCORER)
     p.add_argument("--resize", type=int, nargs=2, metavar=("H", "W"))
     p.add_argument("--video", action="store_true",
@@ -311,7 +323,7 @@ def _cmd_predict(args) -> int:
     if images and (args.fps is not None or args.max_frames is not None):
         raise ArgumentError("--fps and --max-frames are for videos (video files, or folders with --video)")
     options = dict(out=args.out, threshold=args.threshold, coverage=args.coverage, score=args.score,
-                   resize=_size(args.resize), threads=args.threads, label_map=args.label_map)
+                   resize=_size(args.resize), threads=args.threads, label_map=args.label_map, risk=args.risk)
     with progress_bar(args.quiet) as progress:
         if images:
             run = predict(args.checkpoint, images, progress=progress, **options)
@@ -426,7 +438,17 @@ def _cmd_calibrate(args) -> int:
         cal = calibrate(_one_or_list(args.checkpoint), **_test_data(args), class_table=args.class_table, ood_id=args.ood_id,
                         ignore_id=args.ignore_id, ood_only=args.ood_only, resize=_size(args.resize), tpr=args.tpr,
                         coverages=tuple(args.coverages), out=args.out, label_map=args.label_map,
-                        tta_scales=args.tta_scales, tta_flip=args.tta_flip, progress=progress)
+                        tta_scales=args.tta_scales, tta_flip=args.tta_flip, risks=tuple(args.risk), delta=args.delta,
+                        risk_method=args.risk_method, per_class=args.per_class_risk, progress=progress)
+    for name in (DEFAULT_SCORER, "max_softmax"):
+        for entry in cal.certified.get(name, []):
+            if entry.get("certified", True):
+                print(f"selseg: {name}: risk {entry['alpha']} certified ({entry['method']}"
+                      f"{', delta ' + str(entry['delta']) if entry['delta'] is not None else ''}, {entry['frames']} "
+                      f"frames): threshold {entry['threshold']:.4g}, coverage {entry['coverage']:.3f}")
+            else:
+                print(f"selseg: {name}: risk {entry['alpha']} not certifiable; the smallest certifiable risk is "
+                      f"{entry['smallest_alpha']}")
     print(f"selseg: wrote {cal.path}")
     return 0
 

@@ -59,6 +59,9 @@ class Calibration:
     scorers: dict[str, dict] = field(default_factory=dict)
     # the test-time augmentation the network ran with ({"scales": [...], "flip": bool}), or None
     tta: dict | None = None
+    # scorer -> certified error rates of accepted pixels (selseg.evaluation.risk_control): each a
+    # RiskCertificate's dict, or {"alpha", "method", "per_class", "certified": false, "smallest_alpha"}
+    certified: dict[str, list[dict]] = field(default_factory=dict)
     path: Path | None = field(default=None, compare=False)  # where it was read from or written to
 
     def to_dict(self) -> dict:
@@ -82,7 +85,7 @@ class Calibration:
         try:
             return cls(**{k: d[k] for k in ("checkpoint", "class_table", "validation_images", "validation_labels",
                                              "image_count", "tpr", "resize", "scorers")},
-                       tta=d.get("tta"), path=path)
+                       tta=d.get("tta"), certified=d.get("certified") or {}, path=path)
         except (json.JSONDecodeError, KeyError, TypeError) as err:
             raise ResultFileError(f"{path}: not a selseg calibration file ({type(err).__name__}: {err})") from None
 
@@ -101,6 +104,24 @@ class Calibration:
             raise KeyError(f"{self.path or 'the calibration'} has no {scorer} threshold for coverage {coverage}; "
                            f"it has {sorted(table)}")
         return float(table[key])
+
+    def risk_threshold(self, scorer: str, alpha: float, per_class: bool = False) -> dict:
+        """The certificate of ``scorer`` for error rate ``alpha`` of accepted pixels (its
+        ``threshold``, ``coverage``, ``method``, ``delta``); a KeyError saying what there is, or
+        why that risk could not be certified (with the smallest certifiable one)."""
+        entries = [e for e in self.certified.get(scorer, []) if abs(float(e["alpha"]) - alpha) < 1e-9
+                   and bool(e.get("per_class")) == per_class]
+        where = self.path or "the calibration"
+        if not entries:
+            have = sorted({(float(e["alpha"]), bool(e.get("per_class"))) for e in self.certified.get(scorer, [])})
+            raise KeyError(f"{where} certifies no risk {alpha}{' per class' if per_class else ''} for {scorer} (it "
+                           f"has {have or 'none'}: run selseg calibrate --risk {alpha})")
+        entry = entries[0]
+        if not entry.get("certified", True):
+            smallest = entry.get("smallest_alpha")
+            raise KeyError(f"{where}: no threshold of {scorer} certifies risk {alpha} on its {self.image_count} frames; "
+                           f"the smallest certifiable risk is {'none below 1' if smallest is None else smallest}")
+        return entry
 
     def class_cdfs(self) -> dict[str, torch.Tensor]:
         """The classwise scorers this calibration holds, with their per-class CDFs."""
