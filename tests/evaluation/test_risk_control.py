@@ -180,7 +180,17 @@ def test_calibrate_certifies_and_predict_rejects_at_the_certified_threshold(tmp_
 
     shutil.copyfile(tmp_path / "cal.json", f"{checkpoint}.calibration.json")
     run = predict(checkpoint, [frames / "val"], out=tmp_path / "pred", score="max_softmax", risk=0.98)
-    assert json.loads((run.out / "predict.json").read_text())["threshold"] == loose["threshold"]
+    record = json.loads((run.out / "predict.json").read_text())
+    assert record["threshold"] == loose["threshold"]
+    # the shift alarm: each frame's statistic is its mean score, and the calibration kept those of
+    # its frames (the same frames here, so each statistic is one of them)
+    kept = np.array(json.loads((tmp_path / "cal.json").read_text())["frame_statistics"]["max_softmax"])
+    assert len(kept) == 12
+    for entry in record["outputs"]:
+        shift = entry["shift"]
+        assert shift["statistic"] == pytest.approx(np.load(run.out / f"{entry['name']}_ood.npy").mean(), abs=1e-6)
+        assert np.abs(kept - shift["statistic"]).min() < 1e-5
+        assert 0 < shift["p_value"] <= 1 and shift["guarantee_holds"] is True
     with pytest.raises(ArgumentError, match=r"the smallest certifiable risk is"):
         predict(checkpoint, [frames / "val"], out=tmp_path / "pred2", score="max_softmax", risk=0.001)
     with pytest.raises(ArgumentError, match=r"not coverage and risk"):

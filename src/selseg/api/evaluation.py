@@ -26,7 +26,7 @@ from selseg.api.paths import check_input_file, check_input_folder, check_output_
 from selseg.data.class_map import ClassMap
 from selseg.model.checkpoint import CheckpointMeta
 from selseg.model.zoo import is_shipped_file
-from selseg.evaluation.risk_control import METHODS as RISK_METHODS, certify_evaluator
+from selseg.evaluation.risk_control import METHODS as RISK_METHODS, certify_evaluator, frame_statistics
 from selseg.progress import ProgressCallback
 from selseg.provenance import command_line, git_commit
 
@@ -325,6 +325,7 @@ def calibrate(checkpoint: str | Path, *, images: str | Path | None = None, label
                       validation_labels=source.get("labels", source.get("test_set")), image_count=ev.images, tpr=tpr,
                       resize=list(resize) if resize else None, tta=tta_record(tta),
                       scorers=calibrate_evaluator(ev, tpr=tpr, coverages=tuple(coverages)),
-                      certified=certify_evaluator(ev, risks, delta, risk_method, per_class) if risks else {})
+                      certified=certify_evaluator(ev, risks, delta, risk_method, per_class) if risks else {},
+                      frame_statistics=frame_statistics(ev) if risks else {})
     cal.write(Path(out) if out is not None else calibration_path(first))
     return cal

@@ -26,6 +26,7 @@ from selseg.deployment.video import VIDEO_EXTENSIONS, FrameSource, VideoWriter, 
 from selseg.evaluation.calibration import Calibration, calibration_path
 from selseg.api.network import checkpoint_file, class_map_argument
 from selseg.evaluation.scores import ALL_SCORERS, ENSEMBLE_SCORERS, NATIVE_SCORERS
+from selseg.evaluation.shift_alarm import ShiftAlarm
 from selseg.files import atomic_output, atomic_write_text
 from selseg.progress import ProgressCallback, tracked
 from selseg.provenance import machine
@@ -154,8 +155,8 @@ def predict(checkpoint: str | Path, inputs: list[str | Path], *, out: str | Path
     outputs are at that size; with ``label_map`` (a class map ``SOURCE:TARGET``) the ids and
     colours are the target table's (each group's probabilities summed). ``risk``: the threshold
     the calibration certified for that error rate of accepted pixels (``selseg calibrate --risk``)."""
-    t, predictor = _predictor(checkpoint, threshold=threshold, coverage=coverage, score=score, resize=resize,
-                              threads=threads, label_map=label_map, out=out, inputs=inputs, risk=risk)
+    t, predictor, alarm = _predictor(checkpoint, threshold=threshold, coverage=coverage, score=score, resize=resize,
+                                     threads=threads, label_map=label_map, out=out, inputs=inputs, risk=risk)
     files = gather_inputs(inputs)
     for f in files:  # every header read before anything is written: an unreadable file stops nothing half-done
         image_size(f, "header")
@@ -187,7 +188,8 @@ def predict(checkpoint: str | Path, inputs: list[str | Path], *, out: str | Path
             Image.fromarray(p.rejected.astype(np.uint8) * 255).save(out_dir / f"{stem}_rejected.png")
         Image.fromarray(overlay(image, p.seg_ids, table, p.rejected)).save(out_dir / f"{stem}_overlay.png")
         written.append({"image": str(path), "name": stem, "outputs": [
-            f"{stem}{suffix}" for suffix in OUTPUT_SUFFIXES if t is not None or suffix != "_rejected.png"]})
+            f"{stem}{suffix}" for suffix in OUTPUT_SUFFIXES if t is not None or suffix != "_rejected.png"],
+            **alarm_record(alarm, p.score)})
     record()
     return PredictionRun(files, t, out_dir, names)
 
@@ -275,8 +277,8 @@ def predict_video(checkpoint: str | Path, source: str | Path, *, out: str | Path
     if source.is_file() and not is_video(source):
         raise ArgumentError(f"source={str(source)!r} is not a video file ({', '.join(VIDEO_EXTENSIONS)}) or a "
                             f"folder of frames")
-    t, predictor = _predictor(checkpoint, threshold=threshold, coverage=coverage, score=score, resize=resize,
-                              threads=threads, label_map=label_map, out=out, inputs=[source], risk=risk)
+    t, predictor, alarm = _predictor(checkpoint, threshold=threshold, coverage=coverage, score=score, resize=resize,
+                                     threads=threads, label_map=label_map, out=out, inputs=[source], risk=risk)
     frames = FrameSource.open(source, fps=fps)
     table = predictor.class_table
     out_dir = Path(out)
@@ -286,6 +288,7 @@ def predict_video(checkpoint: str | Path, source: str | Path, *, out: str | Path
     total = frames.count if max_frames is None else min(frames.count or max_frames, max_frames)
     network_seconds: list[float] = []
     rejected: list[float | None] = []
+    shifts: list[dict] = []  # per frame, with a certified risk: the shift alarm's record
     start = time.perf_counter()
     if progress is not None:
         progress("predicting", 0, total or 0)
@@ -303,6 +306,7 @@ def predict_video(checkpoint: str | Path, source: str | Path, *, out: str | Path
                 p = predictor(image)
                 network_seconds.append(time.perf_counter() - tick)
                 rejected.append(None if p.rejected is None else float(p.rejected.mean()))
+                shifts.append(alarm_record(alarm, p.score))
                 writer.write(panel(image, p.seg_ids, p.score, table, p.rejected, t))
                 if progress is not None:
                     progress("predicting", i + 1, total or 0)
@@ -319,8 +323,8 @@ def predict_video(checkpoint: str | Path, source: str | Path, *, out: str | Path
             "network_frames_per_second": run.network_frames_per_second,
             "network_seconds_median": run.network_seconds_quantile(0.5),
             "network_seconds_p95": run.network_seconds_quantile(0.95), "machine": run.machine,
-            "per_frame": [{"frame": i, "network_seconds": s, "rejected_fraction": r}
-                          for i, (s, r) in enumerate(zip(network_seconds, rejected))]}, indent=2))
+            "per_frame": [{"frame": i, "network_seconds": s, "rejected_fraction": r, **shift}
+                          for i, (s, r, shift) in enumerate(zip(network_seconds, rejected, shifts))]}, indent=2))
     return run
 
 
@@ -373,4 +377,22 @@ def _predictor(checkpoint, *, threshold, coverage, score, resize, threads, label
     reason = calibration.mismatch(predictor.class_table.name, predictor.size, "predicting") if calibration else None
     if reason is not None:
         raise ArgumentError(f"{calibration.path}: {reason}")
-    return t, predictor
+    return t, predictor, shift_alarm(calibration, score, risk)
+
+
+def shift_alarm(calibration: Calibration | None, score: str, risk: float | None) -> ShiftAlarm | None:
+    """With a certified ``risk``, the alarm that watches whether its guarantee still holds
+    (:mod:`selseg.evaluation.shift_alarm`): the calibration frames' mean scores, when the
+    calibration kept them."""
+    if risk is None or calibration is None or not calibration.frame_statistics.get(score):
+        return None
+    return ShiftAlarm(np.asarray(calibration.frame_statistics[score]))
+
+
+def alarm_record(alarm: ShiftAlarm | None, score: np.ndarray) -> dict:
+    """One frame through the alarm: its statistic, p-value, Shiryaev-Roberts value, whether the
+    alarm fired at it, and ``guarantee_holds`` (no alarm yet in this stream); {} without one."""
+    if alarm is None:
+        return {}
+    step = alarm.update(float(np.mean(score)))
+    return {"shift": {**step.to_dict(), "guarantee_holds": alarm.alarms == 0}}

@@ -62,6 +62,8 @@ class Calibration:
     # scorer -> certified error rates of accepted pixels (selseg.evaluation.risk_control): each a
     # RiskCertificate's dict, or {"alpha", "method", "per_class", "certified": false, "smallest_alpha"}
     certified: dict[str, list[dict]] = field(default_factory=dict)
+    # scorer -> the calibration frames' mean scores (sorted), for the shift alarm (selseg.evaluation.shift_alarm)
+    frame_statistics: dict[str, list[float]] = field(default_factory=dict)
     path: Path | None = field(default=None, compare=False)  # where it was read from or written to
 
     def to_dict(self) -> dict:
@@ -85,7 +87,8 @@ class Calibration:
         try:
             return cls(**{k: d[k] for k in ("checkpoint", "class_table", "validation_images", "validation_labels",
                                              "image_count", "tpr", "resize", "scorers")},
-                       tta=d.get("tta"), certified=d.get("certified") or {}, path=path)
+                       tta=d.get("tta"), certified=d.get("certified") or {},
+                       frame_statistics=d.get("frame_statistics") or {}, path=path)
         except (json.JSONDecodeError, KeyError, TypeError) as err:
             raise ResultFileError(f"{path}: not a selseg calibration file ({type(err).__name__}: {err})") from None
 

@@ -266,3 +266,9 @@ def certify_evaluator(ev, risks: tuple[float, ...], delta: float, method: str = 
                                 "smallest_alpha": err.smallest_alpha, "why": str(err)})
         out[name] = entries
     return out
+
+
+def frame_statistics(ev) -> dict[str, list[float]]:
+    """Per scorer, the calibration frames' mean scores over all their pixels (sorted): what
+    :class:`~selseg.evaluation.shift_alarm.ShiftAlarm` compares a deployed frame's with."""
+    return {name: sorted(round(v, 7) for v in means) for name, means in ev.per_image.frame_means.items() if means}

@@ -176,6 +176,8 @@ class PerImageSummaries:
         # per scorer and image: [coverage_bins, 3, K] int32 counts of (correct, predicted,
         # labelled) pixels of each class per bin of sqrt(score), for the coverage intervals
         self.coverage: dict[str, list[torch.Tensor]] = {s: [] for s in scorers}
+        # per scorer and image: the mean score over all its pixels (the shift alarm's statistic)
+        self.frame_means: dict[str, list[float]] = {s: [] for s in scorers}
 
     def update_image(self, scores: dict[str, torch.Tensor], is_ood: torch.Tensor | None, valid_ood: torch.Tensor | None,
                      prediction: torch.Tensor, target: torch.Tensor) -> None:
@@ -186,6 +188,7 @@ class PerImageSummaries:
         t, p = target[labelled].reshape(-1).long(), prediction[labelled].reshape(-1).long()
         size = self.coverage_bins * self.k
         for name in self.scorers:
+            self.frame_means[name].append(float(scores[name].double().mean()))
             # sqrt-spaced bins: fine near 0, where confident pixels pile up (1 - max softmax)
             b = _bin(scores[name][labelled].double().clamp(0, 1).sqrt(), self.coverage_bins) * self.k
             correct = torch.bincount((b + t)[p == t], minlength=size)
