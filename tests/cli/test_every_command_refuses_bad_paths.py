@@ -51,7 +51,7 @@ KINDS = {
     "shapes_holdout_fraction": "number", "copies": "number", "severities": "number", "tta_scales": "number",
     "workers": "number", "in_dist_values": "number", "anomaly_values": "number", "figure_frames": "number", "candidates": "number",
     "parity_ignore_id": "number", "parity_resize": "number", "parity_ood_id": "number",
-    "risk": "number", "delta": "number",
+    "risk": "number", "delta": "number", "bag": "in_path",
 }
 OUT_FILE_COMMANDS = {"calibrate", "select-hardest", "export", "preview-augment", "export-weights"}  # their --out is a file
 NOT_PATHS = {"help", "overrides", "resume", "no_eval", "verbose", "quiet", "format", "class_table", "split", "part",
@@ -59,7 +59,7 @@ NOT_PATHS = {"help", "overrides", "resume", "no_eval", "verbose", "quiet", "form
              "calibration_method", "parity_score", "video", "ood_only", "corruptions", "list", "overwrite",
              "schedule", "rows", "seeds", "tasks", "no_train", "summary_only", "reevaluate", "splits", "verify",
              "test_set", "scores", "data_command", "command", "suite", "export", "method", "rule", "fp32", "names",
-             "risk_method", "per_class_risk"}
+             "risk_method", "per_class_risk", "topic", "out_format", "copy_input"}
 
 
 def commands() -> dict[str, object]:

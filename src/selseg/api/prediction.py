@@ -141,6 +141,18 @@ def resolve_threshold(calibration: Calibration | None, threshold: float | None, 
         raise ArgumentError(err.args[0]) from None
 
 
+def write_frame_outputs(out_dir: Path, stem: str, image: np.ndarray, p, table, threshold: float | None) -> None:
+    """One frame's files (:data:`OUTPUT_SUFFIXES`): ids, palette, score (npy and heat map), the
+    rejected mask when there is a threshold, and the overlay."""
+    Image.fromarray(p.seg_ids).save(out_dir / f"{stem}_seg_ids.png")
+    Image.fromarray(table.colorize(p.seg_ids)).save(out_dir / f"{stem}_seg.png")
+    np.save(out_dir / f"{stem}_ood.npy", p.score)
+    Image.fromarray(heat(p.score, threshold)).save(out_dir / f"{stem}_ood.png")
+    if p.rejected is not None:
+        Image.fromarray(p.rejected.astype(np.uint8) * 255).save(out_dir / f"{stem}_rejected.png")
+    Image.fromarray(overlay(image, p.seg_ids, table, p.rejected)).save(out_dir / f"{stem}_overlay.png")
+
+
 def predict(checkpoint: str | Path, inputs: list[str | Path], *, out: str | Path, threshold: float | None = None,
             coverage: float | None = None, score: str = DEFAULT_SCORER, resize: tuple[int, int] | None = None,
             threads: int | None = None, label_map: str | None = None, risk: float | None = None,
@@ -180,13 +192,7 @@ def predict(checkpoint: str | Path, inputs: list[str | Path], *, out: str | Path
                                f"{out_dir / 'predict.json'} lists them)") from None
         image = predictor.network_frame(frame)
         p = predictor(image)
-        Image.fromarray(p.seg_ids).save(out_dir / f"{stem}_seg_ids.png")
-        Image.fromarray(table.colorize(p.seg_ids)).save(out_dir / f"{stem}_seg.png")
-        np.save(out_dir / f"{stem}_ood.npy", p.score)
-        Image.fromarray(heat(p.score, t)).save(out_dir / f"{stem}_ood.png")
-        if p.rejected is not None:
-            Image.fromarray(p.rejected.astype(np.uint8) * 255).save(out_dir / f"{stem}_rejected.png")
-        Image.fromarray(overlay(image, p.seg_ids, table, p.rejected)).save(out_dir / f"{stem}_overlay.png")
+        write_frame_outputs(out_dir, stem, image, p, table, t)
         written.append({"image": str(path), "name": stem, "outputs": [
             f"{stem}{suffix}" for suffix in OUTPUT_SUFFIXES if t is not None or suffix != "_rejected.png"],
             **alarm_record(alarm, p.score)})

@@ -287,9 +287,17 @@ def _add_predict(sub) -> None:
                                        "videos (an overlay video), from a checkpoint or an exported ONNX graph")
     p.add_argument("--checkpoint", required=True, help="a .ckpt, a shipped network's name (selseg models), or a graph "
                                                        "of selseg export (.onnx, fp32 or int8)")
-    p.add_argument("inputs", nargs="+", metavar="INPUT",
+    p.add_argument("inputs", nargs="*", metavar="INPUT",
                    help="image files or folders; video files (.mp4, .avi, .mov, .mkv, ...) are streamed into "
                         "OUT/NAME_overlay.mp4")
+    p.add_argument("--bag", metavar="BAG", help="a ROS 1 .bag or a ROS 2 bag folder (sqlite3 or MCAP) instead of "
+                                                "INPUTs: --out is then a bag of the same kind (docs/usage.md, \"ROS bags\")")
+    p.add_argument("--topic", action="append", default=[], metavar="TOPIC",
+                   help="with --bag: an image topic to segment (sensor_msgs/Image or CompressedImage; repeatable)")
+    p.add_argument("--out-format", choices=("rosbag1", "rosbag2-sqlite3", "rosbag2-mcap", "folder"),
+                   help="with --bag: the output's kind (default: the input's; folder: image files named by stamp)")
+    p.add_argument("--copy-input", action="store_true", help="with --bag: copy the input topics into the output too")
+    p.add_argument("--overwrite", action="store_true", help="with --bag: replace an existing output whole")
     p.add_argument("--out", required=True)
     p.add_argument("--threshold", type=float, help="reject pixels with score >= this")
     p.add_argument("--coverage", type=float, help="reject to reach this coverage, with the threshold calibrated "
@@ -319,6 +327,12 @@ def describe_machine(m: dict) -> str:
 def _cmd_predict(args) -> int:
     from selseg.api.prediction import predict, predict_videos, split_inputs
 
+    if args.bag is not None:
+        return _predict_bag(args)
+    if not args.inputs:
+        raise ArgumentError("give INPUT images, folders or videos, or --bag BAG --topic TOPIC")
+    if args.topic or args.out_format or args.copy_input or args.overwrite:
+        raise ArgumentError("--topic, --out-format, --copy-input and --overwrite are for --bag")
     images, videos = split_inputs(args.inputs, video=args.video)
     if images and (args.fps is not None or args.max_frames is not None):
         raise ArgumentError("--fps and --max-frames are for videos (video files, or folders with --video)")
@@ -339,6 +353,27 @@ def _cmd_predict(args) -> int:
         if run.short:
             print(f"selseg: warning: {run.source} announced {run.frames_expected} frames, {run.frames} decoded "
                   f"(a damaged or truncated file?)", file=sys.stderr)
+    return 0
+
+
+def _predict_bag(args) -> int:
+    from selseg.api.bag_prediction import predict_bag
+    from selseg.deployment.bags import bag_format
+
+    bag_format(args.bag)  # the bag first: a path that is not a bag is named before anything else
+    if args.inputs:
+        raise ArgumentError("give --bag or INPUTs, not both")
+    if args.video or args.fps is not None or args.max_frames is not None:
+        raise ArgumentError("--video, --fps and --max-frames are for videos, not --bag")
+    with progress_bar(args.quiet) as progress:
+        run = predict_bag(args.checkpoint, args.bag, args.topic, out=args.out, out_format=args.out_format,
+                          copy_input=args.copy_input, overwrite=args.overwrite, threshold=args.threshold,
+                          coverage=args.coverage, risk=args.risk, score=args.score, resize=_size(args.resize),
+                          threads=args.threads, label_map=args.label_map, progress=progress)
+    print(f"selseg: {run.bag}: {run.total_frames} frames ({', '.join(f'{t} {n}' for t, n in run.frames.items())}) -> "
+          f"{run.out} ({run.out_format}; {run.frames_per_second:.1f} frames/s overall, network median "
+          f"{1000 * sorted(run.network_seconds)[len(run.network_seconds) // 2]:.0f} ms; on "
+          f"{describe_machine(run.machine)})")
     return 0
 
 

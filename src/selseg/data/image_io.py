@@ -52,6 +52,20 @@ def read_rgb(path: Path) -> np.ndarray:
             raise DatasetError(f"{path}: truncated or corrupt image ({err})") from None
 
 
+def open_image_bytes(data: bytes, where: str) -> np.ndarray:
+    """[H, W, 3] uint8 RGB of an encoded image held in memory (a bag's CompressedImage);
+    ``where`` names it in the DatasetError of an unreadable or non-8-bit image."""
+    import io
+
+    try:
+        with Image.open(io.BytesIO(data)) as img:
+            if img.mode not in _RGB_CONVERTIBLE:
+                raise DatasetError(f"{where}: image mode {img.mode!r} is not 8-bit")
+            return np.array(img.convert("RGB"))
+    except (UnidentifiedImageError, OSError, Image.DecompressionBombError) as err:
+        raise DatasetError(f"{where}: unreadable image ({err})") from None
+
+
 def read_label(path: Path) -> np.ndarray:
     """[H, W] uint8 label map from a single-channel (L or P) PNG."""
     with open_image(path) as img:

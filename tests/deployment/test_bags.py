@@ -1,0 +1,153 @@
+"""ROS bags in and out (selseg.deployment.bags, selseg.api.bag_prediction): bags of all three
+kinds generated here, every encoding read back to the pixels written, stamps and frame ids
+kept, and ``predict --bag`` giving the labels the folder path gives on the same frames."""
+
+import hashlib
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from selseg.api.arguments import ArgumentError
+from selseg.deployment.bags import BAG_FORMATS, BagError, BagWriter, bag_format, image_topics, output_topic, read_frames
+
+RNG = np.random.default_rng(0)
+FRAMES = [RNG.integers(0, 255, (24, 32, 3), dtype=np.uint8) for _ in range(3)]
+STAMPS = [(100, 5), (100, 500_000_000), (101, 7)]
+RECEIVED = [2_000_000_000, 1_000_000_000, 3_000_000_000]  # out of order: the receive times are the bag's order
+
+
+def bag_path(tmp: Path, fmt: str, name: str = "in") -> Path:
+    return tmp / (f"{name}.bag" if fmt == "rosbag1" else name)
+
+
+def write_camera_bag(path: Path, fmt: str) -> Path:
+    """One topic per encoding, three frames each."""
+    with BagWriter(path, fmt) as w:
+        for frame, stamp, received in zip(FRAMES, STAMPS, RECEIVED):
+            where = (received, stamp, "camera_optical")
+            w.write_image("/cam/rgb", *where, frame, "rgb8")
+            w.write_image("/cam/bgr", *where, frame[:, :, ::-1], "bgr8")
+            w.write_image("/cam/rgba", *where, np.dstack([frame, np.full(frame.shape[:2], 9, np.uint8)]), "rgba8")
+            w.write_image("/cam/bgra", *where, np.dstack([frame[:, :, ::-1], np.zeros(frame.shape[:2], np.uint8)]),
+                          "bgra8")
+            w.write_image("/cam/mono", *where, frame[:, :, 0], "mono8")
+            w.write_compressed("/cam/png/compressed", *where, frame, "png")
+            w.write_compressed("/cam/jpeg/compressed", *where, frame, "jpeg")
+            w.write_image("/cam/depth", *where, frame[:, :, 0].astype(np.uint16), "16UC1")
+    return path
+
+
+@pytest.mark.parametrize("fmt", BAG_FORMATS)
+def test_every_encoding_reads_back_as_written_with_its_stamps(tmp_path, fmt):
+    bag = write_camera_bag(bag_path(tmp_path, fmt), fmt)
+    assert bag_format(bag) == fmt
+    topics = image_topics(bag)
+    assert topics["/cam/rgb"] == ("sensor_msgs/msg/Image", 3) and topics["/cam/jpeg/compressed"][1] == 3
+    expected = {"/cam/rgb": FRAMES, "/cam/bgr": FRAMES, "/cam/rgba": FRAMES, "/cam/bgra": FRAMES,
+                "/cam/png/compressed": FRAMES, "/cam/mono": [np.repeat(f[:, :, :1], 3, axis=2) for f in FRAMES]}
+    order = np.argsort(RECEIVED)  # read in receive order, each keeping its own header stamp
+    for topic, frames in expected.items():
+        got = list(read_frames(bag, [topic]))
+        assert [g.timestamp for g in got] == sorted(RECEIVED)
+        assert [g.stamp for g in got] == [STAMPS[i] for i in order] and {g.frame_id for g in got} == {"camera_optical"}
+        for g, i in zip(got, order):
+            assert np.array_equal(g.rgb, frames[i]), topic
+    jpeg = list(read_frames(bag, ["/cam/jpeg/compressed"]))
+    for g, i in zip(jpeg, order):  # what PIL's JPEG at the writer's quality makes of the frame
+        buffer = __import__("io").BytesIO()
+        Image.fromarray(FRAMES[i]).save(buffer, format="JPEG", quality=90)
+        assert np.array_equal(g.rgb, np.asarray(Image.open(buffer).convert("RGB")))
+    with pytest.raises(BagError, match=r"encoding '16UC1' cannot be read"):
+        list(read_frames(bag, ["/cam/depth"]))
+    with pytest.raises(BagError, match=r"no image topic /cam/nothing; its image topics: /cam/bgr \(Image, 3 messages\)"):
+        list(read_frames(bag, ["/cam/nothing"]))
+
+
+def test_what_is_not_a_bag_is_named(tmp_path):
+    (tmp_path / "x.txt").write_text("hello")
+    with pytest.raises(BagError, match=r"x.txt: not a bag"):
+        bag_format(tmp_path / "x.txt")
+    (tmp_path / "broken.bag").write_bytes(b"#ROSBAG V2.0\n" + b"\x00" * 40)
+    with pytest.raises(BagError, match=r"broken.bag: not a readable bag"):
+        image_topics(tmp_path / "broken.bag")
+
+
+def _digest(path: Path) -> str:
+    files = sorted(p for p in ([path] if path.is_file() else path.rglob("*")) if p.is_file())
+    return hashlib.sha256(b"".join(p.read_bytes() for p in files)).hexdigest()
+
+
+@pytest.fixture(scope="module")
+def network(tmp_path_factory):
+    from tests.fakedata import tiny_camvid_checkpoint
+
+    return tiny_camvid_checkpoint(tmp_path_factory.mktemp("bagnet"))[0]
+
+
+@pytest.mark.parametrize("fmt", BAG_FORMATS)
+def test_predict_on_a_bag_writes_a_bag_of_its_kind_with_the_folder_path_s_labels(tmp_path, fmt, network):
+    from selseg.api.bag_prediction import predict_bag
+    from selseg.api.prediction import predict
+
+    bag = write_camera_bag(bag_path(tmp_path, fmt), fmt)
+    before = _digest(bag)
+    out = bag_path(tmp_path, fmt, "out")
+    run = predict_bag(network, bag, ["/cam/rgb", "/cam/png/compressed"], out=out, threshold=0.5, copy_input=True)
+    assert run.frames == {"/cam/rgb": 3, "/cam/png/compressed": 3} and _digest(bag) == before  # input untouched
+    assert bag_format(out) == fmt
+    topics = image_topics(out)
+    for t in ("/cam/rgb", "/cam/png/compressed"):
+        assert topics[output_topic(t, "labels")][1] == 3 and topics[output_topic(t, "overlay")][1] == 3
+        assert topics[output_topic(t, "rejected")][1] == 3 and t in topics  # --copy-input
+    # the folder path on the same frames
+    folder = tmp_path / "frames"
+    folder.mkdir()
+    for i, f in enumerate(FRAMES):
+        Image.fromarray(f).save(folder / f"{i}.png")
+    predict(network, [folder], out=tmp_path / "pred", threshold=0.5)
+    order = np.argsort(RECEIVED)
+    labels = list(read_frames(out, [output_topic("/cam/rgb", "labels")]))
+    for got, i in zip(labels, order):
+        folder_ids = np.asarray(Image.open(tmp_path / "pred" / f"{i}_seg_ids.png"))
+        assert np.array_equal(got.rgb[:, :, 0], folder_ids) and got.stamp == STAMPS[i]
+        assert got.frame_id == "camera_optical"
+    record = json.loads(Path(f"{out}.selseg.json").read_text())
+    assert record["frames"] == {"/cam/rgb": 3, "/cam/png/compressed": 3} and record["threshold"] == 0.5
+    # an existing output is refused without overwrite, and replaced whole with it
+    with pytest.raises(ArgumentError, match=r"exists; give overwrite"):
+        predict_bag(network, bag, ["/cam/rgb"], out=out)
+    predict_bag(network, bag, ["/cam/mono"], out=out, overwrite=True)
+    assert set(image_topics(out)) == {output_topic("/cam/mono", w) for w in ("labels", "score", "overlay")}
+
+
+def test_predict_on_a_bag_into_a_folder_names_files_by_stamp(tmp_path, network):
+    from selseg.api.bag_prediction import predict_bag
+
+    bag = write_camera_bag(tmp_path / "in.bag", "rosbag1")
+    predict_bag(network, bag, ["/cam/rgb"], out=tmp_path / "frames", out_format="folder")
+    names = sorted(p.name for p in (tmp_path / "frames").glob("*_seg_ids.png"))
+    assert names == sorted(f"cam_rgb_{s}_{n:09d}_seg_ids.png" for s, n in STAMPS)
+    with pytest.raises(ArgumentError, match=r"a ROS 1 bag is a file named NAME.bag"):
+        predict_bag(network, bag, ["/cam/rgb"], out=tmp_path / "x", out_format="rosbag1")
+    with pytest.raises(ArgumentError, match=r"would write into the input bag"):
+        predict_bag(network, bag, ["/cam/rgb"], out=bag, overwrite=True)
+
+
+def test_the_command_line_takes_a_bag(tmp_path, network, capsys):
+    from selseg.cli.main import main
+
+    bag = write_camera_bag(tmp_path / "in", "rosbag2-mcap")
+    assert main(["predict", "--checkpoint", str(network), "--bag", str(bag), "--topic", "/cam/bgr",
+                 "--out", str(tmp_path / "out"), "--threshold", "0.4"]) == 0
+    assert "3 frames (/cam/bgr 3) -> " in capsys.readouterr().out and bag_format(tmp_path / "out") == "rosbag2-mcap"
+    assert main(["predict", "--checkpoint", str(network), "--bag", str(bag), "--topic", "/cam/none",
+                 "--out", str(tmp_path / "out2")]) == 2
+    assert "no image topic /cam/none; its image topics:" in capsys.readouterr().err
+    assert main(["predict", "--checkpoint", str(network), "--bag", str(bag), "--topic", "/cam/depth",
+                 "--out", str(tmp_path / "out3")]) == 2
+    err = capsys.readouterr().err
+    assert "encoding '16UC1' cannot be read" in err and not (tmp_path / "out3").exists()
+    assert not (tmp_path / "out3.partial").exists()
