@@ -151,3 +151,73 @@ def test_the_command_line_takes_a_bag(tmp_path, network, capsys):
     err = capsys.readouterr().err
     assert "encoding '16UC1' cannot be read" in err and not (tmp_path / "out3").exists()
     assert not (tmp_path / "out3.partial").exists()
+
+
+def write_long_bag(path: Path, fmt: str, frames: int = 12) -> Path:
+    """rgb8 frames on one topic written in pieces, as a recorder writes them: a ROS 1 chunk per
+    message; MCAP frames of just over 1 MiB (rosbags closes an MCAP chunk at 1 MiB)."""
+    writer = BagWriter(path, fmt)
+    size = (360, 1000) if fmt == "rosbag2-mcap" else (8, 10)
+    with writer:
+        if fmt == "rosbag1":
+            writer._writer.chunk_threshold = 1
+        for i in range(frames):
+            writer.write_image("/cam/rgb", 1_000 + i, (i, 0), "cam", np.full((*size, 3), i % 256, np.uint8), "rgb8")
+    return path
+
+
+def _cut(bag: Path, fmt: str, keep: float) -> None:
+    """What a recorder that lost power leaves: the file cut short, ROS 2 without metadata.yaml."""
+    data_file = bag if fmt == "rosbag1" else next(p for p in bag.iterdir() if p.suffix in (".mcap", ".db3"))
+    data = data_file.read_bytes()
+    data_file.write_bytes(data[: int(len(data) * keep)])
+    if fmt != "rosbag1":
+        (bag / "metadata.yaml").unlink()
+
+
+@pytest.mark.parametrize("fmt", BAG_FORMATS)
+def test_a_bag_cut_off_mid_write_is_read_to_its_last_whole_message(tmp_path, fmt):
+    bag = write_long_bag(bag_path(tmp_path, fmt), fmt)
+    _cut(bag, fmt, 0.6 if fmt != "rosbag2-sqlite3" else 1.0)
+    notes: list[str] = []
+    got = list(read_frames(bag, ["/cam/rgb"], notes))
+    assert 1 <= len(got) <= 12 and (len(got) < 12 or fmt == "rosbag2-sqlite3")
+    for i, frame in enumerate(got):  # a prefix, each whole and stamped as written
+        assert frame.stamp == (i, 0) and frame.timestamp == 1_000 + i and (frame.rgb == i).all()
+    assert bag_format(bag) == fmt
+    assert len(notes) == 1 and "cut off mid-write" in notes[0] and f"read {len(got)} whole messages" in notes[0]
+    assert image_topics(bag)["/cam/rgb"][1] == len(got)
+
+
+def test_a_sqlite_bag_whose_file_was_cut_says_what_can_be_read(tmp_path):
+    """sqlite3 commits whole transactions, so a recorder that dies leaves a whole database
+    without metadata.yaml (read above); a file cut through its pages is read while its pages
+    answer, or refused in one line when it is damaged before its first message."""
+    for keep, name in ((0.5, "half"), (0.98, "most")):
+        bag = write_long_bag(tmp_path / name, "rosbag2-sqlite3", frames=200)
+        _cut(bag, "rosbag2-sqlite3", keep)
+        notes: list[str] = []
+        try:
+            got = list(read_frames(bag, ["/cam/rgb"], notes))
+        except BagError as err:
+            assert "cut off mid-write" in str(err) and "nothing of it can be read" in str(err)
+            assert keep < 0.9
+            continue
+        assert 0 < len(got) < 200 and len(notes) == 1
+        assert all(f.stamp == (i, 0) and (f.rgb == i % 256).all() for i, f in enumerate(got))
+
+
+def test_predict_on_a_cut_bag_segments_its_whole_messages_and_warns(tmp_path, network, capsys):
+    from selseg.cli.main import main
+
+    bag = write_long_bag(tmp_path / "in.bag", "rosbag1")
+    _cut(bag, "rosbag1", 0.6)
+    read = len(list(read_frames(bag, ["/cam/rgb"])))
+    assert main(["predict", "--checkpoint", str(network), "--bag", str(bag), "--topic", "/cam/rgb",
+                 "--out", str(tmp_path / "out.bag")]) == 0
+    captured = capsys.readouterr()
+    assert f"{read} frames (/cam/rgb {read})" in captured.out
+    assert "selseg: warning: " in captured.err and "cut off mid-write" in captured.err
+    record = json.loads((tmp_path / "out.bag.selseg.json").read_text())
+    assert record["frames"] == {"/cam/rgb": read} and "cut off mid-write" in record["warnings"][0]
+    assert image_topics(tmp_path / "out.bag")[output_topic("/cam/rgb", "labels")][1] == read

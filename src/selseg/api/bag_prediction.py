@@ -36,6 +36,7 @@ class BagRun:
     seconds: float = 0.0
     network_seconds: list[float] = field(default_factory=list)
     machine: dict = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)  # e.g. a bag cut off mid-write, read to its last whole message
 
     @property
     def total_frames(self) -> int:
@@ -100,7 +101,7 @@ def predict_bag(checkpoint, bag: str | Path, topics: list[str], *, out: str | Pa
     try:
         if writer is not None:
             writer.__enter__()
-        for i, frame in enumerate(read_frames(bag, list(topics))):
+        for i, frame in enumerate(read_frames(bag, list(topics), run.warnings)):
             tick = time.perf_counter()
             image = predictor.network_frame(frame.rgb)
             p = predictor(image)
@@ -143,5 +144,5 @@ def predict_bag(checkpoint, bag: str | Path, topics: list[str], *, out: str | Pa
         "topics": list(topics), "frames": run.frames, "score": score, "threshold": t, "coverage": coverage,
         "risk": risk, "copy_input": copy_input, "seconds": run.seconds, "frames_per_second": run.frames_per_second,
         "network_seconds_median": float(np.median(run.network_seconds)) if run.network_seconds else None,
-        "machine": run.machine, "per_frame": shifts}, indent=2))
+        "machine": run.machine, "warnings": run.warnings, "per_frame": shifts}, indent=2))
     return run

@@ -374,6 +374,8 @@ def _predict_bag(args) -> int:
           f"{run.out} ({run.out_format}; {run.frames_per_second:.1f} frames/s overall, network median "
           f"{1000 * sorted(run.network_seconds)[len(run.network_seconds) // 2]:.0f} ms; on "
           f"{describe_machine(run.machine)})")
+    for warning in run.warnings:
+        print(f"selseg: warning: {warning}", file=sys.stderr)
     return 0
 
 

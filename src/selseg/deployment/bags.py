@@ -43,6 +43,12 @@ def bag_format(path: str | Path) -> str:
         raise BagError(f"{path}: bag not found")
     if path.is_file() and path.suffix == ".bag":
         return "rosbag1"
+    if path.is_dir() and not (path / "metadata.yaml").is_file():
+        # a ROS 2 bag whose recorder never closed it: no metadata.yaml yet (read by recovery)
+        if any(path.glob("*.mcap")):
+            return "rosbag2-mcap"
+        if any(path.glob("*.db3")):
+            return "rosbag2-sqlite3"
     if path.is_dir() and (path / "metadata.yaml").is_file():
         import yaml
 
@@ -89,11 +95,88 @@ def _open(path: Path):
     return reader
 
 
-def image_topics(path: str | Path) -> dict[str, tuple[str, int]]:
-    """The bag's image topics: topic -> (message type, message count)."""
-    reader = _open(Path(path))
+def _recovery_note(path: Path, report: dict, count: int) -> str:
+    where = (f" up to byte {report['read_to_byte']} of {report['file_bytes']}" if "read_to_byte" in report
+             and "file_bytes" in report else "")
+    return (f"{path}: cut off mid-write (no index, summary or metadata: the recorder did not close it); read "
+            f"{count} whole messages{where}" + ("; the rest of the file is incomplete" if report.get("truncated")
+                                               else ""))
+
+
+def _messages(path: Path, topics: list[str] | None, warnings: list[str] | None = None):
+    """(topic, msgtype, receive time, deserialized message) of the bag's messages on ``topics``
+    (None: every image topic), in the file's order: through rosbags, or, for a bag cut off
+    mid-write, :mod:`selseg.deployment.bag_recovery` (a note appended to ``warnings``)."""
     try:
+        reader = _open(path)
+    except BagError as err:
+        if not _recoverable(path):
+            raise
+        yield from _recovered(path, topics, warnings, err)
+        return
+    try:
+        connections = [c for c in reader.connections if (topics is None and c.msgtype in IMAGE_TYPES)
+                       or (topics is not None and c.topic in topics)]
+        for i, (connection, timestamp, raw) in enumerate(reader.messages(connections=connections)):
+            where = f"{path}: {connection.topic} message {i} (t={timestamp})"
+            try:
+                msg = reader.deserialize(raw, connection.msgtype)
+            except Exception as err:
+                raise BagError(f"{where}: cannot be decoded ({type(err).__name__}: {err})") from None
+            yield connection.topic, connection.msgtype, int(timestamp), msg, where
+    finally:
+        reader.close()
+
+
+def _recoverable(path: Path) -> bool:
+    return (path.is_file() and path.suffix == ".bag") or (path.is_dir() and (
+        not (path / "metadata.yaml").is_file() or any(path.glob("*.mcap")) or any(path.glob("*.db3"))))
+
+
+def _recovered(path: Path, topics, warnings, cause: BagError):
+    from selseg.deployment.bag_recovery import recovered_messages
+
+    fmt = bag_format(path)
+    store = typestore_for(fmt)
+    deserialize = store.deserialize_ros1 if fmt == "rosbag1" else store.deserialize_cdr
+    report: dict = {}
+    count = 0
+    try:
+        for i, (topic, msgtype, timestamp, raw) in enumerate(recovered_messages(path, report)):
+            if (topics is None and msgtype not in IMAGE_TYPES) or (topics is not None and topic not in topics):
+                continue
+            where = f"{path}: {topic} message {i} (t={timestamp})"
+            try:
+                msg = deserialize(raw, msgtype)
+            except Exception as err:
+                raise BagError(f"{where}: cannot be decoded ({type(err).__name__}: {err})") from None
+            count += 1
+            yield topic, msgtype, timestamp, msg, where
+    except ValueError as err:
+        raise BagError(f"{cause} (and reading it record by record failed: {err})") from None
+    if count == 0 and report.get("error"):
+        raise BagError(f"{path}: cut off mid-write, and its {report['storage']} file is damaged before its first "
+                       f"message ({report['error']}): nothing of it can be read")
+    if warnings is not None:
+        warnings.append(_recovery_note(path, report, count))
+
+
+def image_topics(path: str | Path) -> dict[str, tuple[str, int]]:
+    """The bag's image topics: topic -> (message type, message count); a bag cut off
+    mid-write counts its whole messages."""
+    path = Path(path)
+    try:
+        reader = _open(path)
+    except BagError:
+        if not _recoverable(path):
+            raise
         out: dict[str, tuple[str, int]] = {}
+        for topic, msgtype, _, _, _ in _messages(path, None):
+            kind, count = out.get(topic, (msgtype, 0))
+            out[topic] = (kind, count + 1)
+        return out
+    try:
+        out = {}
         for c in reader.connections:
             if c.msgtype in IMAGE_TYPES:
                 kind, count = out.get(c.topic, (c.msgtype, 0))
@@ -138,23 +221,14 @@ def decode(msg, msgtype: str, where: str) -> np.ndarray:
     return np.ascontiguousarray(rows[:, :, list(order)])
 
 
-def read_frames(path: str | Path, topics: list[str]) -> Iterator[BagFrame]:
-    """The frames of ``topics`` in the bag's order of receive time."""
+def read_frames(path: str | Path, topics: list[str], warnings: list[str] | None = None) -> Iterator[BagFrame]:
+    """The frames of ``topics`` in the bag's order of receive time; a bag cut off mid-write is
+    read to its last whole message and says so in ``warnings``."""
     path = Path(path)
     check_topics(path, topics)
-    reader = _open(path)
-    try:
-        connections = [c for c in reader.connections if c.topic in topics]
-        for i, (connection, timestamp, raw) in enumerate(reader.messages(connections=connections)):
-            where = f"{path}: {connection.topic} message {i} (t={timestamp})"
-            try:
-                msg = reader.deserialize(raw, connection.msgtype)
-            except Exception as err:
-                raise BagError(f"{where}: cannot be decoded ({type(err).__name__}: {err})") from None
-            yield BagFrame(connection.topic, int(timestamp), (int(msg.header.stamp.sec), int(msg.header.stamp.nanosec)),
-                           str(msg.header.frame_id), decode(msg, connection.msgtype, where), connection.msgtype)
-    finally:
-        reader.close()
+    for topic, msgtype, timestamp, msg, where in _messages(path, list(topics), warnings):
+        yield BagFrame(topic, timestamp, (int(msg.header.stamp.sec), int(msg.header.stamp.nanosec)),
+                       str(msg.header.frame_id), decode(msg, msgtype, where), msgtype)
 
 
 class BagWriter:
