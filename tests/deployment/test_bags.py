@@ -221,3 +221,28 @@ def test_predict_on_a_cut_bag_segments_its_whole_messages_and_warns(tmp_path, ne
     record = json.loads((tmp_path / "out.bag.selseg.json").read_text())
     assert record["frames"] == {"/cam/rgb": read} and "cut off mid-write" in record["warnings"][0]
     assert image_topics(tmp_path / "out.bag")[output_topic("/cam/rgb", "labels")][1] == read
+
+
+@pytest.mark.parametrize("fmt, compression", [("rosbag1", "BZ2"), ("rosbag1", "LZ4"), ("rosbag2-mcap", "ZSTD")])
+def test_compressed_chunks_of_a_cut_bag_are_read_too(tmp_path, fmt, compression):
+    path = bag_path(tmp_path, fmt)
+    writer = BagWriter(path, fmt)
+    if fmt == "rosbag1":
+        writer._writer.set_compression(writer._writer.CompressionFormat[compression])
+        writer._writer.chunk_threshold = 1
+    else:
+        from rosbags.rosbag2 import CompressionFormat, CompressionMode
+
+        writer._writer.set_compression(CompressionMode.STORAGE, CompressionFormat[compression])
+    size = (360, 1000) if fmt == "rosbag2-mcap" else (8, 10)
+    with writer:
+        for i in range(10):
+            noise = np.random.default_rng(i).integers(0, 255, (*size, 3), dtype=np.uint8)  # chunks stay > 1 MiB
+            writer.write_image("/cam/rgb", 1_000 + i, (i, 0), "cam", noise, "rgb8")
+    _cut(path, fmt, 0.6)
+    notes: list[str] = []
+    got = list(read_frames(path, ["/cam/rgb"], notes))
+    assert 1 <= len(got) < 10 and notes
+    for i, frame in enumerate(got):
+        assert frame.stamp == (i, 0)
+        assert np.array_equal(frame.rgb, np.random.default_rng(i).integers(0, 255, (*size, 3), dtype=np.uint8))
