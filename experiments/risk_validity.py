@@ -76,7 +76,7 @@ def analyse(args) -> None:
     home, home_means = _load(out, args.home, args.score)
     result = {"score": args.score, "home": args.home, "calibration_frames": args.calibration_frames,
               "splits": args.splits, "in_domain": {}, "shifted": {}, "alarm": {}}
-    for method in ("ltt", "crc"):
+    for method in ("ltt", "ltt-wsr", "crc"):
         result["in_domain"][method] = in_domain_splits(home, args.alphas, args.deltas, splits=args.splits,
                                                        calibration_frames=args.calibration_frames, method=method)
     rng = np.random.default_rng(0)

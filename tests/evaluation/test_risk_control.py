@@ -65,22 +65,43 @@ def synthetic_population(rng, n: int, base: np.ndarray, pixels: int = 1000) -> F
     return FrameCounts(np.linspace(0.01, 1, m), accepted, wrong, accepted[:, :, None], wrong[:, :, None])
 
 
+@pytest.mark.parametrize("bound", ["hb", "wsr"])
 @pytest.mark.parametrize("alpha,delta", [(0.1, 0.1), (0.2, 0.05)])
-def test_learn_then_test_keeps_its_promise_on_a_population_of_known_risk(alpha, delta):
+def test_learn_then_test_keeps_its_promise_on_a_population_of_known_risk(alpha, delta, bound):
     rng = np.random.default_rng(1)
     base = np.linspace(0.0, 0.4, 81)  # the true risk of each threshold, increasing
     violations, splits = 0, 400
     for _ in range(splits):
-        cert = certify_ltt(synthetic_population(rng, 200, base), alpha, delta)
+        cert = certify_ltt(synthetic_population(rng, 200, base), alpha, delta, bound=bound)
         j = int(np.argmin(np.abs(np.linspace(0.01, 1, 81) - cert.threshold)))
         violations += base[j] > alpha
         assert cert.coverage == 1.0 and cert.calibration_risk <= alpha
     # at most delta of the draws certify a threshold whose true risk exceeds alpha (binomial margin)
     assert violations <= binom.ppf(0.999, splits, delta)
     # and it is not vacuous: the certified risk is close below alpha on average
-    cert = certify_ltt(synthetic_population(rng, 2000, base), alpha, delta)
+    cert = certify_ltt(synthetic_population(rng, 2000, base), alpha, delta, bound=bound)
     j = int(np.argmin(np.abs(np.linspace(0.01, 1, 81) - cert.threshold)))
     assert alpha - 0.03 <= base[j] <= alpha
+
+
+def test_the_betting_p_value_against_its_capital_process_and_the_bentkus_one():
+    from selseg.evaluation.risk_control import wsr_p_value
+
+    rng = np.random.default_rng(7)
+    losses, alpha, delta = rng.beta(2, 30, size=150), 0.1, 0.1  # mean ~0.06, small variance
+    capital, best, total, squares = 1.0, 1.0, 0.0, 0.0
+    for i, x in enumerate(losses):  # the bets written out one frame at a time
+        mean = total / i if i else 0.5
+        var = (0.25 + squares) / (i + 1)
+        lam = min(math.sqrt(2 * math.log(1 / delta) / (len(losses) * var)), 1 / (2 * alpha))
+        capital *= 1 + lam * (alpha - x)
+        best = max(best, capital)
+        total += x
+        squares += (x - mean) ** 2
+    assert wsr_p_value(losses, alpha, delta) == pytest.approx(min(1.0, 1 / best), rel=1e-9)
+    # low-variance losses: far more evidence than Hoeffding-Bentkus finds in their mean
+    assert wsr_p_value(losses, alpha, delta) < hoeffding_bentkus_p_value(float(losses.mean()), 150, alpha)
+    assert wsr_p_value(np.full(50, 0.2), alpha, delta) == 1.0  # above alpha: no evidence
 
 
 def test_fixed_sequence_stops_at_the_first_threshold_it_cannot_certify():

@@ -282,7 +282,7 @@ def calibrate(checkpoint: str | Path, *, images: str | Path | None = None, label
     ``risks``: error rates of accepted pixels to certify for every scorer
     (:mod:`selseg.evaluation.risk_control`, the validation frames as exchangeable units):
     ``risk_method`` ``"ltt"`` (Learn then Test: with probability >= 1 - ``delta`` the risk of
-    the threshold is <= alpha) or ``"crc"`` (conformal risk control: the expected error <=
+    the threshold is <= alpha; ``"ltt-wsr"`` the same with betting p-values) or ``"crc"`` (conformal risk control: the expected error <=
     alpha); ``per_class``: the worst class's error instead (LTT). Each certificate, or why none
     could be given with the smallest certifiable risk, goes into the calibration's ``certified``."""
     check_test_data(images, labels, test_set)
@@ -306,7 +306,8 @@ def calibrate(checkpoint: str | Path, *, images: str | Path | None = None, label
     if risk_method not in RISK_METHODS:
         raise ArgumentError(f"risk_method={risk_method!r} must be one of {list(RISK_METHODS)}")
     if per_class and risk_method != "ltt":
-        raise ArgumentError("per_class certifies the worst class's error by Learn then Test: risk_method='ltt'")
+        raise ArgumentError("per_class certifies the worst class's error by Learn then Test with Hoeffding-Bentkus "
+                            "p-values: risk_method='ltt'")
     check_test_paths(images, labels, test_set)
     first = checkpoint_list(checkpoint)[0]  # a path, or a shipped network's weights file
     if out is None and is_shipped_file(first):

@@ -32,7 +32,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.stats import binom
 
-METHODS = ("ltt", "crc")
+METHODS = ("ltt", "ltt-wsr", "crc")
+BOUNDS = ("hb", "wsr")  # Learn then Test's p-value: Hoeffding-Bentkus, or Waudby-Smith-Ramdas betting
 
 
 class RiskNotCertifiable(ValueError):
@@ -111,11 +112,31 @@ def hoeffding_bentkus_p_value(mean_loss: float, n: int, alpha: float) -> float:
     return min(1.0, hoeffding, bentkus)
 
 
+def wsr_p_value(losses: np.ndarray, alpha: float, delta: float) -> float:
+    """The Waudby-Smith-Ramdas betting p-value of the null ``E[loss] >= alpha`` (losses in [0, 1],
+    taken in the given order): the capital ``K_t = prod_{i <= t} (1 + lambda_i (alpha - loss_i))``
+    of bets against the null, each ``lambda_i`` from the frames before it only (predictable: the
+    plug-in ``sqrt(2 log(1 / delta) / (n var_{i-1}))`` capped at ``1 / (2 alpha)`` keeps every factor
+    positive), is a nonnegative supermartingale under the null, so ``1 / max_t K_t`` is a valid
+    p-value (Ville's inequality). It adapts to the losses' variance, which Hoeffding-Bentkus
+    ignores (Waudby-Smith and Ramdas 2020; LTT, Angelopoulos et al. 2021)."""
+    x = np.asarray(losses, dtype=np.float64)
+    n = len(x)
+    if n == 0:
+        return 1.0
+    mean_prev = np.concatenate([[0.5], np.cumsum(x)[:-1] / np.arange(1, n)]) if n > 1 else np.array([0.5])
+    sq = (x - mean_prev) ** 2
+    var_prev = (0.25 + np.concatenate([[0.0], np.cumsum(sq)[:-1]])) / (1 + np.arange(n))
+    lam = np.minimum(np.sqrt(2 * math.log(1 / delta) / (n * var_prev)), 1 / (2 * alpha))
+    log_capital = np.cumsum(np.log1p(lam * (alpha - x)))
+    return float(min(1.0, math.exp(-max(0.0, log_capital.max()))))
+
+
 @dataclass(frozen=True)
 class RiskCertificate:
     """A certified threshold: reject pixels with score >= ``threshold``."""
 
-    method: str  # "ltt" or "crc"
+    method: str  # "ltt", "ltt-wsr" or "crc"
     alpha: float
     delta: float | None  # LTT's; None for CRC (a bound in expectation)
     per_class: bool
@@ -135,8 +156,17 @@ class RiskCertificate:
                                         "calibration_risk")})
 
 
-def ltt_p_values(counts: FrameCounts, alpha: float, per_class: bool = False) -> np.ndarray:
-    """[m] the p-value of ``R(t_j) > alpha`` (per class: of some class's ``R_c > alpha``)."""
+def ltt_p_values(counts: FrameCounts, alpha: float, per_class: bool = False, bound: str = "hb",
+                 delta: float = 0.1) -> np.ndarray:
+    """[m] the p-value of ``R(t_j) > alpha`` (per class: of some class's ``R_c > alpha``), by
+    ``bound`` (``hb``: Hoeffding-Bentkus; ``wsr``: Waudby-Smith-Ramdas betting, tuned for ``delta``)."""
+    if bound not in BOUNDS:
+        raise ValueError(f"bound {bound!r} must be one of {list(BOUNDS)}")
+    if bound == "wsr" and not per_class:
+        losses = counts.losses()
+        return np.array([wsr_p_value(losses[:, j], alpha, delta) for j in range(losses.shape[1])])
+    if bound == "wsr":
+        raise ValueError("the worst-class form uses the Hoeffding-Bentkus bound (bound='hb')")
     if not per_class:
         means = counts.losses().mean(0)
         return np.array([hoeffding_bentkus_p_value(float(m), counts.frames, alpha) for m in means])
@@ -171,27 +201,29 @@ def _risk_at(counts: FrameCounts, j: int, per_class: bool) -> float:
     return float(np.nanmax(means))
 
 
-def certify_ltt(counts: FrameCounts, alpha: float, delta: float, per_class: bool = False) -> RiskCertificate:
+def certify_ltt(counts: FrameCounts, alpha: float, delta: float, per_class: bool = False,
+                bound: str = "hb") -> RiskCertificate:
     """The largest threshold certified by Learn then Test with fixed-sequence testing (see the
     module's text); :class:`RiskNotCertifiable` with the smallest certifiable alpha when none is."""
     _check(alpha, delta)
-    p = ltt_p_values(counts, alpha, per_class)
+    p = ltt_p_values(counts, alpha, per_class, bound, delta)
     j = _fixed_sequence(p, delta)
     if j is None:
-        smallest = smallest_certifiable_alpha(counts, delta, per_class)
+        smallest = smallest_certifiable_alpha(counts, delta, per_class, bound=bound)
         raise RiskNotCertifiable(
             f"no threshold certifies an error rate of accepted pixels <= {alpha} with probability {1 - delta} from "
             f"{counts.frames} frames (Learn then Test{', worst class' if per_class else ''}); the smallest certifiable "
             f"risk is {'none below 1' if smallest is None else f'{smallest:.3f}'}", smallest)
-    return RiskCertificate("ltt", alpha, delta, per_class, float(counts.thresholds[j]), counts.frames,
+    return RiskCertificate("ltt" if bound == "hb" else "ltt-wsr", alpha, delta, per_class, float(counts.thresholds[j]),
+                           counts.frames,
                            float(counts.coverage()[j]), _risk_at(counts, j, per_class))
 
 
 def smallest_certifiable_alpha(counts: FrameCounts, delta: float, per_class: bool = False,
-                               step: float = 0.001) -> float | None:
+                               step: float = 0.001, bound: str = "hb") -> float | None:
     """The smallest alpha on a grid of ``step`` for which Learn then Test certifies a threshold."""
     def certifies(k: int) -> bool:
-        return _fixed_sequence(ltt_p_values(counts, k * step, per_class), delta) is not None
+        return _fixed_sequence(ltt_p_values(counts, k * step, per_class, bound, delta), delta) is not None
 
     lo, hi = 1, int(round(1 / step)) - 1
     if not certifies(hi):
@@ -228,12 +260,14 @@ def certify_crc(counts: FrameCounts, alpha: float, per_class: bool = False) -> R
 
 def certify(counts: FrameCounts, alpha: float, delta: float | None = None, method: str = "ltt",
             per_class: bool = False) -> RiskCertificate:
+    """``method``: ``ltt`` (Hoeffding-Bentkus p-values), ``ltt-wsr`` (Waudby-Smith-Ramdas
+    betting p-values) or ``crc``."""
     if method not in METHODS:
         raise ValueError(f"method {method!r} must be one of {list(METHODS)}")
-    if method == "ltt":
+    if method in ("ltt", "ltt-wsr"):
         if delta is None:
             raise ValueError("Learn then Test needs delta (the probability the guarantee may fail)")
-        return certify_ltt(counts, alpha, delta, per_class)
+        return certify_ltt(counts, alpha, delta, per_class, bound="hb" if method == "ltt" else "wsr")
     return certify_crc(counts, alpha, per_class)
 
 
@@ -259,9 +293,9 @@ def certify_evaluator(ev, risks: tuple[float, ...], delta: float, method: str = 
         entries = []
         for alpha in risks:
             try:
-                entries.append(certify(counts, alpha, delta if method == "ltt" else None, method, per_class).to_dict())
+                entries.append(certify(counts, alpha, None if method == "crc" else delta, method, per_class).to_dict())
             except RiskNotCertifiable as err:
-                entries.append({"alpha": alpha, "delta": delta if method == "ltt" else None, "method": method,
+                entries.append({"alpha": alpha, "delta": None if method == "crc" else delta, "method": method,
                                 "per_class": per_class, "frames": counts.frames, "certified": False,
                                 "smallest_alpha": err.smallest_alpha, "why": str(err)})
         out[name] = entries

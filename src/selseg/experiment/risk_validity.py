@@ -79,7 +79,7 @@ def in_domain_splits(counts: FrameCounts, alphas, deltas, *, splits: int = 200, 
     orders = [rng.permutation(counts.frames) for _ in range(splits)]
     out = []
     for alpha in alphas:
-        for delta in (deltas if method == "ltt" else [None]):
+        for delta in ([None] if method == "crc" else deltas):
             rows = [one_split(counts.subset(o[:calibration_frames]), counts.subset(o[calibration_frames:]), alpha,
                               delta, method) for o in orders]
             out.append({"alpha": alpha, "delta": delta, "method": method, **summarise(rows, delta)})
@@ -95,7 +95,7 @@ def shifted_splits(calibration_pool: FrameCounts, shifted: FrameCounts, alphas, 
     rng = np.random.default_rng(seed)
     out = []
     for alpha in alphas:
-        for delta in (deltas if method == "ltt" else [None]):
+        for delta in ([None] if method == "crc" else deltas):
             rows = [one_split(calibration_pool.subset(rng.permutation(calibration_pool.frames)[:calibration_frames]),
                               shifted, alpha, delta, method) for _ in range(splits)]
             out.append({"alpha": alpha, "delta": delta, "method": method, "recalibrate": 0, **summarise(rows, delta)})
