@@ -111,11 +111,8 @@ def read_calibration(checkpoint: str | Path, threshold: float | None, coverage: 
                      score: str, risk: float | None = None) -> Calibration | None:
     """The checkpoint's calibration file (``CHECKPOINT.calibration.json``) when a calibrated
     ``coverage``, a certified ``risk`` or a classwise ``score`` needs it; None when none does.
-    Refuses two of ``threshold``, ``coverage`` and ``risk`` first: they name the operating point
-    twice."""
-    given = [name for name, v in (("threshold", threshold), ("coverage", coverage), ("risk", risk)) if v is not None]
-    if len(given) > 1:
-        raise ArgumentError(f"give one of threshold, coverage and risk, not {' and '.join(given)}")
+    Refuses two of ``threshold``, ``coverage`` and ``risk`` first (:func:`check_operating_point`)."""
+    check_operating_point(threshold, coverage, risk)
     if coverage is None and risk is None and score in ALL_SCORERS:
         return None
     path = calibration_path(checkpoint)
@@ -124,6 +121,13 @@ def read_calibration(checkpoint: str | Path, threshold: float | None, coverage: 
                 f"score={score!r} (ranked within the predicted classes by a validation set)")
         raise ArgumentError(f"{need} needs {path}: run selseg calibrate on a validation set first")
     return Calibration.read(path)
+
+
+def check_operating_point(threshold: float | None, coverage: float | None, risk: float | None) -> None:
+    """At most one of ``threshold``, ``coverage`` and ``risk``: each names the operating point."""
+    given = [name for name, v in (("threshold", threshold), ("coverage", coverage), ("risk", risk)) if v is not None]
+    if len(given) > 1:
+        raise ArgumentError(f"give one of threshold, coverage and risk, not {' and '.join(given)}")
 
 
 def resolve_threshold(calibration: Calibration | None, threshold: float | None, coverage: float | None,
@@ -355,9 +359,7 @@ def _predictor(checkpoint, *, threshold, coverage, score, resize, threads, label
         check_fraction(coverage, "coverage", zero=False)
     if risk is not None:
         check_fraction(risk, "risk", zero=False, one=False)
-    given = [name for name, v in (("threshold", threshold), ("coverage", coverage), ("risk", risk)) if v is not None]
-    if len(given) > 1:  # before the paths: the operating point is named twice whatever the files
-        raise ArgumentError(f"give one of threshold, coverage and risk, not {' and '.join(given)}")
+    check_operating_point(threshold, coverage, risk)  # before the paths: named twice whatever the files
     if threads is not None:
         check_positive(threads, "threads")
     checkpoint = checkpoint_file(checkpoint, "checkpoint", "checkpoint or ONNX graph")  # a path or a shipped name

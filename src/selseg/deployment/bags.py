@@ -170,10 +170,18 @@ def image_topics(path: str | Path) -> dict[str, tuple[str, int]]:
     except BagError:
         if not _recoverable(path):
             raise
+        from selseg.deployment.bag_recovery import recovered_messages
+
         out: dict[str, tuple[str, int]] = {}
-        for topic, msgtype, _, _, _ in _messages(path, None):
-            kind, count = out.get(topic, (msgtype, 0))
-            out[topic] = (kind, count + 1)
+        try:  # counted from the records, nothing deserialized (read_frames decodes them once)
+            for topic, msgtype, _, _ in recovered_messages(path, {}):
+                if msgtype in IMAGE_TYPES:
+                    kind, count = out.get(topic, (msgtype, 0))
+                    out[topic] = (kind, count + 1)
+        except ValueError as err:
+            raise BagError(f"{path}: not a readable bag (reading it record by record failed: {err})") from None
+        if not out:  # a damaged file: say why, as reading it would
+            list(_messages(path, None))
         return out
     try:
         out = {}

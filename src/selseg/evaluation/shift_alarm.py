@@ -30,10 +30,9 @@ def conformal_p_value(calibration: np.ndarray, statistic: float, u: float) -> fl
     """The smoothed conformal p-value of ``statistic`` against the sorted ``calibration``
     statistics (larger = more unusual), with the tie-breaking uniform ``u``."""
     n = len(calibration)
-    greater = n - int(np.searchsorted(calibration, statistic, side="right"))
-    equal = int(np.searchsorted(calibration, statistic, side="right") - np.searchsorted(calibration, statistic,
-                                                                                          side="left"))
-    return (greater + u * (equal + 1)) / (n + 1)
+    below, up_to = np.searchsorted(calibration, statistic, side="left"), np.searchsorted(calibration, statistic,
+                                                                                           side="right")
+    return (n - int(up_to) + u * (int(up_to - below) + 1)) / (n + 1)
 
 
 @dataclass
