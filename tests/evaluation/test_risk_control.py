@@ -93,7 +93,8 @@ def test_the_betting_p_value_against_its_capital_process_and_the_bentkus_one():
     for i, x in enumerate(losses):  # the bets written out one frame at a time
         mean = total / i if i else 0.5
         var = (0.25 + squares) / (i + 1)
-        lam = min(math.sqrt(2 * math.log(1 / delta) / (len(losses) * var)), 1 / (2 * alpha))
+        lam = min(math.sqrt(2 * math.log(1 / delta) / (len(losses) * var)), 1 / (2 * (1 - alpha)))
+        assert 1 + lam * (alpha - 1.0) > 0  # the worst loss leaves the capital positive
         capital *= 1 + lam * (alpha - x)
         best = max(best, capital)
         total += x

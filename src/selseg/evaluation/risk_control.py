@@ -116,8 +116,8 @@ def wsr_p_value(losses: np.ndarray, alpha: float, delta: float) -> float:
     """The Waudby-Smith-Ramdas betting p-value of the null ``E[loss] >= alpha`` (losses in [0, 1],
     taken in the given order): the capital ``K_t = prod_{i <= t} (1 + lambda_i (alpha - loss_i))``
     of bets against the null, each ``lambda_i`` from the frames before it only (predictable: the
-    plug-in ``sqrt(2 log(1 / delta) / (n var_{i-1}))`` capped at ``1 / (2 alpha)`` keeps every factor
-    positive), is a nonnegative supermartingale under the null, so ``1 / max_t K_t`` is a valid
+    plug-in ``sqrt(2 log(1 / delta) / (n var_{i-1}))`` capped at ``1 / (2 (1 - alpha))`` keeps every
+    factor above 1/2 for any loss in [0, 1]), is a nonnegative supermartingale under the null, so ``1 / max_t K_t`` is a valid
     p-value (Ville's inequality). It adapts to the losses' variance, which Hoeffding-Bentkus
     ignores (Waudby-Smith and Ramdas 2020; LTT, Angelopoulos et al. 2021)."""
     x = np.asarray(losses, dtype=np.float64)
@@ -127,7 +127,7 @@ def wsr_p_value(losses: np.ndarray, alpha: float, delta: float) -> float:
     mean_prev = np.concatenate([[0.5], np.cumsum(x)[:-1] / np.arange(1, n)]) if n > 1 else np.array([0.5])
     sq = (x - mean_prev) ** 2
     var_prev = (0.25 + np.concatenate([[0.0], np.cumsum(sq)[:-1]])) / (1 + np.arange(n))
-    lam = np.minimum(np.sqrt(2 * math.log(1 / delta) / (n * var_prev)), 1 / (2 * alpha))
+    lam = np.minimum(np.sqrt(2 * math.log(1 / delta) / (n * var_prev)), 1 / (2 * (1 - alpha)))
     log_capital = np.cumsum(np.log1p(lam * (alpha - x)))
     return float(min(1.0, math.exp(-max(0.0, log_capital.max()))))
 
