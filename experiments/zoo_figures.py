@@ -42,9 +42,9 @@ def _miou(result) -> float:
 def part_val(checkpoint: str, out: Path) -> dict:
     import selseg
 
-    camvid = selseg.evaluate_checkpoint(checkpoint, test_set=f"segnet:{CAMVID}:val", resize=CAMVID_SIZE,
+    camvid = selseg.evaluate_checkpoint(checkpoint, overwrite=True, test_set=f"segnet:{CAMVID}:val", resize=CAMVID_SIZE,
                                         out=out / "camvid-val")
-    idd = selseg.evaluate_checkpoint(checkpoint, test_set=f"idd_lite:{IDD}:train:zoo-val", resize=IDD_SIZE,
+    idd = selseg.evaluate_checkpoint(checkpoint, overwrite=True, test_set=f"idd_lite:{IDD}:train:zoo-val", resize=IDD_SIZE,
                                      label_map="camvid:idd_level1", out=out / "idd-zoo-val")
     return {"camvid_val_miou": _miou(camvid), "idd_zoo_val_miou": _miou(idd)}
 
@@ -53,17 +53,17 @@ def part_test(checkpoint: str, out: Path) -> dict:
     import selseg
     from selseg.data.object_sources import CocoSource
 
-    calibration = selseg.calibrate(checkpoint, test_set=f"segnet:{CAMVID}:val", resize=CAMVID_SIZE,
+    calibration = selseg.calibrate(checkpoint, overwrite=True, test_set=f"segnet:{CAMVID}:val", resize=CAMVID_SIZE,
                                    out=out / "camvid-val.calibration.json")
-    camvid = selseg.evaluate_checkpoint(checkpoint, test_set=f"segnet:{CAMVID}:test", resize=CAMVID_SIZE,
+    camvid = selseg.evaluate_checkpoint(checkpoint, overwrite=True, test_set=f"segnet:{CAMVID}:test", resize=CAMVID_SIZE,
                                         calibration=calibration.path, out=out / "camvid-test", examples=3)
-    idd = selseg.evaluate_checkpoint(checkpoint, test_set=f"idd_lite:{IDD}:train:zoo-test", resize=IDD_SIZE,
+    idd = selseg.evaluate_checkpoint(checkpoint, overwrite=True, test_set=f"idd_lite:{IDD}:train:zoo-test", resize=IDD_SIZE,
                                      label_map="camvid:idd_level1", out=out / "idd-zoo-test", examples=3)
     pasted_dir = out / "camvid-test-coco"
     if not (pasted_dir / "manifest.json").is_file():
         selseg.make_ood_testset(CAMVID, split="test", out=pasted_dir, seed=1, coco=CocoSource(
             str(DATA / "coco-tiny/annotations/instances_val2017.json"), str(DATA / "coco-tiny/val2017")))
-    pasted = selseg.evaluate_checkpoint(checkpoint, images=pasted_dir / "images", labels=pasted_dir / "labels",
+    pasted = selseg.evaluate_checkpoint(checkpoint, overwrite=True, images=pasted_dir / "images", labels=pasted_dir / "labels",
                                         resize=CAMVID_SIZE, out=out / "camvid-test-coco-eval")
     at = camvid.to_dict()
     figures = {"camvid_test_miou": _miou(camvid), "camvid_test_class_iou": at["seg"]["per_class_iou"],

@@ -37,7 +37,7 @@ def resolve(name: str) -> str:
 
 
 def test_the_graph_is_read_from_the_package():
-    assert "selseg.cli.main" in GRAPH and "selseg.api" in GRAPH["selseg.cli.main"]
+    assert "selseg.cli.main" in GRAPH and "selseg.cli.evaluate" in GRAPH["selseg.cli.main"]
     assert len(GRAPH) > 60
 
 

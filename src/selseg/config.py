@@ -24,6 +24,8 @@ from selseg.data.class_map import class_map_names
 from selseg.evaluation.corruptions import CORRUPTIONS, HELD_OUT
 from selseg.losses.criterion import LOSS_TERMS
 from selseg.model.segmenter import PARTS, SEG_DECODERS
+from selseg.errors import ArgumentError
+from selseg.output_names import check_name
 
 
 class ConfigError(ValueError):
@@ -339,6 +341,10 @@ def validate(cfg: DictConfig, source: str) -> None:
     ConfigError naming ``source`` and the key (its :attr:`ConfigError.keys`)."""
     _check_resolvable(cfg, source)
     check = _Checks(source)
+    try:  # the run folder's default is runs/${name}
+        check_name(cfg.name, "name")
+    except ArgumentError as err:
+        check.require(False, "name", f"is not a folder name ({err})")
     _validate_data(cfg.data, check)
     _validate_stages(cfg.stages, check)
     for name, stage in cfg.stages.items():  # the corruptions need frames of 32 x 32 or more

@@ -24,7 +24,7 @@ def _targets(suite, frames):
 
 
 def test_the_cli_lists_every_suite():
-    from selseg.cli.main import BENCHMARK_SUITES
+    from selseg.cli.benchmark import BENCHMARK_SUITES
 
     assert BENCHMARK_SUITES == SUITE_NAMES
 

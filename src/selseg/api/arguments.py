@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import math
-import os
 from numbers import Integral, Real
 
 from selseg.evaluation.classwise import CLASSWISE_BASES, is_classwise
 from selseg.errors import ArgumentError  # noqa: F401  (raised here, and re-exported)
 from selseg.evaluation.scores import ALL_SCORERS, SCORERS
+from selseg.limits import MAX_PIXELS, max_pixels  # noqa: F401  (re-exported)
 
 
 def check_scorer(score: str, name: str = "score", classwise: bool = False, native: bool = True) -> str:
@@ -36,20 +36,6 @@ def _integer(value, name: str, what: str) -> int:
     """``value`` as an int: an int, or a float without a fractional part (never a bool)."""
     if not _is_whole(value):
         raise ArgumentError(f"{name}={value!r} must be {what}")
-    return int(value)
-
-
-MAX_PIXELS = 4096 * 4096  # 16.8 MPixel: 8x a Cityscapes frame; SELSEG_MAX_PIXELS moves it
-
-
-def max_pixels() -> int:
-    """The largest frame (H x W) a network is run at: :data:`MAX_PIXELS`, or the environment's
-    ``SELSEG_MAX_PIXELS``."""
-    value = os.environ.get("SELSEG_MAX_PIXELS")
-    if value is None:
-        return MAX_PIXELS
-    if not value.isdigit() or int(value) < 1:
-        raise ArgumentError(f"SELSEG_MAX_PIXELS={value!r} must be a whole number of pixels >= 1")
     return int(value)
 
 

@@ -34,8 +34,9 @@ from selseg.data.anomaly_benchmarks import BenchmarkFrames, suite_named
 from selseg.evaluation.evaluate import Evaluator
 from selseg.evaluation.ood_metrics import ood_metrics
 from selseg.evaluation.scores import ALL_SCORERS, scorer_names
-from selseg.evaluation.submission_files import EXPORT_FORMATS, write_fishyscapes, write_smiyc
+from selseg.evaluation.submission_files import EXPORT_FORMATS, smiyc_path, write_fishyscapes, write_smiyc
 from selseg.files import atomic_write_text
+from selseg.output_names import check_name, confined_path
 from selseg.progress import ProgressCallback, tracked
 from selseg.provenance import command_line, git_commit
 
@@ -119,6 +120,7 @@ def run_benchmark(suite: str, root: str | Path, checkpoint, *, out: str | Path |
         raise ArgumentError(f"export={export!r}: one of {', '.join(EXPORT_FORMATS)}")
     if export is not None and out is None:
         raise ArgumentError("export needs out (the folder the submission files go under)")
+    check_name(method, "method")
     if component_sizes is not None:
         component_sizes = check_component_sizes(component_sizes)
     try:  # (the label values and sizes are the folder suite's; every other suite has its own)
@@ -141,6 +143,11 @@ def run_benchmark(suite: str, root: str | Path, checkpoint, *, out: str | Path |
     ensemble = is_ensemble(checkpoint)
     frames = chosen.find_frames(Path(root), **({"images_root": Path(images_root)} if images_root else {}))
     labelled = [f for f in frames if f.label is not None]
+    for frame in frames if export is not None else ():  # names from files, checked before any work
+        if export == "smiyc":
+            smiyc_path(Path(out), method, chosen.persistence_name, frame.name)
+        else:
+            confined_path(Path(out) / "fishyscapes", f"{frame.name}_anomaly.npy", "frame name")
     if not labelled and export is None:
         raise ArgumentError(f"{root}: none of its {len(frames)} {suite} frames has labels: nothing to score "
                             "(export writes the submission files of unlabelled frames)")

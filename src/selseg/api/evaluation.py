@@ -22,7 +22,8 @@ from selseg.evaluation.result import EvaluationResult
 from selseg.evaluation.scores import ENSEMBLE_SCORERS, NATIVE_SCORERS, scorer_names
 from selseg.evaluation.shifted_testset import frame_groups
 from selseg.api.network import check_tta, checkpoint_list, is_ensemble, load_network
-from selseg.api.paths import check_input_file, check_input_folder, check_output_file, check_output_folder
+from selseg.api.paths import (check_input_file, check_input_folder, check_output_file, check_output_folder,
+                              earlier_results, refuse_earlier_result, remove_results)
 from selseg.data.class_map import ClassMap
 from selseg.model.checkpoint import CheckpointMeta
 from selseg.model.zoo import is_shipped_file
@@ -137,6 +138,9 @@ def open_test_data(images, labels, test_set, *, table: ClassTable, meta: Checkpo
     return data, {"test_set": str(data.spec)}
 
 
+EVALUATION_OUTPUTS = ("metrics.json", "examples_worst.png", "examples_best.png")  # what evaluate writes in out
+
+
 def evaluate_checkpoint(checkpoint: str | Path | list, *, images: str | Path | None = None,
                         labels: str | Path | None = None, test_set: str | None = None,
                         out: str | Path | None = None, ood_id: int = OOD_LABEL, ignore_id: int = IGNORE_INDEX,
@@ -145,7 +149,7 @@ def evaluate_checkpoint(checkpoint: str | Path | list, *, images: str | Path | N
                         bootstrap: int = 0, examples: int = 0, component_sizes: tuple[int, int] = COMPONENT_SIZES,
                         group_by: str | None = None, label_map: str | ClassMap | None = None,
                         tta_scales: tuple[float, ...] | None = None, tta_flip: bool = False,
-                        progress: ProgressCallback | None = None) -> EvaluationResult:
+                        overwrite: bool = False, progress: ProgressCallback | None = None) -> EvaluationResult:
     """Evaluates a checkpoint on a labelled folder (``images`` + ``labels`` PNGs holding class
     ids, ``ood_id`` for OoD pixels and ``ignore_id`` for void) with every scorer.
 
@@ -174,6 +178,8 @@ def evaluate_checkpoint(checkpoint: str | Path | list, *, images: str | Path | N
         tta_scales, tta_flip: test-time augmentation: the network run on the frame at these
             scales and (``tta_flip``) mirrored too, the views' probabilities averaged; the views'
             disagreement is scored as an ensemble's (``mutual_information``, ``ood_decoder_spread``).
+        overwrite: replace an earlier evaluation in ``out`` (its ``metrics.json`` and example
+            figures, removed when this one is written); without it an earlier one is refused.
         progress: ``progress(what, done, total)`` after each batch.
     """
     start = time.time()
@@ -198,6 +204,8 @@ def evaluate_checkpoint(checkpoint: str | Path | list, *, images: str | Path | N
         check_output_folder(out)
     if calibration is not None:
         check_input_file(calibration, "calibration", "calibration file")
+    earlier = [] if out is None else refuse_earlier_result(earlier_results(out, EVALUATION_OUTPUTS),
+                                                             overwrite=overwrite, what="an earlier evaluation")
     model, meta, table = load_network(checkpoint, label_map, tta)
     data, source = open_test_data(images, labels, test_set, table=table, meta=meta, class_table=class_table,
                                   ood_id=ood_id, ignore_id=ignore_id, ood_only=ood_only, resize=resize)
@@ -259,6 +267,7 @@ def evaluate_checkpoint(checkpoint: str | Path | list, *, images: str | Path | N
                   "calibration": str(calibration) if calibration is not None else None, "command": command_line(),
                   "wall_time_s": round(time.time() - start, 1)})
     if out is not None:
+        remove_results(earlier)
         result.write(out)
         if examples > 0:
             write_worst_best(model, data, table, examples, Path(out), progress=progress)
@@ -272,7 +281,7 @@ def calibrate(checkpoint: str | Path, *, images: str | Path | None = None, label
               out: str | Path | None = None, label_map: str | ClassMap | None = None,
               tta_scales: tuple[float, ...] | None = None, tta_flip: bool = False,
               risks: tuple[float, ...] = (), delta: float = 0.1, risk_method: str = "ltt", per_class: bool = False,
-              progress: ProgressCallback | None = None) -> Calibration:
+              overwrite: bool = False, progress: ProgressCallback | None = None) -> Calibration:
     """Chooses every scorer's operating points on a validation folder (same format as
     :func:`evaluate_checkpoint`'s, or its ``test_set`` split) and writes them to ``out`` (default
     ``CHECKPOINT.calibration.json``); with ``label_map`` in the map's target table (the
@@ -284,7 +293,8 @@ def calibrate(checkpoint: str | Path, *, images: str | Path | None = None, label
     ``risk_method`` ``"ltt"`` (Learn then Test: with probability >= 1 - ``delta`` the risk of
     the threshold is <= alpha; ``"ltt-wsr"`` the same with betting p-values) or ``"crc"`` (conformal risk control: the expected error <=
     alpha); ``per_class``: the worst class's error instead (LTT). Each certificate, or why none
-    could be given with the smallest certifiable risk, goes into the calibration's ``certified``."""
+    could be given with the smallest certifiable risk, goes into the calibration's ``certified``.
+    An existing calibration file is refused unless ``overwrite``."""
     check_test_data(images, labels, test_set)
     check_fraction(tpr, "tpr", zero=False)
     if not coverages or not all(0 < c <= 1 for c in coverages):
@@ -313,7 +323,11 @@ def calibrate(checkpoint: str | Path, *, images: str | Path | None = None, label
     if out is None and is_shipped_file(first):
         raise ArgumentError(f"checkpoint={checkpoint}: a shipped network's calibration ships with it, read-only; "
                             "give out")
-    check_output_file(out if out is not None else calibration_path(first))
+    target = Path(out) if out is not None else calibration_path(first)
+    check_output_file(target)
+    if target.exists() and not overwrite:  # (replaced atomically when the new one is written)
+        raise ArgumentError(f"out: {target} holds an earlier calibration; pass overwrite (--overwrite) to replace it, "
+                            "or choose another output")
     model, meta, table = load_network(checkpoint, label_map, tta)
     data, source = open_test_data(images, labels, test_set, table=table, meta=meta, class_table=class_table, ood_id=ood_id,
                                   ignore_id=ignore_id, ood_only=ood_only, resize=resize)

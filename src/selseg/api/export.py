@@ -35,7 +35,8 @@ def int8_path(out: str | Path) -> Path:
 def export_onnx(checkpoint: str | Path | list, *, out: str | Path, height: int = 360, width: int = 480,
                 opset: int = 17, int8: bool = False, calibration_images: str | Path | None = None,
                 calibration_count: int = 200, calibration_method: str = "minmax",
-                tta_scales: tuple[float, ...] | None = None, tta_flip: bool = False) -> ExportResult:
+                tta_scales: tuple[float, ...] | None = None, tta_flip: bool = False,
+                overwrite: bool = False) -> ExportResult:
     """Writes ``out``: RGB in [0, 1] ``images`` [B, 3, H, W] -> ``seg_logits``, ``ood_logits``,
     with dynamic batch, height and width (the example size only traces the graph); checks it
     with onnxruntime on another size. With ``int8``, also ``NAME.int8.onnx``: onnxruntime's
@@ -55,7 +56,10 @@ def export_onnx(checkpoint: str | Path | list, *, out: str | Path, height: int =
     :class:`~selseg.model.ensemble.Ensemble` gives them); ``tta_flip`` / ``tta_scales``: the
     views of test-time augmentation inside the graph too. Such a graph serves the softmax and
     OoD-decoder scores (its ``seg_logits`` are log-probabilities: MaxLogit and energy of them
-    are not the members'); no single checkpoint's calibration is copied beside it."""
+    are not the members'); no single checkpoint's calibration is copied beside it.
+
+    An existing ``out`` (or int8 graph) is refused unless ``overwrite``; an int8 export that
+    fails removes the fp32 graph it wrote first, so a failed export leaves no graph."""
     check_positive(height, "height")
     check_positive(width, "width")
     check_frame_size(height, width, "height x width")
@@ -80,6 +84,10 @@ def export_onnx(checkpoint: str | Path | list, *, out: str | Path, height: int =
     tta = check_tta(tta_scales, tta_flip)
     paths = checkpoint_list(checkpoint)  # each checked: a file that exists
     check_output_file(out)
+    for target in (Path(out), *([int8_path(out)] if int8 else [])):
+        if (target.exists() or target.is_symlink()) and not overwrite:
+            raise ArgumentError(f"out: {target} exists; pass overwrite (--overwrite) to replace it, or choose another "
+                                "output")
     model, meta, _ = load_network(paths if len(paths) > 1 else paths[0], None, tta)
     combined = len(paths) > 1 or tta is not None
     source = " + ".join(p.name for p in paths) + (f" (test-time augmentation {tta})" if tta else "")
@@ -108,8 +116,11 @@ def export_onnx(checkpoint: str | Path | list, *, out: str | Path, height: int =
 
         try:
             result.int8_path = quantize_int8(out, int8_path(out), frames, (height, width), calibration_method)
-        except ValueError as err:
-            raise ArgumentError(str(err)) from None
+        except BaseException as err:  # no half export: the fp32 graph goes too
+            Path(out).unlink(missing_ok=True)
+            if isinstance(err, ValueError) and not isinstance(err, ArgumentError):
+                raise ArgumentError(str(err)) from None
+            raise
         write_graph_metadata(result.int8_path, meta.class_table, source)
     return _with_calibrations(result, None if combined else paths[0])
 

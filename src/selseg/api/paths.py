@@ -109,3 +109,35 @@ def clear_output_folder(path) -> None:
     if p.is_dir():
         for entry in p.iterdir():
             shutil.rmtree(entry) if entry.is_dir() and not entry.is_symlink() else entry.unlink()
+
+
+def earlier_results(folder, patterns: tuple[str, ...]) -> list[Path]:
+    """The files (or folders) directly in ``folder`` that match one of ``patterns`` (globs): what
+    an earlier run of a writer left there."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        return []
+    return sorted({p for pattern in patterns for p in folder.glob(pattern)})
+
+
+def refuse_earlier_result(found: list[Path], name: str = "out", *, overwrite: bool = False,
+                          what: str = "an earlier result") -> list[Path]:
+    """Refuses ``found`` (an earlier result of the writer) in one line unless ``overwrite``;
+    returns it, for :func:`remove_results` to remove once the new result is ready to be
+    written, so that the new replaces the old whole and never mixes with it."""
+    if found and not overwrite:
+        more = f" and {len(found) - 1} more of its files" if len(found) > 1 else ""
+        raise ArgumentError(f"{name}: {found[0]}{more} hold {what}; pass overwrite (--overwrite) to replace it, or "
+                            "choose another output")
+    return found
+
+
+def remove_results(found: list[Path]) -> None:
+    """Removes the files (and folders) of an earlier result."""
+    import shutil
+
+    for p in found:
+        if p.is_dir() and not p.is_symlink():
+            shutil.rmtree(p)
+        elif p.exists() or p.is_symlink():
+            p.unlink()

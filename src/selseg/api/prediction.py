@@ -14,7 +14,8 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from selseg.api.paths import check_output_folder, check_outside_inputs
+from selseg.api.paths import (check_output_folder, check_outside_inputs, earlier_results, refuse_earlier_result,
+                              remove_results)
 from selseg.api.arguments import (ArgumentError, check_fraction, check_positive, check_positive_real, check_resize,
                                   check_scorer)
 from selseg.conventions import DEFAULT_SCORER
@@ -28,11 +29,15 @@ from selseg.api.network import checkpoint_file, class_map_argument
 from selseg.evaluation.scores import ALL_SCORERS, ENSEMBLE_SCORERS, NATIVE_SCORERS
 from selseg.evaluation.shift_alarm import ShiftAlarm
 from selseg.files import atomic_output, atomic_write_text
+from selseg.output_names import check_name
 from selseg.progress import ProgressCallback, tracked
 from selseg.provenance import machine
 
 
 OUTPUT_SUFFIXES = ("_seg_ids.png", "_seg.png", "_ood.npy", "_ood.png", "_rejected.png", "_overlay.png")
+VIDEO_SUFFIXES = ("_overlay.mp4", "_video.json")
+# what predict leaves in its folder: an earlier prediction is refused (or replaced whole)
+PREDICTION_OUTPUTS = ("predict.json", *(f"*{suffix}" for suffix in (*OUTPUT_SUFFIXES, *VIDEO_SUFFIXES)))
 
 
 @dataclass
@@ -148,6 +153,7 @@ def resolve_threshold(calibration: Calibration | None, threshold: float | None, 
 def write_frame_outputs(out_dir: Path, stem: str, image: np.ndarray, p, table, threshold: float | None) -> None:
     """One frame's files (:data:`OUTPUT_SUFFIXES`): ids, palette, score (npy and heat map), the
     rejected mask when there is a threshold, and the overlay."""
+    check_name(stem, "output name")
     Image.fromarray(p.seg_ids).save(out_dir / f"{stem}_seg_ids.png")
     Image.fromarray(table.colorize(p.seg_ids)).save(out_dir / f"{stem}_seg.png")
     np.save(out_dir / f"{stem}_ood.npy", p.score)
@@ -160,7 +166,7 @@ def write_frame_outputs(out_dir: Path, stem: str, image: np.ndarray, p, table, t
 def predict(checkpoint: str | Path, inputs: list[str | Path], *, out: str | Path, threshold: float | None = None,
             coverage: float | None = None, score: str = DEFAULT_SCORER, resize: tuple[int, int] | None = None,
             threads: int | None = None, label_map: str | None = None, risk: float | None = None,
-            progress: ProgressCallback | None = None) -> PredictionRun:
+            overwrite: bool = False, progress: ProgressCallback | None = None) -> PredictionRun:
     """Segments image files and folders; per image ``NAME_seg_ids.png`` (train ids),
     ``NAME_seg.png`` (palette), ``NAME_ood.npy`` / ``NAME_ood.png`` (the score), with a
     threshold (or a calibrated ``coverage``) ``NAME_rejected.png``, and ``NAME_overlay.png``;
@@ -170,15 +176,21 @@ def predict(checkpoint: str | Path, inputs: list[str | Path], *, out: str | Path
     ``.ckpt`` or a graph of ``selseg export`` (``.onnx``, fp32 or int8); with ``resize`` the
     outputs are at that size; with ``label_map`` (a class map ``SOURCE:TARGET``) the ids and
     colours are the target table's (each group's probabilities summed). ``risk``: the threshold
-    the calibration certified for that error rate of accepted pixels (``selseg calibrate --risk``)."""
+    the calibration certified for that error rate of accepted pixels (``selseg calibrate --risk``).
+    A folder that holds an earlier prediction (:data:`PREDICTION_OUTPUTS`) is refused unless
+    ``overwrite``; then the earlier prediction's files are removed before the first is written
+    (other files in the folder stay)."""
     t, predictor, alarm = _predictor(checkpoint, threshold=threshold, coverage=coverage, score=score, resize=resize,
                                      threads=threads, label_map=label_map, out=out, inputs=inputs, risk=risk)
+    earlier = refuse_earlier_result(earlier_results(out, PREDICTION_OUTPUTS), overwrite=overwrite,
+                                    what="an earlier prediction")
     files = gather_inputs(inputs)
     for f in files:  # every header read before anything is written: an unreadable file stops nothing half-done
         image_size(f, "header")
     names = output_names(files)  # before anything is written
     table = predictor.class_table
     out_dir = Path(out)
+    remove_results(earlier)
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []
 
@@ -260,6 +272,8 @@ def predict_videos(checkpoint: str | Path, sources: list[str | Path], *, out: st
     (the stem; where two collide, told apart as :func:`output_names` tells images apart)."""
     sources = [Path(s) for s in sources]
     names = output_names([s.resolve() for s in sources])
+    for name in names:  # every video's outputs checked before the first is made
+        _check_video_outputs(Path(out), name, options.get("overwrite", False))
     return [predict_video(checkpoint, source, out=out, name=name, **options) for source, name in zip(sources, names)]
 
 
@@ -267,7 +281,7 @@ def predict_video(checkpoint: str | Path, source: str | Path, *, out: str | Path
                   coverage: float | None = None, score: str = DEFAULT_SCORER, resize: tuple[int, int] | None = None,
                   fps: float | None = None, max_frames: int | None = None, threads: int | None = None,
                   name: str | None = None, label_map: str | None = None, risk: float | None = None,
-                  progress: ProgressCallback | None = None) -> VideoRun:
+                  overwrite: bool = False, progress: ProgressCallback | None = None) -> VideoRun:
     """Segments a video file, or a folder of frames taken as a sequence (file names in natural
     order: ``frame_2`` before ``frame_10``), one frame at a time through a Predictor, and writes
     ``OUT/NAME_overlay.mp4`` (H.264): each frame's segmentation blended in with the rejected
@@ -278,12 +292,15 @@ def predict_video(checkpoint: str | Path, source: str | Path, *, out: str | Path
     container announced beside those decoded (a damaged file decodes fewer). NAME: ``name``, or
     the file's stem / the folder's name. ``max_frames`` stops early. The video is encoded under a
     temporary name and moved into place after its record (:func:`selseg.files.atomic_output`):
-    a run that fails leaves neither."""
+    a run that fails leaves neither. An earlier video or record of NAME is refused unless
+    ``overwrite`` (the new ones then replace them when they are whole)."""
     if fps is not None:
         check_positive_real(fps, "fps")
     if max_frames is not None:
         check_positive(max_frames, "max_frames")
     source = Path(source)
+    name = check_name(name or (source.stem if source.is_file() else source.resolve().name), "name")
+    _check_video_outputs(Path(out), name, overwrite)
     if source.is_file() and not is_video(source):
         raise ArgumentError(f"source={str(source)!r} is not a video file ({', '.join(VIDEO_EXTENSIONS)}) or a "
                             f"folder of frames")
@@ -293,7 +310,6 @@ def predict_video(checkpoint: str | Path, source: str | Path, *, out: str | Path
     table = predictor.class_table
     out_dir = Path(out)
     out_dir.mkdir(parents=True, exist_ok=True)
-    name = name or (source.stem if source.is_file() else source.resolve().name)
     video, record = out_dir / f"{name}_overlay.mp4", out_dir / f"{name}_video.json"
     total = frames.count if max_frames is None else min(frames.count or max_frames, max_frames)
     network_seconds: list[float] = []
@@ -336,6 +352,11 @@ def predict_video(checkpoint: str | Path, source: str | Path, *, out: str | Path
             "per_frame": [{"frame": i, "network_seconds": s, "rejected_fraction": r, **shift}
                           for i, (s, r, shift) in enumerate(zip(network_seconds, rejected, shifts))]}, indent=2))
     return run
+
+
+def _check_video_outputs(out: Path, name: str, overwrite: bool) -> None:
+    refuse_earlier_result([p for p in (out / f"{name}{suffix}" for suffix in VIDEO_SUFFIXES) if p.exists()],
+                          overwrite=overwrite, what=f"an earlier prediction of {name}")
 
 
 def _predictor(checkpoint, *, threshold, coverage, score, resize, threads, label_map=None, out=None,

@@ -56,6 +56,8 @@ def train(config: str | Path | DictConfig, *, overrides: list[str] = (), run_dir
         cfg = load_config(config, list(overrides))
     check_output_folder(cfg.run_dir, "run_dir")
     run = RunFolder(cfg.run_dir)
+    if not resume:
+        run.check_fresh()
     status = run.status() or {}
     if resume and status.get("state") == "finished" and is_global_zero():
         # nothing to do: the run is left exactly as it is (same config, or refused)

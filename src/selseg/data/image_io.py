@@ -8,6 +8,7 @@ import numpy as np
 from PIL import Image, UnidentifiedImageError
 
 from selseg.data.errors import DatasetError
+from selseg.limits import LIMIT_VARIABLE, max_pixels, oversize
 
 IMAGE_EXTENSIONS = (".jpg", ".jpeg", ".png", ".webp", ".bmp", ".tif", ".tiff")
 # 8-bit modes that convert to RGB without loss of meaning (alpha is dropped, grey replicated).
@@ -16,13 +17,23 @@ _LABEL_MODES = {"L", "P"}
 
 
 def open_image(path: Path) -> Image.Image:
-    """PIL image at ``path`` (lazy; header only), or a DatasetError naming the file."""
+    """PIL image at ``path`` (lazy; header only), or a DatasetError naming the file: one that
+    cannot be read, or whose header claims more pixels than :func:`selseg.limits.max_pixels`
+    (checked before anything is decoded)."""
     try:
-        return Image.open(path)
+        img = Image.open(path)
     except FileNotFoundError:
         raise DatasetError(f"{path}: file not found") from None
+    except Image.DecompressionBombError as err:  # PIL's own guard, far above ours: its numbers
+        raise DatasetError(f"{path}: too large to decode ({err}); selseg decodes frames of at most "
+                           f"{max_pixels() / 1e6:.1f} MPixel ({LIMIT_VARIABLE} moves the limit)") from None
     except (UnidentifiedImageError, OSError) as err:
         raise DatasetError(f"{path}: unreadable image ({err})") from None
+    problem = oversize(img.height, img.width)
+    if problem is not None:
+        img.close()
+        raise DatasetError(f"{path}: too large to decode: {problem}")
+    return img
 
 
 VERIFY_LEVELS = ("none", "header", "full")
@@ -59,6 +70,9 @@ def open_image_bytes(data: bytes, where: str) -> np.ndarray:
 
     try:
         with Image.open(io.BytesIO(data)) as img:
+            problem = oversize(img.height, img.width)
+            if problem is not None:
+                raise DatasetError(f"{where}: too large to decode: {problem}")
             if img.mode not in _RGB_CONVERTIBLE:
                 raise DatasetError(f"{where}: image mode {img.mode!r} is not 8-bit")
             return np.array(img.convert("RGB"))

@@ -21,6 +21,7 @@ import numpy as np
 from PIL import Image
 
 from selseg.errors import InputFileError
+from selseg.limits import oversize
 
 BAG_FORMATS = ("rosbag1", "rosbag2-sqlite3", "rosbag2-mcap")
 IMAGE_TYPES = ("sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage")
@@ -225,6 +226,9 @@ def decode(msg, msgtype: str, where: str) -> np.ndarray:
     data = np.asarray(msg.data, dtype=np.uint8)
     if h <= 0 or w <= 0 or step < w * channels or data.size < h * step:
         raise BagError(f"{where}: {h}x{w} {encoding} with step {step} does not fit its {data.size} bytes")
+    problem = oversize(h, w)
+    if problem is not None:
+        raise BagError(f"{where}: too large to decode: {problem}")
     rows = data[: h * step].reshape(h, step)[:, : w * channels].reshape(h, w, channels)
     return np.ascontiguousarray(rows[:, :, list(order)])
 

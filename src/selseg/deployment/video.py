@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from selseg.data.errors import DatasetError
+from selseg.limits import oversize
 from selseg.data.image_io import list_images, read_rgb
 
 VIDEO_EXTENSIONS = (".mp4", ".m4v", ".mov", ".avi", ".mkv", ".webm", ".mpg", ".mpeg")
@@ -55,6 +56,9 @@ class FrameSource:
                 stream = container.streams.video[0]
                 rate = stream.average_rate or stream.guessed_rate
                 count = stream.frames or None
+                problem = oversize(int(stream.codec_context.height or 0), int(stream.codec_context.width or 0))
+                if problem is not None:
+                    raise DatasetError(f"{path}: its frames are too large to decode: {problem}")
         except av.FFmpegError as err:
             raise DatasetError(f"{path}: not a readable video ({err.strerror or err})") from None
         return cls(path, float(fps or (rate if rate else 10.0)), count)

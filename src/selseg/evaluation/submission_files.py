@@ -16,12 +16,16 @@ from pathlib import Path
 import numpy as np
 
 from selseg.files import atomic_output
+from selseg.output_names import check_name, check_relative, confined_path
 
 EXPORT_FORMATS = ("smiyc", "fishyscapes")
 
 
 def smiyc_path(out: Path, method: str, dataset: str, frame: str) -> Path:
-    return Path(out) / "anomaly_p" / method / dataset / f"{frame}.hdf5"
+    """``out/anomaly_p/METHOD/DATASET/FRAME.hdf5``; a method or frame name that would lead out
+    of ``out`` is an :class:`~selseg.errors.ArgumentError`."""
+    check_name(method, "method"), check_name(dataset, "dataset"), check_relative(frame, "frame name")
+    return confined_path(out, f"anomaly_p/{method}/{dataset}/{frame}.hdf5", "frame name")
 
 
 def write_smiyc(out: Path, method: str, dataset: str, frame: str, score: np.ndarray) -> Path:
@@ -43,8 +47,9 @@ def read_smiyc(path: Path) -> np.ndarray:
 
 def write_fishyscapes(out: Path, frame: str, score: np.ndarray, classes: np.ndarray) -> tuple[Path, Path]:
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    paths = out / f"{frame}_anomaly.npy", out / f"{frame}_segmentation.npy"
+    paths = (confined_path(out, f"{frame}_anomaly.npy", "frame name"),
+             confined_path(out, f"{frame}_segmentation.npy", "frame name"))
+    paths[0].parent.mkdir(parents=True, exist_ok=True)
     for path, array in zip(paths, (np.asarray(score, dtype=np.float32), np.asarray(classes, dtype=np.int64))):
         with atomic_output(path) as tmp, open(tmp, "wb") as f:
             np.save(f, array)

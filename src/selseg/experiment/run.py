@@ -280,7 +280,7 @@ def _calibration_to_use(spec, task, checkpoint, path: Path, images, labels, resi
 
     def make() -> Calibration:
         return calibrate(checkpoint, images=images, labels=labels, ood_id=val_ts.ood_id, ignore_id=val_ts.ignore_id,
-                         resize=resize, out=path, label_map=task.label_map, progress=progress,
+                         resize=resize, out=path, label_map=task.label_map, progress=progress, overwrite=True,
                          tta_scales=tta[0] if tta else None, tta_flip=bool(tta and tta[1]))
 
     if reevaluate or not path.is_file():
@@ -350,7 +350,7 @@ def evaluate_run(spec: ExperimentSpec, run: RowRun, test_sets: TestSets, reevalu
         if redo and metrics.is_file():  # gone until redone: a crash in between cannot leave a stale one
             metrics.unlink()
         if redo or not metrics.is_file():
-            evaluate_checkpoint(checkpoint, images=images, labels=labels, out=folder, ood_id=test_ts.ood_id,
+            evaluate_checkpoint(checkpoint, images=images, labels=labels, out=folder, ood_id=test_ts.ood_id, overwrite=True,
                                 ignore_id=test_ts.ignore_id, resize=resize, score=run.row.score,
                                 class_table=task.label_map.split(":")[1] if task.label_map else table,
                                 label_map=task.label_map,

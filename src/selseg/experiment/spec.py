@@ -17,6 +17,7 @@ from selseg.conventions import COMPONENT_SIZES, DEFAULT_SCORER, IGNORE_INDEX, OO
 from selseg.data.errors import DatasetError
 from selseg.data.labelled import PARTS
 from selseg.data.object_sources import CocoSource, ShapeSource
+from selseg.output_names import check_name
 from selseg.evaluation.classwise import CLASSWISE_BASES, is_classwise
 from selseg.evaluation.scores import ENSEMBLE_SCORERS, SCORERS
 
@@ -158,10 +159,21 @@ def load_experiment(path: str | Path) -> ExperimentSpec:
                  or k == "rows" and not isinstance(v, list)]
         raise ConfigError(f"{path}: {wrong or 'a key'} has the wrong shape: test_sets, tasks and schedules are "
                           f"mappings (name: ...), rows a list ({err})") from None
-    spec: ExperimentSpec = OmegaConf.to_object(node)
+    try:
+        spec: ExperimentSpec = OmegaConf.to_object(node)
+    except OmegaConfBaseException as err:  # a mandatory key left out (a task without calibrate, say)
+        raise ConfigError(f"{path}: {getattr(err, 'full_key', None) or 'a key'} is missing or invalid: "
+                          f"{str(err).splitlines()[0]}") from None
     names = [r.name for r in spec.rows]
     if len(set(names)) != len(names) or not names:
         raise ConfigError(f"{path}: rows need unique names, got {names}")
+    for what, given in (("row name", names), ("test set name", list(spec.test_sets)),
+                        ("task name", list(spec.tasks)), ("experiment name", [spec.name])):
+        for name in given:  # each names a folder under the experiment's out
+            try:
+                check_name(name, what)
+            except ArgumentError as err:
+                raise ConfigError(f"{path}: {err}") from None
     trained = {r.name for r in spec.rows if r.config}
     for row in spec.rows:
         if bool(row.config) + bool(row.scores_of) + bool(row.ensemble_of) + bool(row.tta_of) != 1:

@@ -72,6 +72,18 @@ class RunFolder:
     def lock_path(self) -> Path:
         return self.path / ".lock"
 
+    def check_fresh(self) -> None:
+        """A folder for a new run: absent, empty, or holding a run (which :meth:`start` refuses
+        or resumes) or what a start that failed before claiming it left (the dataset scans, the
+        frame cache, the lock); a folder of other files (predictions, say) is a RunFolderError
+        naming one of them."""
+        if self.config_path.exists() or self.status_path.exists() or not self.path.is_dir():
+            return
+        others = sorted(p.name for p in self.path.iterdir() if p.name not in PRE_START_ENTRIES)
+        if others:
+            raise RunFolderError(f"{self.path} holds {len(others)} entries ({others[0]}, ...) and no selseg run: "
+                                 "train into a new or empty folder (run_dir / --run-dir)")
+
     def status(self) -> dict | None:
         """The status, with a "running" state whose process is gone (the folder's lock is free
         and its pid does not run here) reported as "interrupted" (``stale: true``): a run killed
@@ -235,6 +247,10 @@ def _tables_by_name(cfg: dict) -> dict:
     return cfg
 
 
+# what a run folder holds before its run starts (scanned while the config is checked)
+PRE_START_ENTRIES = {"dataset_scans.json", "frame_cache", ".lock", "class_stats.json"}
+# where the run is, not what it computes: a copied or moved run folder resumes where it lies
+LOCATION_KEYS = {"run_dir"}
 # how a run is shown, not what it computes: a resume may change them
 PRESENTATION_KEYS = {"trainer.enable_progress_bar", "trainer.progress_every_n_steps", "trainer.progress_every_s",
                      "trainer.verbose"}
@@ -252,7 +268,7 @@ def _differing_keys(a, b, prefix: str = "") -> list[str]:
     if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
         a, b = list(a), list(b)
     key = prefix.rstrip(".")
-    return [] if a == b or key in PRESENTATION_KEYS or key in READING_KEYS else [key]
+    return [] if a == b or key in PRESENTATION_KEYS or key in READING_KEYS or key in LOCATION_KEYS else [key]
 
 
 def _alive(pid, host) -> bool:
