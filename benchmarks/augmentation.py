@@ -104,4 +104,6 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    from selseg.cli.script import one_line_errors
+
+    one_line_errors(main, "augmentation.py")

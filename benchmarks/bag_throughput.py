@@ -100,4 +100,6 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from selseg.cli.script import one_line_errors
+
+    one_line_errors(lambda: sys.exit(main()), "bag_throughput.py")

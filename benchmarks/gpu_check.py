@@ -150,4 +150,6 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    from selseg.cli.script import one_line_errors
+
+    one_line_errors(main, "gpu_check.py")

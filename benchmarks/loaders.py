@@ -91,4 +91,6 @@ def _frame(ds) -> str:
 
 
 if __name__ == "__main__":
-    main()
+    from selseg.cli.script import one_line_errors
+
+    one_line_errors(main, "loaders.py")

@@ -296,4 +296,6 @@ def report(r: dict) -> str:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from selseg.cli.script import one_line_errors
+
+    one_line_errors(lambda: sys.exit(main()), "training_throughput.py")

@@ -56,6 +56,18 @@ def test_a_malicious_checkpoint_given_to_a_command_runs_nothing(tmp_path, capsys
     assert "weights_only=False" not in capsys.readouterr().err
 
 
+def test_a_pretrained_weights_file_with_code_is_refused_without_torchs_advice(tmp_path):
+    from selseg.model.pretrained_weights import PretrainedWeightsUnavailable, _read
+
+    marker = tmp_path / "created-by-the-pickle"
+    path = tmp_path / "weights.pth"
+    torch.save({"conv.weight": torch.zeros(1), "x": _CreatesAFile(marker)}, path)
+    with pytest.raises(PretrainedWeightsUnavailable) as err:
+        _read(path)
+    assert not marker.exists()
+    assert "holds Python objects" in str(err.value) and "weights_only=False" not in str(err.value)
+
+
 def test_a_shipped_weights_file_holds_no_pickle(tmp_path):
     """safetensors: a header of JSON and raw tensors; reading it runs no code."""
     from selseg.api.zoo import export_weights

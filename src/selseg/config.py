@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 import re
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, Optional
 
@@ -241,6 +241,9 @@ class ExperimentConfig:
     evaluation: EvaluationConfig = field(default_factory=EvaluationConfig)
 
 
+_TOP_LEVEL_KEYS = frozenset(f.name for f in fields(ExperimentConfig))
+
+
 def read_yaml_mapping(path: Path, what: str = "config file") -> DictConfig:
     """A YAML file that must exist and hold a mapping; every failure a ConfigError naming it."""
     if not path.is_file():
@@ -248,10 +251,28 @@ def read_yaml_mapping(path: Path, what: str = "config file") -> DictConfig:
     try:
         node = OmegaConf.load(path)
     except Exception as err:
-        raise ConfigError(f"{path}: not valid YAML ({err})") from None
+        if "expansion exceeds" in str(err) and not _has_aliases(path):
+            raise ConfigError(f"{path}: too large for a {what} (more YAML nodes than the {_first_number(err)} a "
+                              "config may hold; selseg's configs hold a few hundred)") from None
+        raise ConfigError(f"{path}: not valid YAML ({_first_line(err)[:300]})") from None
     if not isinstance(node, DictConfig):
         raise ConfigError(f"{path}: a {what} must be a mapping")
     return node
+
+
+def _has_aliases(path: Path) -> bool:
+    """Whether the YAML file uses anchors or aliases (``&a`` / ``*a``): whether a node limit
+    that it exceeds is about their expansion or about its own size."""
+    try:
+        with open(path, encoding="utf-8", errors="replace") as f:
+            return any(isinstance(t, (yaml.AliasToken, yaml.AnchorToken)) for t in yaml.scan(f))
+    except yaml.YAMLError:
+        return True
+
+
+def _first_number(err: BaseException) -> str:
+    found = re.search(r"\d+", str(err))
+    return found.group(0) if found else "limit of nodes"
 
 
 def _read_yaml(path: Path, seen: tuple[Path, ...] = ()) -> DictConfig:
@@ -259,6 +280,10 @@ def _read_yaml(path: Path, seen: tuple[Path, ...] = ()) -> DictConfig:
     if path in seen:
         raise ConfigError(f"{path}: _base_ cycle through {[str(p) for p in seen]}")
     node = read_yaml_mapping(path)
+    unknown = [k for k in node if k != "_base_" and k not in _TOP_LEVEL_KEYS]
+    if unknown and seen:  # a _base_ that is not a selseg config (the schema names the keys of one)
+        raise ConfigError(f"{path}: not a selseg config (top-level key {str(unknown[0])[:40]!r}{'...' if len(str(unknown[0])) > 40 else ''} is not one of "
+                          f"{sorted(_TOP_LEVEL_KEYS)}), named by the _base_ of {seen[-1]}", keys=("_base_",))
     base = node.pop("_base_", None)
     if base is None:
         return node
@@ -277,7 +302,8 @@ def _apply(schema: DictConfig, node: DictConfig, source: str, key: str | None = 
     # OmegaConf's errors, and the TypeError of a list merged with a mapping (``--set x.0.y=1``)
     except (OmegaConfBaseException, TypeError, ValueError, KeyError, AttributeError) as err:
         key = getattr(err, "full_key", None) or key
-        where = f"invalid config key {key!r}" if key else "invalid config"
+        shown = key if key is None or len(str(key)) <= 80 else f"{str(key)[:77]}..."
+        where = f"invalid config key {shown!r}" if key else "invalid config"
         raise ConfigError(f"{source}: {where}: {_first_line(err)}", keys=(key,) if key else ()) from None
 
 

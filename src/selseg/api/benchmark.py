@@ -185,6 +185,10 @@ def run_benchmark(suite: str, root: str | Path, checkpoint, *, out: str | Path |
                 classes = outputs["seg_logits"][0].argmax(0).numpy()
                 exported.extend(str(p) for p in write_fishyscapes(Path(out) / "fishyscapes", name,
                                                                     scores[score].numpy(), classes))
+    if rows and not any(r["valid_pixels"] for r in rows):
+        raise ArgumentError(f"{root}: none of its {len(rows)} labelled frames has a scored pixel (a label value of "
+                            f"in_dist {list(chosen.labels.in_dist)} or anomaly {_ranges(chosen.labels.anomaly)}): "
+                            "every label is void; check the label values (--in-dist-values / --anomaly-values)")
     pooled = first.ood()
     results = {n: {k: pooled[n][k] for k in ("ap", "fpr95", "auroc", "best_threshold", "best_iou")} for n in scorers}
     thresholds = {n: m["best_threshold"] for n, m in results.items() if m["best_threshold"] == m["best_threshold"]}

@@ -26,6 +26,7 @@ from selseg.api.paths import (check_input_file, check_input_folder, check_output
                               earlier_results, refuse_earlier_result, remove_results)
 from selseg.data.class_map import ClassMap
 from selseg.model.checkpoint import CheckpointMeta
+from selseg.model.digest import weights_sha256
 from selseg.model.zoo import is_shipped_file
 from selseg.evaluation.risk_control import METHODS as RISK_METHODS, certify_evaluator, frame_statistics
 from selseg.progress import ProgressCallback
@@ -82,12 +83,18 @@ def check_component_sizes(sizes, name: str = "component_sizes") -> tuple[int, in
 
 
 def read_matching_calibration(calibration: str | Path, table: ClassTable, resize, doing: str = "evaluating",
-                              tta: tuple[tuple[float, ...], bool] | None = None) -> Calibration:
+                              tta: tuple[tuple[float, ...], bool] | None = None, model=None) -> Calibration:
     """The calibration file, refused when its thresholds do not hold for a network of ``table``
     run at ``resize`` with test-time augmentation ``tta`` (another class table, another
-    resolution, other views)."""
+    resolution, other views), or, given the ``model``, for other weights than the calibrated
+    network's (its recorded ``network_sha256``)."""
     cal = Calibration.read(calibration)
     reason = cal.mismatch(table.name, resize, doing, tta_record(tta))
+    if reason is None and model is not None and cal.network_sha256 is not None:
+        if weights_sha256(model) != cal.network_sha256:
+            reason = (f"it was made for another network ({cal.checkpoint}, weights sha256 "
+                      f"{cal.network_sha256[:12]}...), not this checkpoint's: its thresholds do not hold here; "
+                      "calibrate this checkpoint (selseg calibrate)")
     if reason is not None:
         raise ArgumentError(f"{calibration}: {reason}")
     return cal
@@ -220,7 +227,7 @@ def evaluate_checkpoint(checkpoint: str | Path | list, *, images: str | Path | N
         if unlisted:
             raise ArgumentError(f"group_by={group_by!r}: {len(unlisted)} images of {images} are not in its manifest, "
                                 f"e.g. {unlisted[0]}")
-    cal = read_matching_calibration(calibration, table, resize, tta=tta) if calibration is not None else None
+    cal = read_matching_calibration(calibration, table, resize, tta=tta, model=model) if calibration is not None else None
     # the classwise scorers rank within the classes by the calibration's validation counts
     cdfs = cal.class_cdfs() if cal is not None else {}
     base_scorers = scorer_names(class_mapped=label_map is not None, ensemble=ensemble or tta is not None)
@@ -341,6 +348,6 @@ def calibrate(checkpoint: str | Path, *, images: str | Path | None = None, label
                       resize=list(resize) if resize else None, tta=tta_record(tta),
                       scorers=calibrate_evaluator(ev, tpr=tpr, coverages=tuple(coverages)),
                       certified=certify_evaluator(ev, risks, delta, risk_method, per_class) if risks else {},
-                      frame_statistics=frame_statistics(ev) if risks else {})
+                      frame_statistics=frame_statistics(ev) if risks else {}, network_sha256=weights_sha256(model))
     cal.write(Path(out) if out is not None else calibration_path(first))
     return cal

@@ -68,7 +68,7 @@ def export_onnx(checkpoint: str | Path | list, *, out: str | Path, height: int =
         raise ArgumentError(f"opset={opset} must be an ONNX opset torch exports, 7-21")
     frames = None
     if int8:
-        from selseg.data.image_io import list_images
+        from selseg.data.image_io import image_size, list_images
 
         if calibration_images is None:
             raise ArgumentError("int8 needs calibration_images (--calibration-images DIR), a folder of frames")
@@ -78,6 +78,8 @@ def export_onnx(checkpoint: str | Path | list, *, out: str | Path, height: int =
             raise ArgumentError(f"calibration_images={str(calibration_images)!r} holds no images")
         step = max(1, len(files) // calibration_count)
         frames = files[::step][:calibration_count]
+        for frame in frames:  # every header (and its size) read before anything is exported
+            image_size(frame, "header")
     elif calibration_images is not None:
         raise ArgumentError(f"calibration_images={calibration_images} is for int8 (--int8): the fp32 graph needs no "
                             "calibration")

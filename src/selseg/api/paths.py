@@ -113,11 +113,14 @@ def clear_output_folder(path) -> None:
 
 def earlier_results(folder, patterns: tuple[str, ...]) -> list[Path]:
     """The files (or folders) directly in ``folder`` that match one of ``patterns`` (globs): what
-    an earlier run of a writer left there."""
+    an earlier run of a writer left there, in the order of ``patterns``."""
     folder = Path(folder)
     if not folder.is_dir():
         return []
-    return sorted({p for pattern in patterns for p in folder.glob(pattern)})
+    found: dict[Path, None] = {}
+    for pattern in patterns:  # in the order of the patterns: the writer's main file first
+        found.update(dict.fromkeys(sorted(folder.glob(pattern))))
+    return list(found)
 
 
 def refuse_earlier_result(found: list[Path], name: str = "out", *, overwrite: bool = False,

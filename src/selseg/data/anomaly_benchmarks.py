@@ -114,6 +114,18 @@ def _labelled_or_not(images: list[Path], label_of: Callable[[Path], Path]) -> li
     return [Frame(p.stem, p, label_of(p) if label_of(p).is_file() else None) for p in images]
 
 
+def _no_orphan_labels(frames: list[Frame], labels: Path, suffix: str) -> list[Frame]:
+    """A label ``labels/NAME{suffix}`` whose image is missing is an error naming it (a frame
+    would otherwise go unscored without a word)."""
+    if labels.is_dir():
+        named = {f.name for f in frames}
+        orphans = sorted(p for p in labels.iterdir() if p.name.endswith(suffix) and p.name[: -len(suffix)] not in named)
+        if orphans:
+            raise DatasetError(f"{orphans[0]}: a label without its image (no image named {orphans[0].name[: -len(suffix)]}"
+                               f"{' and ' + str(len(orphans) - 1) + ' more labels like it' if len(orphans) > 1 else ''})")
+    return frames
+
+
 def _nonempty(frames: list[Frame], root: Path, layout: str) -> list[Frame]:
     if not frames:
         raise DatasetError(f"{root}: no frames found in the layout {layout}")
@@ -126,7 +138,8 @@ def _smiyc(folder: str, extension: str) -> Callable[[Path], list[Frame]]:
         images = [p for p in list_images(_folder(base / "images", "its images")) if p.suffix.lower() == extension]
         labels = base / "labels_masks"
         frames = _labelled_or_not(images, lambda p: labels / f"{p.stem}_labels_semantic.png")
-        return _nonempty(frames, root, f"{folder}/images/*{extension}")
+        return _no_orphan_labels(_nonempty(frames, root, f"{folder}/images/*{extension}"), labels,
+                                 "_labels_semantic.png")
     return find
 
 
@@ -251,7 +264,8 @@ def read_overlaid(frame: Frame) -> np.ndarray:
 def _folder_pairs(root: Path) -> list[Frame]:
     images = list_images(_folder(Path(root) / "images", "the folder suite's images"))
     labels = _folder(Path(root) / "labels", "the folder suite's labels")
-    return _nonempty(_labelled_or_not(images, lambda p: labels / f"{p.stem}.png"), root, "images/NAME.ext, labels/NAME.png")
+    frames = _nonempty(_labelled_or_not(images, lambda p: labels / f"{p.stem}.png"), root, "images/NAME.ext, labels/NAME.png")
+    return _no_orphan_labels(frames, labels, ".png")
 
 
 SUITES: dict[str, BenchmarkSuite] = {s.name: s for s in (

@@ -64,6 +64,9 @@ class Calibration:
     certified: dict[str, list[dict]] = field(default_factory=dict)
     # scorer -> the calibration frames' mean scores (sorted), for the shift alarm (selseg.evaluation.shift_alarm)
     frame_statistics: dict[str, list[float]] = field(default_factory=dict)
+    # the sha256 of the calibrated network's weights (selseg.model.digest): thresholds hold for it
+    # alone; None in calibrations written before it was recorded
+    network_sha256: str | None = None
     path: Path | None = field(default=None, compare=False)  # where it was read from or written to
 
     def to_dict(self) -> dict:
@@ -88,7 +91,8 @@ class Calibration:
             return cls(**{k: d[k] for k in ("checkpoint", "class_table", "validation_images", "validation_labels",
                                              "image_count", "tpr", "resize", "scorers")},
                        tta=d.get("tta"), certified=d.get("certified") or {},
-                       frame_statistics=d.get("frame_statistics") or {}, path=path)
+                       frame_statistics=d.get("frame_statistics") or {}, network_sha256=d.get("network_sha256"),
+                       path=path)
         except (json.JSONDecodeError, KeyError, TypeError) as err:
             raise ResultFileError(f"{path}: not a selseg calibration file ({type(err).__name__}: {err})") from None
 

@@ -66,6 +66,8 @@ def iou_curve(curve: OoDCurve) -> torch.Tensor:
 def best_iou(curve: OoDCurve) -> tuple[float, float]:
     """(best IoU over thresholds, its threshold): the paper's Table I metric (optimistic)."""
     ious = iou_curve(curve)
+    if ious.numel() == 0:  # no scored pixel at all: nothing to threshold
+        return float("nan"), float("nan")
     i = int(torch.argmax(ious))
     return float(ious[i]), float(curve.thresholds[i])
 

@@ -17,7 +17,6 @@ and give the outputs they gave when they were written.
 from __future__ import annotations
 
 import json
-import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,6 +27,7 @@ from selseg.data.class_table import ClassTable
 from selseg.errors import CheckpointError  # defined beside ArgumentError; imported from here by callers
 from selseg.model.preprocessing import IMAGENET_MEAN, IMAGENET_STD
 from selseg.model.segmenter import SelectiveSegmenter, build_model
+from selseg.model.torch_files import load_failure
 
 CHECKPOINT_VERSION = 2
 MODEL_PREFIX = "model."
@@ -52,22 +52,6 @@ class CheckpointMeta:
         return self.class_table.class_names
 
 
-def _load_failure(path: Path, err: Exception) -> str:
-    """Why torch.load failed, in words that fit selseg (never torch's advice to load with
-    ``weights_only=False``, which would run whatever code the file holds)."""
-    with open(path, "rb") as f:
-        head = f.read(2)
-    if not head:
-        return "the file is empty"
-    if not zipfile.is_zipfile(path) and head[:1] != b"\x80":  # a zip archive, or a legacy pickle
-        return "neither a zip archive nor a pickle: not a PyTorch checkpoint file"
-    if "weights_only" in str(err) or "Unsupported global" in str(err):
-        return ("it holds Python objects besides tensors and plain containers; selseg loads only weights "
-                "(weights_only=True), so it is not a selseg checkpoint")
-    reason = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
-    return reason[:200]
-
-
 def read_checkpoint(path: str | Path) -> dict:
     """The checkpoint's dict (``weights_only=True``), with every way of failing turned into a
     :class:`CheckpointError` (or ``FileNotFoundError``) that names the file. ``path`` may be a
@@ -85,7 +69,7 @@ def read_checkpoint(path: str | Path) -> dict:
     try:
         checkpoint = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as err:  # truncated zip, pickle of foreign objects, empty file, ...
-        raise CheckpointError(f"{path}: not a readable checkpoint ({_load_failure(path, err)})") from None
+        raise CheckpointError(f"{path}: not a readable checkpoint ({load_failure(path, err)})") from None
     if not isinstance(checkpoint, dict):
         raise CheckpointError(f"{path}: not a selseg checkpoint (holds a {type(checkpoint).__name__}, not a dict)")
     return checkpoint

@@ -43,6 +43,7 @@ from torch import Tensor, nn
 
 from selseg.files import file_sha256
 from selseg.model.preprocessing import IMAGENET_MEAN, IMAGENET_STD
+from selseg.model.torch_files import load_failure
 
 __all__ = [
     "PRETRAINED_WEIGHTS",
@@ -247,8 +248,8 @@ def _read(path: Path) -> dict[str, Tensor]:
         else:
             raw = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as err:  # a truncated file, a pickle with objects, not a checkpoint at all
-        raise PretrainedWeightsUnavailable(
-            f"could not read weights file {str(path)!r} ({type(err).__name__}: {err})") from err
+        reason = load_failure(path, err) if path.suffix != ".safetensors" else f"{type(err).__name__}: {err}"
+        raise PretrainedWeightsUnavailable(f"could not read weights file {str(path)!r} ({reason})") from None
     # checkpoints that wrap the state dict (training scripts, timm's train.py)
     for wrapper in ("state_dict", "model", "state_dict_ema"):
         if isinstance(raw, Mapping) and isinstance(raw.get(wrapper), Mapping):
