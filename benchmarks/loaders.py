@@ -1,7 +1,7 @@
 """Items per second of each dataset reader, on fixtures written in the official layouts at
 the official frame sizes (the writers of tests/official_layouts.py).
 
-    .venv/bin/python benchmarks/loaders.py [--items 24] [--workers 0 2] [--out /tmp/selseg-loaders]
+    .venv/bin/python benchmarks/loaders.py [--items 24] [--workers 0 2] [--out DIR]
         [--camvid ../shared/data/camvid] [--images ../shared/data/ood-images]
 
 Each reader goes through a DataLoader exactly as training uses it (decode, raw id -> train id
@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -51,11 +52,16 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--items", type=int, default=24)
     parser.add_argument("--workers", type=int, nargs="+", default=[0, 2])
-    parser.add_argument("--out", default="/tmp/selseg-loaders", help="where the fixtures are written (reused)")
+    parser.add_argument("--out", help="where the fixtures are written (reused when given; default: a fresh "
+                                      "temporary folder, removed afterwards)")
     parser.add_argument("--camvid", help="a real CamVid (SegNet layout) root: its train split as one more row")
     parser.add_argument("--images", help="a real image folder: one more row")
     args = parser.parse_args()
-    out = Path(args.out)
+    with tempfile.TemporaryDirectory(prefix="selseg-loaders-") as tmp:
+        measure(args, Path(args.out) if args.out else Path(tmp))
+
+
+def measure(args, out: Path) -> None:
     print(f"| reader | frame | training size | " + " | ".join(f"items/s, {w} workers" for w in args.workers) + " |")
     print("|---|---|---|" + "---|" * len(args.workers))
     for name, (writer, split, size) in READERS.items():

@@ -14,3 +14,12 @@ class InputFileError(ValueError):
 class CheckpointError(ValueError):
     """A file that is not a readable selseg checkpoint (or weights file); the message names the
     file and why."""
+
+
+class ConfigError(ValueError):
+    """A configuration file or override is invalid; the message (one line) names the key and
+    the file or override. ``keys``: the config keys concerned, where known."""
+
+    def __init__(self, message: str, keys: tuple[str, ...] = ()) -> None:
+        super().__init__(message)
+        self.keys = tuple(keys)
