@@ -83,7 +83,7 @@ def part_anomaly(checkpoint: str, out: Path) -> dict:
 
     figures = {}
     for name in ANOMALY_SETS:
-        result = selseg.run_benchmark("folder", DATA / "anomaly-val" / name, checkpoint, out=out / name,
+        result = selseg.run_benchmark("folder", DATA / "anomaly-val" / name, checkpoint, out=out / name, overwrite=True,
                                       in_dist=(0,), anomaly=(1,), component_sizes=(50, 10))
         figures[name] = {score: {"auprc": m["ap"], "fpr95": m["fpr95"], "auroc": m["auroc"],
                                  "mean_f1": (m.get("components") or {}).get("mean_f1")}

@@ -179,3 +179,21 @@ def test_a_benchmark_script_given_a_file_that_is_not_a_graph_says_so_in_one_line
                            "--repeats", "1"], capture_output=True, text=True, timeout=300)
     assert done.returncode == 2 and "Traceback" not in done.stderr
     assert f"deployed_paths.py: error: {notes}: not a readable ONNX graph" in done.stderr
+
+
+def test_a_benchmark_into_a_used_folder_is_refused_and_replaced_whole_with_overwrite(tmp_path):
+    from selseg.api.benchmark import run_benchmark
+
+    root = tmp_path / "bm"
+    images, labels = _labelled_folder(root)
+    for p in labels.iterdir():  # the folder suite's values: 0 in-distribution, 1 anomaly
+        label = np.zeros((40, 48), np.uint8)
+        label[5:15, 5:15] = 1
+        Image.fromarray(label).save(p)
+    out = tmp_path / "out"
+    run_benchmark("folder", root, LEGACY, out=out, export="smiyc", figure_frames=0)
+    assert (out / "anomaly_p" / "selseg").is_dir()
+    with pytest.raises(ArgumentError, match="benchmark.json and .* hold an earlier benchmark; pass overwrite"):
+        run_benchmark("folder", root, LEGACY, out=out, figure_frames=0)
+    run_benchmark("folder", root, LEGACY, out=out, figure_frames=0, overwrite=True)  # no export this time
+    assert not (out / "anomaly_p").exists() and (out / "benchmark.json").is_file()

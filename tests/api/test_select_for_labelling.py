@@ -10,7 +10,8 @@ import pytest
 import torch
 
 from selseg.api import ArgumentError, calibrate, select_for_labelling
-from selseg.cli.main import SELECTION_RULES as CLI_RULES, main
+from selseg.cli.main import main
+from selseg.cli.select import SELECTION_RULES as CLI_RULES
 from selseg.data.image_io import list_images, read_rgb
 from selseg.evaluation.calibration import Calibration
 from selseg.evaluation.frame_selection import SELECTION_RULES

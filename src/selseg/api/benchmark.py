@@ -28,7 +28,8 @@ from torch.utils.data import DataLoader
 from selseg.api.arguments import ArgumentError, check_non_negative, check_resize, check_scorer
 from selseg.api.network import check_tta, checkpoint_list, is_ensemble, load_network
 from selseg.api.evaluation import check_component_sizes
-from selseg.api.paths import check_input_folder, check_output_folder
+from selseg.api.paths import (check_input_folder, check_output_folder, earlier_results, refuse_earlier_result,
+                              remove_results)
 from selseg.conventions import DEFAULT_SCORER, IGNORE_INDEX, OOD
 from selseg.data.anomaly_benchmarks import BenchmarkFrames, suite_named
 from selseg.evaluation.evaluate import Evaluator
@@ -92,12 +93,17 @@ def _fmt(v: float) -> str:
     return "" if v != v else f"{v:.6f}"
 
 
+# what a benchmark writes in its out folder (submission files under anomaly_p/ or fishyscapes/)
+BENCHMARK_OUTPUTS = ("benchmark.json", "frames.csv", "summary.md", "frames.png", "anomaly_p", "fishyscapes")
+
+
 def run_benchmark(suite: str, root: str | Path, checkpoint, *, out: str | Path | None = None,
                   images_root: str | Path | None = None, in_dist: tuple[int, ...] = (0,),
                   anomaly: tuple[int, ...] = (1,), component_sizes: tuple[int, int] | None = None,
                   resize: tuple[int, int] | None = None, score: str = DEFAULT_SCORER, export: str | None = None,
                   method: str = "selseg", tta_scales: tuple[float, ...] | None = None, tta_flip: bool = False,
-                  figure_frames: int = 2, progress: ProgressCallback | None = None) -> BenchmarkResult:
+                  figure_frames: int = 2, overwrite: bool = False,
+                  progress: ProgressCallback | None = None) -> BenchmarkResult:
     """Scores ``checkpoint`` (or an ensemble: a list) on the benchmark ``suite`` found under
     ``root`` (see :data:`selseg.data.anomaly_benchmarks.SUITES`; ``folder`` with ``in_dist`` /
     ``anomaly`` label values), writes ``benchmark.json``, ``frames.csv`` (per-frame AP and
@@ -111,6 +117,8 @@ def run_benchmark(suite: str, root: str | Path, checkpoint, *, out: str | Path |
             (``fishyscapes-static``): Fishyscapes publishes labels (and overlays) only.
         component_sizes: (predicted, ground truth) size filters in pixels; default the suite's.
         resize: (H, W) the network runs at; the metrics stay on the native pixels.
+        overwrite: replace an earlier benchmark in ``out`` (its files, submission files
+            included, removed before the first frame is scored); without it one is refused.
     """
     start = time.time()
     check_scorer(score)
@@ -139,6 +147,8 @@ def run_benchmark(suite: str, root: str | Path, checkpoint, *, out: str | Path |
         raise ArgumentError(f"images_root is for fishyscapes-laf and fishyscapes-static, not {suite}")
     if out is not None:
         check_output_folder(out)
+    earlier = [] if out is None else refuse_earlier_result(earlier_results(out, BENCHMARK_OUTPUTS),
+                                                             overwrite=overwrite, what="an earlier benchmark")
     tta = check_tta(tta_scales, tta_flip)
     ensemble = is_ensemble(checkpoint)
     frames = chosen.find_frames(Path(root), **({"images_root": Path(images_root)} if images_root else {}))
@@ -161,6 +171,7 @@ def run_benchmark(suite: str, root: str | Path, checkpoint, *, out: str | Path |
     if score not in scorers:
         raise ArgumentError(f"score={score!r} is not computed for this network; one of {', '.join(scorers)}")
     data = BenchmarkFrames(chosen, frames, labelled_only=export is None)
+    remove_results(earlier)
     first = Evaluator(table.class_names, scorers)
     rows, exported = [], []
     with torch.no_grad():

@@ -6,7 +6,8 @@ from pathlib import Path
 
 from selseg.conventions import DEFAULT_SCORER
 from selseg.errors import ArgumentError
-from selseg.cli.common import checkpoints_arg, format_number, one_or_list, progress_bar, quiet_arg, size, tta_args
+from selseg.cli.common import (checkpoints_arg, format_number, one_or_list, overwrite_arg, progress_bar, quiet_arg,
+                               size, tta_args)
 
 
 # selseg.data.anomaly_benchmarks.SUITE_NAMES, written out so that --help imports no torch (a test compares them)
@@ -41,6 +42,7 @@ def add_benchmark(sub) -> None:
                    help="frames.png: the N best and N worst frames by AP (default 2; 0: no figure)")
     tta_args(p)
     p.add_argument("--out", required=True, help="folder for benchmark.json, frames.csv, summary.md, frames.png")
+    overwrite_arg(p, "an earlier benchmark in --out, submission files included (refused without it)")
     quiet_arg(p)
     p.set_defaults(func=cmd_benchmark)
 
@@ -54,6 +56,7 @@ def cmd_benchmark(args) -> int:
         raise ArgumentError(f"--in-dist-values / --anomaly-values are for the folder suite: {args.suite} has its own")
     with progress_bar(args.quiet) as progress:
         result = run_benchmark(args.suite, args.root, one_or_list(args.checkpoint), out=args.out,
+                               overwrite=args.overwrite,
                                images_root=args.images_root, in_dist=tuple(args.in_dist_values),
                                anomaly=tuple(args.anomaly_values),
                                component_sizes=tuple(args.component_sizes) if args.component_sizes else None,
