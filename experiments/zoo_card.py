@@ -113,8 +113,9 @@ def card(name: str, run: Path, figures: dict, weights: Path, pictures: dict[str,
         t = parts["test"]["figures"]
         lines += ["| test (measured once) | value |", "|---|---|",
                   f"| CamVid test mIoU, 360x480 | {_fmt(t['camvid_test_miou'])} |",
-                  f"| CamVid test mIoU at 60% coverage, max-softmax (threshold from CamVid val) | "
-                  f"{_fmt(t.get('camvid_test_miou_at_60_max_softmax'))} |",
+                  *[f"| CamVid test mIoU at the threshold of 60% coverage on CamVid val, {score} (coverage reached "
+                    f"on test) | {_fmt(t.get(f'camvid_test_miou_at_60_{score}'))} "
+                    f"({_fmt(t.get(f'camvid_test_coverage_at_60_{score}'))}) |" for score in ("max_softmax", "ood_decoder")],
                   f"| IDD Lite zoo-test mIoU (7 classes) | {_fmt(t['idd_zoo_test_miou'])} |",
                   f"| pasted COCO objects in CamVid test: best IoU OoD decoder / max-softmax | "
                   f"{_fmt(t['pasted_best_iou_ood_decoder'])} / {_fmt(t['pasted_best_iou_max_softmax'])} |",
@@ -139,7 +140,7 @@ def card(name: str, run: Path, figures: dict, weights: Path, pictures: dict[str,
         lat = parts["latency"]["figures"]
         lines += [f"int8 graph at 360x480, 2 threads, through `selseg.Predictor`: median "
                   f"{_fmt(lat['int8_360x480_2_threads_median_ms'], 1)} ms, p95 {_fmt(lat['int8_360x480_2_threads_p95_ms'], 1)} ms "
-                  f"({_fmt(lat['int8_frames_per_s'], 1)} frames/s).", ""]
+                  f"({_fmt(lat['int8_frames_per_s'], 1)} frames/s)." + (f" {lat['note']}" if lat.get("note") else ""), ""]
     if pictures:
         lines += ["## Best and worst frames", ""]
         for caption, path in pictures.items():

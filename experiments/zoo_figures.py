@@ -99,8 +99,8 @@ def part_latency(checkpoint: str, out: Path) -> dict:
     from deployed_paths import measure  # the documented measurement: median, p95 after warm-up
 
     graph = out / "network.onnx"
-    result = selseg.export_onnx(checkpoint, out=graph, height=CAMVID_SIZE[0], width=CAMVID_SIZE[1],
-                                calibration_images=CAMVID / "train", calibration_count=20)
+    result = selseg.export_onnx(checkpoint, out=graph, height=CAMVID_SIZE[0], width=CAMVID_SIZE[1], int8=True,
+                                calibration_images=CAMVID / "train", calibration_count=20, overwrite=True)
     import numpy as np
 
     frame = np.random.default_rng(0).integers(0, 255, (*CAMVID_SIZE, 3), dtype=np.uint8)
