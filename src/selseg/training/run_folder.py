@@ -75,11 +75,12 @@ class RunFolder:
     def check_fresh(self) -> None:
         """A folder for a new run: absent, empty, or holding a run (which :meth:`start` refuses
         or resumes) or what a start that failed before claiming it left (the dataset scans, the
-        frame cache, the lock); a folder of other files (predictions, say) is a RunFolderError
-        naming one of them."""
+        frame cache, the lock) or empty folders (an experiment's emptied ``eval/``); a folder of
+        other files (predictions, say) is a RunFolderError naming one of them."""
         if self.config_path.exists() or self.status_path.exists() or not self.path.is_dir():
             return
-        others = sorted(p.name for p in self.path.iterdir() if p.name not in PRE_START_ENTRIES)
+        others = sorted(p.name for p in self.path.iterdir() if p.name not in PRE_START_ENTRIES
+                        and (not p.is_dir() or any(f.is_file() for f in p.rglob("*"))))  # empty folders hold nothing
         if others:
             raise RunFolderError(f"{self.path} holds {len(others)} entries ({others[0]}, ...) and no selseg run: "
                                  "train into a new or empty folder (run_dir / --run-dir)")
