@@ -214,6 +214,6 @@ def test_export_copies_the_calibration_so_a_graph_rejects_at_a_coverage(tmp_path
     run = selseg.predict(result.path, [frames / "val"], out=tmp_path / "p", coverage=0.8)
     assert run.threshold == cal.coverage_threshold("ood_decoder", 0.8)
     cal.path.unlink()  # a checkpoint without a calibration exported over the same graph: no stale thresholds
-    assert selseg.export_onnx(ckpt, out=tmp_path / "model.onnx", height=48, width=64).calibrations == []
+    assert selseg.export_onnx(ckpt, out=tmp_path / "model.onnx", height=48, width=64, overwrite=True).calibrations == []
     assert not (tmp_path / "model.onnx.calibration.json").exists()
     assert sorted(p.name for p in tmp_path.glob("*model.onnx*")) == ["model.onnx"]  # no partial graph left
