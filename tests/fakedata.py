@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import struct
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -112,3 +114,14 @@ def tiny_camvid_checkpoint(tmp: Path) -> tuple[Path, Path]:
     cfg = load_config(resources.files("selseg") / "configs" / "demo.yaml", tiny_overrides(tmp, tree, ood, (2, 2))
                       + SMALL_CPU + ["data.in_dist.class_table=camvid", "evaluation.enabled=false"])
     return train(cfg).run.stage_checkpoint("stage2"), ood
+
+
+def png_claiming(path: Path, height: int, width: int) -> Path:
+    """A PNG whose header claims ``height`` x ``width`` grey pixels, with a few bytes of body."""
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF)
+
+    ihdr = struct.pack(">IIBBBBB", width, height, 8, 0, 0, 0, 0)
+    path.write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", zlib.compress(b"\0" * 64))
+                     + chunk(b"IEND", b""))
+    return path

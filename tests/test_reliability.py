@@ -13,6 +13,7 @@ import pytest
 from PIL import Image
 
 from selseg.errors import ArgumentError
+from tests.fakedata import png_claiming
 
 LEGACY = Path(__file__).parent / "fixtures" / "legacy_v1" / "stage2.ckpt"
 
@@ -160,9 +161,7 @@ def test_a_failed_int8_export_leaves_no_graph(tmp_path):
 
     frames = tmp_path / "frames"
     frames.mkdir()
-    from tests.test_security import _png_claiming
-
-    _png_claiming(frames / "bomb.png", 60000, 60000)
+    png_claiming(frames / "bomb.png", 60000, 60000)
     with pytest.raises(DatasetError, match="too large to decode"):
         export_onnx(LEGACY, out=tmp_path / "net.onnx", height=32, width=32, int8=True, calibration_images=frames)
     assert not any(tmp_path.glob("net*.onnx"))

@@ -5,7 +5,6 @@ decoded, and an earlier result is replaced only when asked."""
 from __future__ import annotations
 
 import struct
-import zlib
 from pathlib import Path
 
 import numpy as np
@@ -14,6 +13,7 @@ import torch
 from PIL import Image
 
 from selseg.errors import ArgumentError, CheckpointError
+from tests.fakedata import png_claiming
 
 LEGACY = Path(__file__).parent / "fixtures" / "legacy_v1" / "stage2.ckpt"
 
@@ -181,22 +181,11 @@ def test_a_run_name_that_climbs_out_of_runs_is_refused():
 
 # -- decoded size ------------------------------------------------------------------------------
 
-def _png_claiming(path: Path, height: int, width: int) -> Path:
-    """A PNG whose header claims ``height`` x ``width`` grey pixels, with a few bytes of body."""
-    def chunk(kind: bytes, data: bytes) -> bytes:
-        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF)
-
-    ihdr = struct.pack(">IIBBBBB", width, height, 8, 0, 0, 0, 0)
-    path.write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", zlib.compress(b"\0" * 64))
-                     + chunk(b"IEND", b""))
-    return path
-
-
 def test_a_decompression_bomb_is_refused_from_its_header_naming_the_file(tmp_path):
     from selseg.data.errors import DatasetError
     from selseg.data.image_io import image_size, read_label, read_rgb
 
-    bomb = _png_claiming(tmp_path / "bomb.png", 60000, 60000)
+    bomb = png_claiming(tmp_path / "bomb.png", 60000, 60000)
     for read in (read_rgb, read_label, image_size):
         with pytest.raises(DatasetError, match=rf"^{bomb}: too large to decode"):
             read(bomb)
@@ -222,7 +211,7 @@ def test_predict_refuses_a_bomb_before_writing_anything(tmp_path):
     frames = tmp_path / "frames"
     frames.mkdir()
     Image.fromarray(np.zeros((8, 8, 3), np.uint8)).save(frames / "a.png")
-    _png_claiming(frames / "b.png", 13000, 13000)
+    png_claiming(frames / "b.png", 13000, 13000)
     with pytest.raises(DatasetError, match="b.png: too large to decode: 13000x13000"):
         predict(LEGACY, [frames], out=tmp_path / "out")
     assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())

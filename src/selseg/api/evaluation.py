@@ -332,9 +332,8 @@ def calibrate(checkpoint: str | Path, *, images: str | Path | None = None, label
                             "give out")
     target = Path(out) if out is not None else calibration_path(first)
     check_output_file(target)
-    if target.exists() and not overwrite:  # (replaced atomically when the new one is written)
-        raise ArgumentError(f"out: {target} holds an earlier calibration; pass overwrite (--overwrite) to replace it, "
-                            "or choose another output")
+    # (replaced atomically when the new one is written)
+    refuse_earlier_result([target] if target.exists() else [], overwrite=overwrite, what="an earlier calibration")
     model, meta, table = load_network(checkpoint, label_map, tta)
     data, source = open_test_data(images, labels, test_set, table=table, meta=meta, class_table=class_table, ood_id=ood_id,
                                   ignore_id=ignore_id, ood_only=ood_only, resize=resize)

@@ -124,13 +124,16 @@ def earlier_results(folder, patterns: tuple[str, ...]) -> list[Path]:
 
 
 def refuse_earlier_result(found: list[Path], name: str = "out", *, overwrite: bool = False,
-                          what: str = "an earlier result") -> list[Path]:
-    """Refuses ``found`` (an earlier result of the writer) in one line unless ``overwrite``;
-    returns it, for :func:`remove_results` to remove once the new result is ready to be
-    written, so that the new replaces the old whole and never mixes with it."""
+                          what: str | None = "an earlier result") -> list[Path]:
+    """Refuses ``found`` (an earlier result of the writer) in one line unless ``overwrite``
+    ("OUT holds WHAT", or "OUT exists" where ``what`` is None); returns it, for
+    :func:`remove_results` to remove once the new result is ready to be written, so that the new
+    replaces the old whole and never mixes with it."""
     if found and not overwrite:
-        more = f" and {len(found) - 1} more of its files" if len(found) > 1 else ""
-        raise ArgumentError(f"{name}: {found[0]}{more} hold {what}; pass overwrite (--overwrite) to replace it, or "
+        many = len(found) > 1
+        more = f" and {len(found) - 1} more of its files" if many else ""
+        verb = ("exist" if many else "exists") if what is None else f"{'hold' if many else 'holds'} {what}"
+        raise ArgumentError(f"{name}: {found[0]}{more} {verb}; pass overwrite (--overwrite) to replace it, or "
                             "choose another output")
     return found
 
