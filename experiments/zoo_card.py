@@ -74,9 +74,11 @@ def card(name: str, run: Path, figures: dict, weights: Path, pictures: dict[str,
              f"`--checkpoint {name}` (or `selseg.load_checkpoint(\"{name}\")`); weights `{weights.name}` "
              f"({weights.stat().st_size / 2**20:.1f} MiB), trained by `{cfg.get('name')}`.", "",
              "## Network", "",
-             f"DeepLabV3 ({cfg['model'].get('seg_decoder', 'deeplabv3')}) on {cfg['model']['backbone']} "
+             f"DeepLabV3 ({cfg['model'].get('seg_decoder', 'deeplabv3')}, ASPP {cfg['model'].get('decoder_channels', 256)} "
+             f"wide) on {cfg['model']['backbone']} "
              f"(ImageNet weights: {cfg['model']['pretrained']}) at output stride {cfg['model']['output_stride']}, "
-             "the MLP OoD decoder; CamVid's 11 classes "
+             + ("the MLP OoD decoder joined by the encoder's stride-4 features; " if cfg['model'].get('ood_decoder_skip')
+                else "the MLP OoD decoder; ") + "CamVid's 11 classes "
              "(sky, building, pole, road, pavement, tree, sign/symbol, fence, car, pedestrian, bicyclist).", "",
              "## Training", "",
              f"* CamVid train ({d['in_dist']['root']}, split {d['in_dist']['train_split']}) at "

@@ -12,4 +12,15 @@ camvid-idd-quality:
     camvid_test_miou_360x480: 0.572
     idd_zoo_test_miou: 0.600
     pasted_coco_ap_ood_decoder: 0.913
-    int8_ms_360x480: 65
+    int8_ms_360x480: 59
+camvid-idd-realtime:
+  file: camvid-idd-realtime.safetensors
+  sha256: 735265ff05b841edbdf40bc0c066d8688a1e656da202db6ed8b4241573a74460
+  summary: "EfficientNet-Lite0 (ImageNet) at output stride 16, DeepLabV3+ skip, 128-wide ASPP, stride-4 OoD decoder (OoDCon, CutMix); CamVid train + IDD Lite zoo-train at 360x480; fp16; deploy as int8"
+  config: configs/zoo/camvid_idd_realtime.yaml
+  card: docs/zoo/camvid-idd-realtime.md
+  figures:
+    camvid_test_miou_360x480: 0.561
+    idd_zoo_test_miou: 0.603
+    pasted_coco_ap_ood_decoder: 0.905
+    int8_ms_360x480: 34
