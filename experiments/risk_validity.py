@@ -20,6 +20,10 @@ real frames, and does the alarm notice when it breaks?
    pool, tested on each shifted set, and recalibrated from K = 10, 25, 50 of its frames; the
    alarm: its delay after a switch from home frames to each shifted set and its false alarms on
    permutations of the home frames that were not calibrated on. ``OUT/risk_validity.json``.
+3. ``plot``: the curves of docs/evaluation.md from analyse's JSON:
+
+       PYTHONPATH=src .venv/bin/python experiments/risk_validity.py plot --result OUT/risk_validity.json \\
+           --figures docs/figures
 """
 
 from __future__ import annotations
@@ -70,13 +74,17 @@ def _load(out: Path, names: list[str], score: str):
 
 
 def analyse(args) -> None:
+    from selseg.evaluation import risk_control
     from selseg.experiment.risk_validity import alarm_streams, in_domain_splits, shifted_splits
 
+    if args.bet_fraction is not None:
+        risk_control.WSR_BET_FRACTION = args.bet_fraction
     out = Path(args.out)
     home, home_means = _load(out, args.home, args.score)
     result = {"score": args.score, "home": args.home, "calibration_frames": args.calibration_frames,
-              "splits": args.splits, "in_domain": {}, "shifted": {}, "alarm": {}}
-    for method in ("ltt", "ltt-wsr", "crc"):
+              "splits": args.splits, "wsr_bet_fraction": risk_control.WSR_BET_FRACTION, "in_domain": {}, "shifted": {},
+              "alarm": {}}
+    for method in args.methods:
         result["in_domain"][method] = in_domain_splits(home, args.alphas, args.deltas, splits=args.splits,
                                                        calibration_frames=args.calibration_frames, method=method)
     rng = np.random.default_rng(0)
@@ -84,12 +92,12 @@ def analyse(args) -> None:
     calibration, stream = order[:args.calibration_frames], order[args.calibration_frames:]
     for name in args.shifted:
         shifted, shifted_means = _load(out, [name], args.score)
-        result["shifted"][name] = shifted_splits(home, shifted, args.alphas, args.deltas, splits=args.splits,
-                                                 calibration_frames=args.calibration_frames,
-                                                 recalibration=tuple(args.recalibration))
+        result["shifted"][name] = [row for method in args.methods for row in shifted_splits(
+            home, shifted, args.alphas, args.deltas, splits=args.splits, calibration_frames=args.calibration_frames,
+            recalibration=tuple(args.recalibration), method=method)]
         result["alarm"][name] = alarm_streams(home_means[calibration], home_means[stream], shifted_means,
                                               runs=args.splits)
-    (out / "risk_validity.json").write_text(json.dumps(result, indent=2))
+    (out / (args.name or "risk_validity.json")).write_text(json.dumps(result, indent=2))
     for method, rows in result["in_domain"].items():
         for r in rows:
             print(f"in-domain {method} alpha {r['alpha']} delta {r['delta']}: violations {r['violation_rate']:.3f} "
@@ -97,11 +105,68 @@ def analyse(args) -> None:
                   f"(oracle {r['oracle_coverage']:.3f})")
     for name, rows in result["shifted"].items():
         for r in rows:
-            print(f"{name} recalibrated from {r['recalibrate']} alpha {r['alpha']} delta {r['delta']}: violations "
+            print(f"{name} {r['method']} recalibrated from {r['recalibrate']} alpha {r['alpha']} delta {r['delta']}: violations "
                   f"{r['violation_rate']:.3f}, coverage {r['coverage']:.3f} (oracle {r['oracle_coverage']:.3f})")
         a = result["alarm"][name]
         print(f"{name} alarm: median delay {a['median_delay']}, within 10 frames {a['within_10']:.2f}, false alarms "
               f"{a['false_alarms_per_1000']:.2f} per 1000 home frames")
+
+
+def plot(args) -> None:
+    """The curves of docs/evaluation.md "Certified risk": violation rate and coverage against
+    alpha per method (in-domain splits), and the same under shift with a home calibration
+    and recalibrated from K frames; the alarm's delay per shifted set."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    result = json.loads(Path(args.result).read_text())
+    out = Path(args.figures)
+    out.mkdir(parents=True, exist_ok=True)
+    fig, (ax_v, ax_c) = plt.subplots(1, 2, figsize=(9, 3.4))
+    for method, rows in result["in_domain"].items():
+        for delta in sorted({r["delta"] for r in rows}, key=lambda d: -1 if d is None else d):
+            sel = [r for r in rows if r["delta"] == delta]
+            label = method if delta is None else f"{method}, delta {delta}"
+            a = [r["alpha"] for r in sel]
+            line, = ax_v.plot(a, [r["violation_rate"] for r in sel], marker="o", label=label)
+            ax_v.fill_between(a, [r["violation_interval"][0] for r in sel], [r["violation_interval"][1] for r in sel],
+                              color=line.get_color(), alpha=0.12)
+            ax_c.plot(a, [r["coverage"] for r in sel], marker="o", color=line.get_color(), label=label)
+    any_rows = next(iter(result["in_domain"].values()))
+    ax_c.plot([r["alpha"] for r in any_rows if r["delta"] in (None, any_rows[0]["delta"])],
+              [r["oracle_coverage"] for r in any_rows if r["delta"] in (None, any_rows[0]["delta"])], "k--", label="oracle")
+    for d in sorted({r["delta"] for rows in result["in_domain"].values() for r in rows if r["delta"] is not None}):
+        ax_v.axhline(d, color="grey", lw=0.8, ls=":")
+    ax_v.set_xlabel("alpha (error rate of accepted pixels)")
+    ax_v.set_ylabel("share of splits whose test part exceeds alpha")
+    ax_c.set_xlabel("alpha")
+    ax_c.set_ylabel("coverage kept on the test part")
+    ax_c.legend(fontsize=7)
+    fig.suptitle(f"{', '.join(result['home'])}: {result['splits']} splits, {result['calibration_frames']} calibration frames, "
+                 f"{result['score']}", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(out / "risk_in_domain.png", dpi=120)
+    plt.close(fig)
+    if result["shifted"]:
+        names = list(result["shifted"])
+        fig, axes = plt.subplots(1, len(names), figsize=(4.5 * len(names), 3.4), squeeze=False)
+        for ax, name in zip(axes[0], names):
+            rows = [r for r in result["shifted"][name] if r["delta"] in (None, 0.1)]
+            for (method, k) in dict.fromkeys((r["method"], r["recalibrate"]) for r in rows):
+                sel = [r for r in rows if r["method"] == method and r["recalibrate"] == k]
+                ax.plot([r["alpha"] for r in sel], [r["violation_rate"] for r in sel], marker="o",
+                        label=f"{method}, " + ("home calibration" if k == 0 else f"recalibrated on {k}"))
+            ax.axhline(0.1, color="grey", lw=0.8, ls=":")
+            ax.set_title(name, fontsize=9)
+            ax.set_xlabel("alpha")
+            ax.set_ylabel("violation rate (delta 0.1)")
+        axes[0][-1].legend(fontsize=6)
+        fig.tight_layout()
+        fig.savefig(out / "risk_shifted.png", dpi=120)
+        plt.close(fig)
+    print(f"wrote {out}/risk_in_domain.png" + (f" and {out}/risk_shifted.png" if result["shifted"] else ""))
 
 
 def main() -> int:
@@ -127,8 +192,15 @@ def main() -> int:
     a.add_argument("--splits", type=int, default=200)
     a.add_argument("--calibration-frames", type=int, default=200)
     a.add_argument("--recalibration", type=int, nargs="+", default=[10, 25, 50])
+    a.add_argument("--methods", nargs="+", default=["ltt", "ltt-wsr", "crc"], choices=["ltt", "ltt-wsr", "crc"])
+    a.add_argument("--bet-fraction", type=float, help="the betting p-value's largest bet (ltt-wsr), as a fraction of "
+                   "1 / (1 - alpha); default selseg.evaluation.risk_control.WSR_BET_FRACTION")
+    a.add_argument("--name", help="the result file in --out (default risk_validity.json)")
+    p = sub.add_parser("plot")
+    p.add_argument("--result", required=True, help="analyse's JSON")
+    p.add_argument("--figures", required=True, help="the folder for the PNGs")
     args = parser.parse_args()
-    (record if args.command == "record" else analyse)(args)
+    {"record": record, "analyse": analyse, "plot": plot}[args.command](args)
     return 0
 
 

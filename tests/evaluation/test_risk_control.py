@@ -84,25 +84,34 @@ def test_learn_then_test_keeps_its_promise_on_a_population_of_known_risk(alpha, 
     assert alpha - 0.03 <= base[j] <= alpha
 
 
-def test_the_betting_p_value_against_its_capital_process_and_the_bentkus_one():
-    from selseg.evaluation.risk_control import wsr_p_value
+@pytest.mark.parametrize("fraction", [None, 0.5, 0.75, 0.9])
+def test_the_betting_p_value_against_its_capital_process_and_the_bentkus_one(fraction):
+    from selseg.evaluation.risk_control import WSR_BET_FRACTION, wsr_p_value
 
     rng = np.random.default_rng(7)
     losses, alpha, delta = rng.beta(2, 30, size=150), 0.1, 0.1  # mean ~0.06, small variance
+    c = WSR_BET_FRACTION if fraction is None else fraction
     capital, best, total, squares = 1.0, 1.0, 0.0, 0.0
     for i, x in enumerate(losses):  # the bets written out one frame at a time
         mean = total / i if i else 0.5
         var = (0.25 + squares) / (i + 1)
-        lam = min(math.sqrt(2 * math.log(1 / delta) / (len(losses) * var)), 1 / (2 * (1 - alpha)))
+        lam = min(math.sqrt(2 * math.log(1 / delta) / (len(losses) * var)), c / (1 - alpha))
         assert 1 + lam * (alpha - 1.0) > 0  # the worst loss leaves the capital positive
         capital *= 1 + lam * (alpha - x)
         best = max(best, capital)
         total += x
         squares += (x - mean) ** 2
-    assert wsr_p_value(losses, alpha, delta) == pytest.approx(min(1.0, 1 / best), rel=1e-9)
+    assert wsr_p_value(losses, alpha, delta, fraction) == pytest.approx(min(1.0, 1 / best), rel=1e-9)
     # low-variance losses: far more evidence than Hoeffding-Bentkus finds in their mean
     assert wsr_p_value(losses, alpha, delta) < hoeffding_bentkus_p_value(float(losses.mean()), 150, alpha)
-    assert wsr_p_value(np.full(50, 0.2), alpha, delta) == 1.0  # above alpha: no evidence
+    assert wsr_p_value(np.full(50, 0.2), alpha, delta, fraction) == 1.0  # above alpha: no evidence
+
+
+def test_a_bet_fraction_of_one_or_more_is_refused():
+    from selseg.evaluation.risk_control import wsr_p_value
+
+    with pytest.raises(ValueError, match="bet_fraction"):
+        wsr_p_value(np.zeros(10), 0.1, 0.1, 1.0)
 
 
 def test_fixed_sequence_stops_at_the_first_threshold_it_cannot_certify():
@@ -194,7 +203,7 @@ def test_calibrate_certifies_and_predict_rejects_at_the_certified_threshold(tmp_
     stored = json.loads((tmp_path / "cal.json").read_text())["certified"]
     assert set(stored) == set(cal.scorers) - {k for k in cal.scorers if k.endswith("_classwise")}
     loose, tight = stored["max_softmax"]
-    assert loose["alpha"] == 0.98 and loose["frames"] == 12 and loose["method"] == "ltt" and loose["delta"] == 0.2
+    assert loose["alpha"] == 0.98 and loose["frames"] == 12 and loose["method"] == "ltt-wsr" and loose["delta"] == 0.2
     assert loose.get("certified", True) and 0 < loose["coverage"] <= 1
     assert tight["certified"] is False and tight["smallest_alpha"] > 0.001
     # predict takes the certified threshold as it takes a calibrated coverage

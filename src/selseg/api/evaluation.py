@@ -287,7 +287,7 @@ def calibrate(checkpoint: str | Path, *, images: str | Path | None = None, label
               tpr: float = DEFAULT_TPR, coverages: tuple[float, ...] = REPORTED_COVERAGES, batch_size: int = 4,
               out: str | Path | None = None, label_map: str | ClassMap | None = None,
               tta_scales: tuple[float, ...] | None = None, tta_flip: bool = False,
-              risks: tuple[float, ...] = (), delta: float = 0.1, risk_method: str = "ltt", per_class: bool = False,
+              risks: tuple[float, ...] = (), delta: float = 0.1, risk_method: str | None = None, per_class: bool = False,
               overwrite: bool = False, progress: ProgressCallback | None = None) -> Calibration:
     """Chooses every scorer's operating points on a validation folder (same format as
     :func:`evaluate_checkpoint`'s, or its ``test_set`` split) and writes them to ``out`` (default
@@ -297,9 +297,11 @@ def calibrate(checkpoint: str | Path, *, images: str | Path | None = None, label
 
     ``risks``: error rates of accepted pixels to certify for every scorer
     (:mod:`selseg.evaluation.risk_control`, the validation frames as exchangeable units):
-    ``risk_method`` ``"ltt"`` (Learn then Test: with probability >= 1 - ``delta`` the risk of
-    the threshold is <= alpha; ``"ltt-wsr"`` the same with betting p-values) or ``"crc"`` (conformal risk control: the expected error <=
-    alpha); ``per_class``: the worst class's error instead (LTT). Each certificate, or why none
+    ``risk_method`` ``"ltt-wsr"`` (Learn then Test with betting p-values: with probability
+    >= 1 - ``delta`` the risk of the threshold is <= alpha; the default, chosen on validation
+    frames), ``"ltt"`` (the same with Hoeffding-Bentkus p-values) or ``"crc"`` (conformal risk
+    control: the expected error <= alpha); ``per_class``: the worst class's error instead (LTT
+    with Hoeffding-Bentkus p-values, the default there). Each certificate, or why none
     could be given with the smallest certifiable risk, goes into the calibration's ``certified``.
     An existing calibration file is refused unless ``overwrite``."""
     check_test_data(images, labels, test_set)
@@ -320,6 +322,8 @@ def calibrate(checkpoint: str | Path, *, images: str | Path | None = None, label
     for a in risks:
         check_fraction(a, "risk", zero=False, one=False)
     check_fraction(delta, "delta", zero=False, one=False)
+    if risk_method is None:
+        risk_method = "ltt" if per_class else "ltt-wsr"
     if risk_method not in RISK_METHODS:
         raise ArgumentError(f"risk_method={risk_method!r} must be one of {list(RISK_METHODS)}")
     if per_class and risk_method != "ltt":

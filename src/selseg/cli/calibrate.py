@@ -26,10 +26,11 @@ def add_calibrate(sub) -> None:
                         "units (docs/evaluation.md, \"Certified risk\"); predict --risk ALPHA uses them")
     p.add_argument("--delta", type=float, default=0.1,
                    help="with --risk (Learn then Test): the guarantee holds with probability >= 1 - DELTA")
-    p.add_argument("--risk-method", default="ltt", choices=("ltt", "ltt-wsr", "crc"),
-                   help="ltt: Learn then Test (Hoeffding-Bentkus p-values), risk <= ALPHA with probability >= "
-                        "1 - DELTA; ltt-wsr: the same with Waudby-Smith-Ramdas betting p-values; crc: conformal "
-                        "risk control, the expected error <= ALPHA")
+    p.add_argument("--risk-method", default=None, choices=("ltt", "ltt-wsr", "crc"),
+                   help="ltt-wsr (default): Learn then Test with Waudby-Smith-Ramdas betting p-values, risk <= "
+                        "ALPHA with probability >= 1 - DELTA; ltt: the same with Hoeffding-Bentkus p-values "
+                        "(the default with --per-class-risk); crc: conformal risk control, the expected error "
+                        "<= ALPHA")
     p.add_argument("--per-class-risk", action="store_true", help="certify the worst class's error rate (ltt)")
     label_map_arg(p)
     tta_args(p)

@@ -34,6 +34,11 @@ from scipy.stats import binom
 
 METHODS = ("ltt", "ltt-wsr", "crc")
 BOUNDS = ("hb", "wsr")  # Learn then Test's p-value: Hoeffding-Bentkus, or Waudby-Smith-Ramdas betting
+# the betting p-value's largest bet, as a fraction of the largest that keeps the capital
+# nonnegative (1 / (1 - alpha)). Waudby-Smith and Ramdas suggest 0.5 or 0.75; 0.9 kept the most
+# coverage with no violation on CamVid val's splits (0.5 / 0.75 / 0.9 compared on validation
+# frames only: docs/evaluation.md, "Certified risk"). Any fraction below 1 is valid.
+WSR_BET_FRACTION = 0.9
 
 
 class RiskNotCertifiable(ValueError):
@@ -112,14 +117,19 @@ def hoeffding_bentkus_p_value(mean_loss: float, n: int, alpha: float) -> float:
     return min(1.0, hoeffding, bentkus)
 
 
-def wsr_p_value(losses: np.ndarray, alpha: float, delta: float) -> float:
+def wsr_p_value(losses: np.ndarray, alpha: float, delta: float, bet_fraction: float | None = None) -> float:
     """The Waudby-Smith-Ramdas betting p-value of the null ``E[loss] >= alpha`` (losses in [0, 1],
     taken in the given order): the capital ``K_t = prod_{i <= t} (1 + lambda_i (alpha - loss_i))``
     of bets against the null, each ``lambda_i`` from the frames before it only (predictable: the
-    plug-in ``sqrt(2 log(1 / delta) / (n var_{i-1}))`` capped at ``1 / (2 (1 - alpha))`` keeps every
-    factor above 1/2 for any loss in [0, 1]), is a nonnegative supermartingale under the null, so ``1 / max_t K_t`` is a valid
-    p-value (Ville's inequality). It adapts to the losses' variance, which Hoeffding-Bentkus
-    ignores (Waudby-Smith and Ramdas 2020; LTT, Angelopoulos et al. 2021)."""
+    plug-in ``sqrt(2 log(1 / delta) / (n var_{i-1}))``), is a nonnegative supermartingale under
+    the null, so ``1 / max_t K_t`` is a valid p-value (Ville's inequality). Each bet is capped at
+    ``bet_fraction / (1 - alpha)`` (default :data:`WSR_BET_FRACTION`): any fraction below 1 keeps
+    every factor above ``1 - bet_fraction`` for any loss in [0, 1]. It adapts to the losses'
+    variance, which Hoeffding-Bentkus ignores (Waudby-Smith and Ramdas 2020; LTT, Angelopoulos et
+    al. 2021)."""
+    c = WSR_BET_FRACTION if bet_fraction is None else bet_fraction
+    if not 0 < c < 1:
+        raise ValueError(f"bet_fraction {c} must lie in (0, 1): at 1 a single loss of 1 empties the capital")
     x = np.asarray(losses, dtype=np.float64)
     n = len(x)
     if n == 0:
@@ -127,7 +137,7 @@ def wsr_p_value(losses: np.ndarray, alpha: float, delta: float) -> float:
     mean_prev = np.concatenate([[0.5], np.cumsum(x)[:-1] / np.arange(1, n)]) if n > 1 else np.array([0.5])
     sq = (x - mean_prev) ** 2
     var_prev = (0.25 + np.concatenate([[0.0], np.cumsum(sq)[:-1]])) / (1 + np.arange(n))
-    lam = np.minimum(np.sqrt(2 * math.log(1 / delta) / (n * var_prev)), 1 / (2 * (1 - alpha)))
+    lam = np.minimum(np.sqrt(2 * math.log(1 / delta) / (n * var_prev)), c / (1 - alpha))
     log_capital = np.cumsum(np.log1p(lam * (alpha - x)))
     return float(min(1.0, math.exp(-max(0.0, log_capital.max()))))
 
@@ -202,18 +212,20 @@ def _risk_at(counts: FrameCounts, j: int, per_class: bool) -> float:
 
 
 def certify_ltt(counts: FrameCounts, alpha: float, delta: float, per_class: bool = False,
-                bound: str = "hb") -> RiskCertificate:
+                bound: str = "hb", explain: bool = True) -> RiskCertificate:
     """The largest threshold certified by Learn then Test with fixed-sequence testing (see the
-    module's text); :class:`RiskNotCertifiable` with the smallest certifiable alpha when none is."""
+    module's text); :class:`RiskNotCertifiable` with the smallest certifiable alpha when none is
+    (``explain=False``: without it, which saves its search where thousands of splits are tried)."""
     _check(alpha, delta)
     p = ltt_p_values(counts, alpha, per_class, bound, delta)
     j = _fixed_sequence(p, delta)
     if j is None:
-        smallest = smallest_certifiable_alpha(counts, delta, per_class, bound=bound)
+        smallest = smallest_certifiable_alpha(counts, delta, per_class, bound=bound) if explain else None
         raise RiskNotCertifiable(
             f"no threshold certifies an error rate of accepted pixels <= {alpha} with probability {1 - delta} from "
-            f"{counts.frames} frames (Learn then Test{', worst class' if per_class else ''}); the smallest certifiable "
-            f"risk is {'none below 1' if smallest is None else f'{smallest:.3f}'}", smallest)
+            f"{counts.frames} frames (Learn then Test{', worst class' if per_class else ''})"
+            + (f"; the smallest certifiable risk is {'none below 1' if smallest is None else f'{smallest:.3f}'}"
+               if explain else ""), smallest)
     return RiskCertificate("ltt" if bound == "hb" else "ltt-wsr", alpha, delta, per_class, float(counts.thresholds[j]),
                            counts.frames,
                            float(counts.coverage()[j]), _risk_at(counts, j, per_class))
@@ -259,7 +271,7 @@ def certify_crc(counts: FrameCounts, alpha: float, per_class: bool = False) -> R
 
 
 def certify(counts: FrameCounts, alpha: float, delta: float | None = None, method: str = "ltt",
-            per_class: bool = False) -> RiskCertificate:
+            per_class: bool = False, explain: bool = True) -> RiskCertificate:
     """``method``: ``ltt`` (Hoeffding-Bentkus p-values), ``ltt-wsr`` (Waudby-Smith-Ramdas
     betting p-values) or ``crc``."""
     if method not in METHODS:
@@ -267,7 +279,7 @@ def certify(counts: FrameCounts, alpha: float, delta: float | None = None, metho
     if method in ("ltt", "ltt-wsr"):
         if delta is None:
             raise ValueError("Learn then Test needs delta (the probability the guarantee may fail)")
-        return certify_ltt(counts, alpha, delta, per_class, bound="hb" if method == "ltt" else "wsr")
+        return certify_ltt(counts, alpha, delta, per_class, bound="hb" if method == "ltt" else "wsr", explain=explain)
     return certify_crc(counts, alpha, per_class)
 
 

@@ -48,7 +48,7 @@ def one_split(calibration: FrameCounts, test: FrameCounts, alpha: float, delta: 
     """Certify on ``calibration``, measure on ``test``: a threshold that cannot be certified
     rejects everything (no violation, coverage 0)."""
     try:
-        cert = certify(calibration, alpha, delta, method)
+        cert = certify(calibration, alpha, delta, method, explain=False)
     except RiskNotCertifiable:
         return {"certified": False, "violation": False, "coverage": 0.0, "risk": 0.0,
                 "oracle_coverage": oracle_coverage(test, alpha)}
