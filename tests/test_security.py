@@ -250,3 +250,27 @@ def test_training_into_a_folder_of_other_files_is_refused(tmp_path):
     with pytest.raises(RunFolderError, match="holds 1 entries .* and no selseg run"):
         train(config, run_dir=folder)
     assert sorted(p.name for p in folder.iterdir()) == ["frame_seg.png"]
+
+
+def test_an_output_that_is_the_input_checkpoint_is_refused_even_with_overwrite(tmp_path):
+    import shutil
+
+    from selseg.api.evaluation import calibrate
+    from selseg.api.export import export_onnx
+    from selseg.api.zoo import export_weights
+    from tests.fakedata import write_segnet_tree
+
+    net = tmp_path / "net.ckpt"
+    shutil.copyfile(LEGACY, net)
+    frames = write_segnet_tree(tmp_path / "frames", {"train": 1, "val": 2, "test": 1})
+    before = net.read_bytes()
+    with pytest.raises(ArgumentError, match="is the input .*destroy the input"):
+        calibrate(net, test_set=f"segnet:{frames}:val", out=net, overwrite=True)
+    with pytest.raises(ArgumentError, match="is the input .*destroy the input"):
+        export_onnx(net, out=net, height=32, width=32, overwrite=True)
+    assert net.read_bytes() == before
+    weights, _ = export_weights(net, out=tmp_path / "net.safetensors")
+    written = weights.read_bytes()
+    with pytest.raises(ArgumentError, match="is the input .*destroy the input"):
+        export_weights(weights, out=weights, overwrite=True)
+    assert weights.read_bytes() == written

@@ -22,8 +22,8 @@ from selseg.evaluation.result import EvaluationResult
 from selseg.evaluation.scores import ENSEMBLE_SCORERS, NATIVE_SCORERS, scorer_names
 from selseg.evaluation.shifted_testset import frame_groups
 from selseg.api.network import check_tta, checkpoint_list, is_ensemble, load_network
-from selseg.api.paths import (check_input_file, check_input_folder, check_output_file, check_output_folder,
-                              earlier_results, refuse_earlier_result, remove_results)
+from selseg.api.paths import (check_input_file, check_input_folder, check_not_an_input, check_output_file,
+                              check_output_folder, earlier_results, refuse_earlier_result, remove_results)
 from selseg.data.class_map import ClassMap
 from selseg.model.checkpoint import CheckpointMeta
 from selseg.model.digest import weights_sha256
@@ -336,6 +336,7 @@ def calibrate(checkpoint: str | Path, *, images: str | Path | None = None, label
                             "give out")
     target = Path(out) if out is not None else calibration_path(first)
     check_output_file(target)
+    check_not_an_input([target], checkpoint_list(checkpoint))
     # (replaced atomically when the new one is written)
     refuse_earlier_result([target] if target.exists() else [], overwrite=overwrite, what="an earlier calibration")
     model, meta, table = load_network(checkpoint, label_map, tta)

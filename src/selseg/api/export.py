@@ -9,7 +9,7 @@ from pathlib import Path
 import torch
 
 from selseg.api.network import check_tta, checkpoint_list, load_network
-from selseg.api.paths import check_input_folder, check_output_file, refuse_earlier_result
+from selseg.api.paths import check_input_folder, check_not_an_input, check_output_file, refuse_earlier_result
 from selseg.api.arguments import ArgumentError, check_frame_size, check_label_ids, check_positive, check_resize, check_scorer
 from selseg.conventions import DEFAULT_SCORER, IGNORE_INDEX, OOD_LABEL
 from selseg.deployment.graph_metadata import write_graph_metadata
@@ -86,6 +86,7 @@ def export_onnx(checkpoint: str | Path | list, *, out: str | Path, height: int =
     tta = check_tta(tta_scales, tta_flip)
     paths = checkpoint_list(checkpoint)  # each checked: a file that exists
     check_output_file(out)
+    check_not_an_input([Path(out), *([int8_path(out)] if int8 else [])], paths)
     refuse_earlier_result([t for t in (Path(out), *([int8_path(out)] if int8 else [])) if t.exists() or t.is_symlink()],
                           overwrite=overwrite, what=None)
     model, meta, _ = load_network(paths if len(paths) > 1 else paths[0], None, tta)

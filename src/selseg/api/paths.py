@@ -89,6 +89,17 @@ def check_outside_inputs(out, inputs, name: str = "out") -> None:
                                 "outputs as inputs; write them elsewhere")
 
 
+def check_not_an_input(outputs, inputs, name: str = "out") -> None:
+    """Refuses an output file that is one of the input files (the checkpoint a command reads, a
+    frame): writing it would destroy the input, even with ``overwrite``."""
+    given = {Path(i).resolve(): i for i in inputs if Path(i).exists()}
+    for out in outputs:
+        o = Path(out).resolve()
+        if o in given:
+            raise ArgumentError(f"{name}={out} is the input {given[o]}: writing it would destroy the input; "
+                                "choose another output")
+
+
 def check_fresh_output_folder(path, name: str = "out", *, overwrite: bool = False, what: str = "a test set") -> Path:
     """An output folder that is empty or absent; one that holds files is refused unless
     ``overwrite`` (then :func:`clear_output_folder` empties it when the work starts), so that

@@ -6,7 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from selseg.api.network import checkpoint_file
-from selseg.api.paths import check_output_file
+from selseg.api.paths import check_not_an_input, check_output_file
 from selseg.model.checkpoint import write_weights_file
 from selseg.model.zoo import ShippedNetwork, file_sha256, shipped_networks
 
@@ -27,6 +27,7 @@ def export_weights(checkpoint, out: str | Path, *, half: bool = True, overwrite:
 
         raise ArgumentError(f"out={out}: a weights file is named NAME.safetensors")
     check_output_file(out)
+    check_not_an_input([out], [source])
     if out.exists() and not overwrite:
         from selseg.api.arguments import ArgumentError
 
