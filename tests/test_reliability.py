@@ -196,3 +196,28 @@ def test_a_benchmark_into_a_used_folder_is_refused_and_replaced_whole_with_overw
         run_benchmark("folder", root, LEGACY, out=out, figure_frames=0)
     run_benchmark("folder", root, LEGACY, out=out, figure_frames=0, overwrite=True)  # no export this time
     assert not (out / "anomaly_p").exists() and (out / "benchmark.json").is_file()
+
+
+def test_a_test_set_written_over_its_own_source_is_refused_even_with_overwrite(tmp_path):
+    from selseg.api.testsets import make_ood_testset, make_shifted_testset
+    from selseg.data.object_sources import ShapeSource
+    from tests.fakedata import write_segnet_tree
+
+    tree = write_segnet_tree(tmp_path / "tree", {"train": 1, "val": 1, "test": 2})
+    before = sorted(p.relative_to(tree) for p in tree.rglob("*"))
+    with pytest.raises(ArgumentError, match="holds the input .*delete the input"):
+        make_shifted_testset(in_dist=tree, format="segnet", class_table="synthetic_streets", split="test", out=tree,
+                             overwrite=True, copies=1)
+    with pytest.raises(ArgumentError, match="holds the input .*delete the input"):
+        make_shifted_testset(images=tree / "test", labels=tree / "testannot", out=tree, overwrite=True, copies=1)
+    with pytest.raises(ArgumentError, match="holds the input .*delete the input"):
+        make_ood_testset(tree, out=tree, class_table="synthetic_streets", shapes=ShapeSource(), overwrite=True)
+    assert sorted(p.relative_to(tree) for p in tree.rglob("*")) == before
+
+
+def test_a_pixel_limit_of_other_digits_is_one_line(monkeypatch):
+    from selseg.limits import LIMIT_VARIABLE, max_pixels
+
+    monkeypatch.setenv(LIMIT_VARIABLE, "\u00b2")  # a superscript two: str.isdigit() says yes, int() says no
+    with pytest.raises(ArgumentError, match="whole number of pixels"):
+        max_pixels()

@@ -23,7 +23,7 @@ def max_pixels() -> int:
     value = os.environ.get(LIMIT_VARIABLE)
     if value is None:
         return MAX_PIXELS
-    if not value.isdigit() or int(value) < 1:
+    if not (value.isascii() and value.isdigit()) or int(value) < 1:
         raise ArgumentError(f"{LIMIT_VARIABLE}={value!r} must be a whole number of pixels >= 1")
     return int(value)
 

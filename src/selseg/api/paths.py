@@ -100,11 +100,21 @@ def check_not_an_input(outputs, inputs, name: str = "out") -> None:
                                 "choose another output")
 
 
-def check_fresh_output_folder(path, name: str = "out", *, overwrite: bool = False, what: str = "a test set") -> Path:
+def check_fresh_output_folder(path, name: str = "out", *, overwrite: bool = False, what: str = "a test set",
+                              inputs=()) -> Path:
     """An output folder that is empty or absent; one that holds files is refused unless
     ``overwrite`` (then :func:`clear_output_folder` empties it when the work starts), so that
-    evaluations made on what it held never silently describe other files."""
+    evaluations made on what it held never silently describe other files. One that is or holds
+    one of ``inputs`` is refused even with ``overwrite``: emptying it would delete the input."""
     p = check_output_folder(path, name)
+    o = p.resolve()
+    for given in inputs:
+        if given is None or not Path(given).exists():
+            continue
+        i = Path(given).resolve()
+        if i == o or o in i.parents:
+            raise ArgumentError(f"{name}={path} holds the input {given}: replacing what it holds would delete the "
+                                "input; choose another folder")
     if p.is_dir() and any(p.iterdir()) and not overwrite:
         held = "its manifest.json and " if (p / "manifest.json").is_file() else ""
         raise ArgumentError(f"{name}={path} already holds {held}{sum(1 for _ in p.iterdir())} entries ({what}?): "

@@ -64,7 +64,8 @@ def make_ood_testset(in_dist: str | Path, *, out: str | Path, format: str = "seg
             raise ArgumentError(f"shapes.half={shapes.half!r} must be None, 0 or 1")
     check_label_ids(ood_id, ignore_id)
     check_input_folder(in_dist, "in_dist")
-    check_fresh_output_folder(out, overwrite=overwrite)
+    check_fresh_output_folder(out, overwrite=overwrite, inputs=(in_dist, cutouts, shapes.root if shapes else None,
+                                                                  *((coco.annotations, coco.images) if coco else ())))
     table = format_class_table(format, class_table)
     check_label_ids(ood_id, ignore_id, table.num_classes)
     frames = labelled_dataset(format, in_dist, split, table.name)
@@ -126,7 +127,7 @@ def make_shifted_testset(*, out: str | Path, images: str | Path | None = None, l
     if limit is not None:
         check_positive(limit, "limit")
     check_label_ids(OOD_LABEL if ood_id is None else ood_id, IGNORE_INDEX if ignore_id is None else ignore_id)
-    check_fresh_output_folder(out, overwrite=overwrite)
+    check_fresh_output_folder(out, overwrite=overwrite, inputs=(images, labels, in_dist))
     table = None
     if in_dist is not None:
         check_input_folder(in_dist, "in_dist")
