@@ -221,3 +221,12 @@ def test_a_pixel_limit_of_other_digits_is_one_line(monkeypatch):
     monkeypatch.setenv(LIMIT_VARIABLE, "\u00b2")  # a superscript two: str.isdigit() says yes, int() says no
     with pytest.raises(ArgumentError, match="whole number of pixels"):
         max_pixels()
+
+
+def test_a_config_frame_size_above_the_pixel_limit_is_one_line_naming_the_key():
+    from selseg.config import ConfigError, load_config
+
+    config = Path(__file__).parents[1] / "configs" / "camvid" / "oodcon_cutmix.yaml"
+    with pytest.raises(ConfigError, match=r"data.resize \[100000, 100000\] is 10000000000 pixels, above the limit"):
+        load_config(config, ["data.resize=[100000,100000]"])
+    load_config(config, ["data.resize=[360,480]"])  # a real size still loads

@@ -172,6 +172,16 @@ def _validate_data(data: DictConfig, check: _Checks) -> None:
             check.require(d.label_map in class_map_names(), f"{key}.label_map",
                           f"must be one of {list(class_map_names())} (SOURCE:TARGET) or null, got {show_value(d.label_map)}")
         check.numbers(f"{key}.resize", d.resize, 2, AT_LEAST_1, integer=True, nullable=True, what="(H, W)")
+    # no size beyond the decoded-size limit (selseg.limits): a frame of 100000 x 100000 would end
+    # in the allocator's traceback, not in a line naming the key
+    from selseg.limits import LIMIT_VARIABLE, max_pixels
+
+    for key, size in [("data.resize", data.resize), ("data.crop_size", data.crop_size)] + [
+            (f"{k}.resize", d.resize) for k, d in datasets]:
+        if size is not None and all(isinstance(v, int) for v in size) and len(size) == 2:
+            check.require(size[0] * size[1] <= max_pixels(), key,
+                          f"{list(size)} is {size[0] * size[1]} pixels, above the limit of {max_pixels()} "
+                          f"({LIMIT_VARIABLE} raises it)")
     # the crop must fit every frame size it is cut from: data.resize and each dataset's own
     # (with every resize null the frame sizes are only known once the datasets are read)
     for key, size in [("data.resize", data.resize)] + [(f"{k}.resize", d.resize) for k, d in datasets]:
