@@ -67,6 +67,9 @@ def _load(out: Path, names: list[str], score: str):
 
     cells, means = [], []
     for name in names:
+        if not (out / f"{name}.npz").is_file():
+            sys.exit(f"risk_validity.py: {out / (name + '.npz')} does not exist: record {name!r} first (record --name "
+                     f"{name} --out {out})")
         with np.load(out / f"{name}.npz") as f:
             cells.append(f[f"{score}.cells"])
             means.append(f[f"{score}.means"])
@@ -78,6 +81,8 @@ def analyse(args) -> None:
     from selseg.experiment.risk_validity import alarm_streams, in_domain_splits, shifted_splits
 
     if args.bet_fraction is not None:
+        if not 0 < args.bet_fraction < 1:
+            sys.exit(f"risk_validity.py: --bet-fraction {args.bet_fraction} must lie in (0, 1)")
         risk_control.WSR_BET_FRACTION = args.bet_fraction
     out = Path(args.out)
     home, home_means = _load(out, args.home, args.score)

@@ -176,12 +176,12 @@ def _validate_data(data: DictConfig, check: _Checks) -> None:
     # in the allocator's traceback, not in a line naming the key
     from selseg.limits import LIMIT_VARIABLE, max_pixels
 
+    limit = max_pixels()
     for key, size in [("data.resize", data.resize), ("data.crop_size", data.crop_size)] + [
             (f"{k}.resize", d.resize) for k, d in datasets]:
         if size is not None and all(isinstance(v, int) for v in size) and len(size) == 2:
-            check.require(size[0] * size[1] <= max_pixels(), key,
-                          f"{list(size)} is {size[0] * size[1]} pixels, above the limit of {max_pixels()} "
-                          f"({LIMIT_VARIABLE} raises it)")
+            check.require(size[0] * size[1] <= limit, key, f"{list(size)} is {size[0] * size[1]} pixels, above the "
+                          f"limit of {limit} ({LIMIT_VARIABLE} raises it)")
     # the crop must fit every frame size it is cut from: data.resize and each dataset's own
     # (with every resize null the frame sizes are only known once the datasets are read)
     for key, size in [("data.resize", data.resize)] + [(f"{k}.resize", d.resize) for k, d in datasets]:

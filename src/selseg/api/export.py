@@ -86,9 +86,9 @@ def export_onnx(checkpoint: str | Path | list, *, out: str | Path, height: int =
     tta = check_tta(tta_scales, tta_flip)
     paths = checkpoint_list(checkpoint)  # each checked: a file that exists
     check_output_file(out)
-    check_not_an_input([Path(out), *([int8_path(out)] if int8 else [])], paths)
-    refuse_earlier_result([t for t in (Path(out), *([int8_path(out)] if int8 else [])) if t.exists() or t.is_symlink()],
-                          overwrite=overwrite, what=None)
+    targets = [Path(out), *([int8_path(out)] if int8 else [])]
+    check_not_an_input(targets, paths)
+    refuse_earlier_result([t for t in targets if t.exists() or t.is_symlink()], overwrite=overwrite, what=None)
     model, meta, _ = load_network(paths if len(paths) > 1 else paths[0], None, tta)
     combined = len(paths) > 1 or tta is not None
     source = " + ".join(p.name for p in paths) + (f" (test-time augmentation {tta})" if tta else "")

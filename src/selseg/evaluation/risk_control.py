@@ -36,8 +36,9 @@ METHODS = ("ltt", "ltt-wsr", "crc")
 BOUNDS = ("hb", "wsr")  # Learn then Test's p-value: Hoeffding-Bentkus, or Waudby-Smith-Ramdas betting
 # the betting p-value's largest bet, as a fraction of the largest that keeps the capital
 # nonnegative (1 / (1 - alpha)). Waudby-Smith and Ramdas suggest 0.5 or 0.75; 0.9 kept the most
-# coverage with no violation on CamVid val's splits (0.5 / 0.75 / 0.9 compared on validation
-# frames only: docs/evaluation.md, "Certified risk"). Any fraction below 1 is valid.
+# coverage with no violation on CamVid val's and IDD Lite zoo-val's splits (0.5 / 0.75 / 0.9
+# compared on validation frames only: docs/evaluation.md, "Certified risk"). Any fraction below
+# 1 is valid.
 WSR_BET_FRACTION = 0.9
 
 
